@@ -1,0 +1,5 @@
+import sys
+
+from mjforce.cli import main
+
+sys.exit(main())

@@ -1,0 +1,143 @@
+"""Issue 2: MuJoCo's stiff contact and joint friction against the rigid model (1)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from helpers import surface_point, two_link_ik
+
+from mjforce.model import PAPER_MODEL, Robot, load_mjcf
+from mjforce.rigid import contact_multiplier
+from mjforce.sensors import read_contact
+
+
+def _press(robot: Robot, q0: np.ndarray, force_of_t, seconds: float, every: int = 0):
+    """Hold the tip on the surface with tau = g(q) - J_phi^T F(t); yield (d, tau) every N steps."""
+    m, dyn, surf = robot.mj, robot.dynamics, robot.surface
+    d = mujoco.MjData(m)
+    d.qpos[:] = q0
+    mujoco.mj_forward(m, d)
+    for k in range(round(seconds / m.opt.timestep)):
+        q = d.qpos.copy()
+        Jphi = surf.constraint_jacobian(dyn.tip_position(q), dyn.tip_jacobian(q))
+        d.ctrl[:] = dyn.gravity(q) - Jphi * force_of_t(d.time)
+        mujoco.mj_step(m, d)
+        if every and k % every == 0:
+            yield d
+    mujoco.mj_forward(m, d)
+    yield d
+
+
+@pytest.mark.parametrize("angle", [60.0, 90.0, 130.0])
+@pytest.mark.parametrize("force", [5.0, 20.0, 60.0])
+def test_press_force_and_penetration(paper: Robot, angle: float, force: float) -> None:
+    q0 = two_link_ik(surface_point(paper.surface.centre, paper.surface.radius, angle))
+    *_, d = _press(paper, q0, lambda t: force, seconds=0.5)
+    c = read_contact(paper.mj, d, paper.surface_geom, paper.tip_geom)
+    assert c.active
+    assert c.normal_force_N == pytest.approx(force, rel=0.01)
+    assert 0.0 <= c.penetration_m <= 0.2e-3
+    # the contact normal is the circle's outward normal at the tip
+    x = paper.dynamics.tip_position(d.qpos)[:2]
+    assert np.allclose(c.normal[:2], paper.surface.normal(x), atol=1e-6)
+    assert np.abs(d.qvel).max() < 1e-6  # it settled, no instability
+
+
+def test_tip_point_touches_the_circle_exactly(paper: Robot) -> None:
+    """The tip sphere's radius is taken off the surface geom: zero distance at first touch."""
+    m = paper.mj
+    d = mujoco.MjData(m)
+    d.qpos[:] = two_link_ik(surface_point((0.4, 0.0), 0.1, 90.0))
+    mujoco.mj_forward(m, d)
+    assert paper.surface.centre == (0.4, 0.0) and paper.surface.radius == pytest.approx(0.1)
+    assert d.ncon == 1 and abs(d.contact.dist[0]) < 1e-12
+
+
+def test_rigid_multiplier_in_a_quasi_static_press(paper: Robot) -> None:
+    """Ramp the press 5 -> 60 N over 2 s; MuJoCo's force follows the multiplier of eq. (1)."""
+    q0 = two_link_ik(surface_point(paper.surface.centre, paper.surface.radius, 110.0))
+    ramp = lambda t: 5.0 + 55.0 * min(t / 2.0, 1.0)  # noqa: E731
+    checked = 0
+    for d in _press(paper, q0, ramp, seconds=2.0, every=1000):
+        if d.time < 0.1:
+            continue
+        c = read_contact(paper.mj, d, paper.surface_geom, paper.tip_geom)
+        lam = contact_multiplier(paper.dynamics, paper.surface, d.qpos, d.qvel, d.ctrl)
+        assert c.normal_force_N == pytest.approx(lam, rel=0.02)
+        checked += 1
+    assert checked >= 15
+
+
+def test_rigid_multiplier_under_random_torques() -> None:
+    """At a pressed rest state, add random torques: the instantaneous contact force is the
+    rigid multiplier. Joint Coulomb friction is removed here: at rest it is set-valued, so
+    eq. (1) alone does not say what it is."""
+
+    def no_coulomb(spec: mujoco.MjSpec) -> None:
+        for j in spec.joints:
+            j.frictionloss = 0.0
+
+    robot = load_mjcf(PAPER_MODEL, edit=no_coulomb)
+    q0 = two_link_ik(surface_point(robot.surface.centre, robot.surface.radius, 80.0))
+    *_, d = _press(robot, q0, lambda t: 30.0, seconds=0.3)
+    tau0 = d.ctrl.copy()
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(50):
+        tau = tau0 + rng.uniform(-3.0, 3.0, 2)
+        d.ctrl[:] = tau
+        mujoco.mj_forward(robot.mj, d)
+        lam = contact_multiplier(robot.dynamics, robot.surface, d.qpos, d.qvel, tau)
+        if lam < 5.0:  # the torque would lift the tip off: no contact force to compare
+            continue
+        c = read_contact(robot.mj, d, robot.surface_geom, robot.tip_geom)
+        assert c.normal_force_N == pytest.approx(lam, rel=0.02)
+        checked += 1
+    assert checked >= 20
+
+
+def _free_state(robot: Robot) -> mujoco.MjData:
+    """The arm away from the surface (tip up and left), at rest."""
+    d = mujoco.MjData(robot.mj)
+    d.qpos[:] = [2.0, 0.5]
+    mujoco.mj_forward(robot.mj, d)
+    assert d.ncon == 0
+    return d
+
+
+@pytest.mark.parametrize("joint", [0, 1])
+def test_joint_stays_still_below_coulomb_level(paper: Robot, joint: int) -> None:
+    m, dyn = paper.mj, paper.dynamics
+    d = _free_state(paper)
+    q0 = d.qpos.copy()
+    extra = np.zeros(2)
+    extra[joint] = 0.8 * dyn.coulomb[joint]
+    for _ in range(10000):  # 1 s
+        d.ctrl[:] = dyn.gravity(d.qpos) + extra
+        mujoco.mj_step(m, d)
+    assert np.abs(d.qpos - q0).max() < 1e-4
+    # and slides above it
+    extra[joint] = 1.5 * dyn.coulomb[joint]
+    for _ in range(10000):
+        d.ctrl[:] = dyn.gravity(d.qpos) + extra
+        mujoco.mj_step(m, d)
+    assert abs(d.qpos[joint] - q0[joint]) > 1e-2
+
+
+def test_sliding_friction_is_coulomb_plus_viscous(paper: Robot) -> None:
+    """While both joints slide, MuJoCo's acceleration is eq. (1) with
+    tau_F = Fc sign(qdot) + D qdot, and its damping force is D qdot."""
+    m, dyn = paper.mj, paper.dynamics
+    d = _free_state(paper)
+    rng = np.random.default_rng(6)
+    for _ in range(50):
+        v = rng.uniform(0.2, 2.0, 2) * rng.choice([-1.0, 1.0], 2)
+        tau = rng.uniform(-5, 5, 2)
+        d.qvel[:], d.ctrl[:] = v, tau
+        mujoco.mj_forward(m, d)
+        assert np.allclose(-d.qfrc_damper, dyn.D @ v, rtol=1e-12, atol=0)
+        H = dyn.mass_matrix(d.qpos)
+        qdd = np.linalg.solve(H, tau - dyn.bias(d.qpos, v) - dyn.friction(v))
+        assert np.allclose(d.qacc, qdd, rtol=1e-6, atol=1e-6)
+    assert np.all(dyn.coulomb > 0) and np.all(np.diag(dyn.D) > 0)
