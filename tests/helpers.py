@@ -16,3 +16,29 @@ def two_link_ik(p: np.ndarray, l1: float = 0.38, l2: float = 0.38) -> np.ndarray
 def surface_point(centre: tuple[float, float], radius: float, angle_deg: float) -> np.ndarray:
     a = np.radians(angle_deg)
     return np.asarray(centre) + radius * np.array([np.cos(a), np.sin(a)])
+
+
+def simulate(robot, q0, torque, seconds: float, control_dt: float = 1e-3, extra=None):
+    """Step MuJoCo at its own time step with a torque held over each control period.
+
+    ``torque(t, q, qdot) -> tau`` is called every control period; ``extra(d)`` may set
+    e.g. qfrc_applied. Yields (t, q, tau_applied_last_period, d) at every control step,
+    starting at t = 0 with a zero previous torque.
+    """
+    import mujoco
+
+    m = robot.mj
+    d = mujoco.MjData(m)
+    d.qpos[:] = q0
+    mujoco.mj_forward(m, d)
+    sub = round(control_dt / m.opt.timestep)
+    tau_prev = np.zeros(m.nu)
+    for _ in range(round(seconds / control_dt) + 1):
+        yield d.time, d.qpos.copy(), tau_prev, d
+        tau = torque(d.time, d.qpos.copy(), d.qvel.copy())
+        d.ctrl[:] = tau
+        if extra is not None:
+            extra(d)
+        mujoco.mj_step(m, d, sub)
+        tau_prev = np.asarray(tau, dtype=float).copy()
+    mujoco.mj_forward(m, d)

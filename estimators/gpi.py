@@ -1,0 +1,199 @@
+"""The GPI observer (paper eqs. 12-22): velocity, contact force and surface gradient.
+
+Per joint, with q~_1 = q_1 - q^_1 and the extended states z^_1 .. z^_p of the
+lumped disturbance z_1 (eq. 6: z_1 = H^-1 J_phi^T lambda, plus whatever the
+model leaves out, e.g. Coulomb friction),
+
+    q^_1'  = q^_2 + lambda_{p+1} q~_1                               (12)
+    q^_2'  = H^-1(q_1) (tau - N^(q_1, q^_2)) + z^_1 + lambda_p q~_1  (13)
+    z^_i'  = z^_{i+1} + lambda_{p-i} q~_1,   i = 1 .. p-1             (14-16)
+    z^_p'  = lambda_0 q~_1                                           (17)
+
+with N^ = C(q_1, q^_2) q^_2 + D q^_2 + g(q_1) (eq. 13 uses the estimated
+velocity, NOTES.md). The gains are the coefficients of a Hurwitz polynomial
+s^{p+2} + lambda_{p+1} s^{p+1} + ... + lambda_0, by default (s + Lambda)^{p+2}.
+
+Force (eq. 19): lambda^ = || J^-T(q_1) H(q_1) z^_1 ||.
+Surface gradient (eq. 20): d/dt J^_phix^T = gamma / (lambda^ + epsilon) Q^_x J^-T H z^_1,
+Q^_x = I - J^_phix^T J^_phix, kept unit length.
+Clutch (eqs. 21-22): the outputs q^_2 and z^_i are multiplied by
+sin^8(pi t / (2 t_c)) for t <= t_c (the internal states are not).
+
+Discretisation (our choice; the paper gives none): over each control period
+the observer is linear in its own state with two inputs, the model term
+u = H^-1(tau - N^) held constant (the torque is held, the model terms are
+evaluated at the start of the step) and the measured q_1 taken as a ramp
+between consecutive samples. Both are integrated exactly with the matrix
+exponential of the error dynamics, which are Hurwitz, so the discrete
+observer is stable at any control period. The gradient update is explicit
+Euler followed by renormalisation.
+
+Default p = 2: the disturbance changes along the task (the posture and the
+desired force vary), and p = 2 makes the internal model exact for a
+disturbance that is locally a ramp, at the price of one more state than
+p = 1; larger p raises the order of the high-gain dynamics and their peaking.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from mjforce.estimator import (
+    Estimate,
+    Estimator,
+    EstimatorContext,
+    Measurement,
+    per_joint,
+    positive,
+)
+
+
+def hurwitz_gains(p: int, Lambda: float) -> np.ndarray:
+    """lambda_{p+1}, ..., lambda_0: the coefficients of (s + Lambda)^{p+2} below s^{p+2}."""
+    m = p + 2
+    return np.array([math.comb(m, j) * Lambda ** (m - j) for j in range(m - 1, -1, -1)])
+
+
+def clutch(t: float, clutch_time_s: float) -> float:
+    """sin^8(pi t / (2 t_c)) for 0 <= t <= t_c, 1 afterwards (eqs. 21-22)."""
+    if clutch_time_s <= 0 or t >= clutch_time_s:
+        return 1.0
+    if t <= 0:
+        return 0.0
+    return math.sin(math.pi * t / (2 * clutch_time_s)) ** 8
+
+
+@dataclass(frozen=True)
+class GPIConfig:
+    """Parameters of the GPI observer.
+
+    Attributes:
+        p: number of extended states z_1 .. z_p, >= 1.
+        Lambda: pole of (s + Lambda)^{p+2}, rad/s; one number or one per joint (paper: 20).
+        gains: explicit lambda_{p+1} .. lambda_0 (p + 2 numbers, the same for every joint,
+            s^{p+2} + gains[0] s^{p+1} + ... Hurwitz); overrides Lambda.
+        clutch_time_s: the clutching time of eqs. (21)-(22), s; 0 disables the clutch.
+        gamma: adaptation gain of eq. (20), 1/s.
+        epsilon_N: the small constant of eq. (20), N.
+        initial_normal: J^_phix at t = 0, a task-space vector (normalised here).
+        estimate_normal: run eq. (20); if False the normal stays at initial_normal.
+    """
+
+    p: int = 2
+    Lambda: float | tuple[float, ...] = 20.0
+    gains: tuple[float, ...] | None = None
+    clutch_time_s: float = 0.1
+    gamma: float = 20.0
+    epsilon_N: float = 1.0
+    initial_normal: tuple[float, ...] = (0.0, 1.0)
+    estimate_normal: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.p, bool) or not isinstance(self.p, int) or self.p < 1:
+            raise ValueError(f"p must be a whole number >= 1, got {self.p!r}")
+        positive("Lambda", self.Lambda)
+        if self.gains is not None:
+            g = np.asarray(self.gains, dtype=float)
+            if g.shape != (self.p + 2,):
+                raise ValueError(f"gains must be p + 2 = {self.p + 2} numbers, got {g.size}")
+            positive("gains", g)
+            roots = np.roots(np.concatenate([[1.0], g]))
+            if np.max(roots.real) >= 0:
+                raise ValueError("gains must make s^(p+2) + gains[0] s^(p+1) + ... Hurwitz")
+        if not (self.clutch_time_s >= 0 and math.isfinite(self.clutch_time_s)):
+            raise ValueError(f"clutch_time_s must be >= 0, got {self.clutch_time_s!r}")
+        positive("gamma", self.gamma)
+        positive("epsilon_N", self.epsilon_N)
+        v = np.asarray(self.initial_normal, dtype=float)
+        if v.ndim != 1 or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
+            raise ValueError(
+                f"initial_normal must be a non-zero vector, got {self.initial_normal!r}"
+            )
+
+
+class GPIObserver(Estimator):
+    """Model-based velocity, contact-force and surface-gradient observer."""
+
+    Config = GPIConfig
+    estimates_force = True
+    estimates_normal = True
+
+    def __init__(self, config: GPIConfig, context: EstimatorContext) -> None:
+        super().__init__(config, context)
+        n, p, dt = context.n, config.p, context.dt
+        if len(config.initial_normal) != context.task_dim:
+            raise ValueError(
+                f"initial_normal must have {context.task_dim} entries (task space), "
+                f"got {len(config.initial_normal)}"
+            )
+        if config.gains is not None:
+            gains = np.tile(np.asarray(config.gains, dtype=float), (n, 1))
+        else:
+            Lam = per_joint("Lambda", config.Lambda, n)
+            gains = np.array([hurwitz_gains(p, lam) for lam in Lam])
+        self.gains = gains  # n x (p+2): lambda_{p+1} .. lambda_0
+        m = p + 2
+        A = np.diag(np.ones(m - 1), 1)  # chain of integrators: x = (q1, q2, z1 .. zp)
+        self._Phi = np.empty((n, m, m))
+        self._Gu = np.empty((n, m))
+        self._Gq0 = np.empty((n, m))
+        self._Gq1 = np.empty((n, m))
+        for j in range(n):
+            Lg = gains[j]
+            F = A - np.outer(Lg, np.eye(m)[0])  # error dynamics A - L C
+            G = np.column_stack([np.eye(m)[1], Lg])  # inputs (u, q1)
+            # exp([[F, G, 0], [0, 0, I], [0, 0, 0]] dt): ZOH and ramp responses in one go
+            big = np.zeros((m + 4, m + 4))
+            big[:m, :m], big[:m, m : m + 2], big[m : m + 2, m + 2 :] = F, G, np.eye(2)
+            E = expm(big * dt)
+            Phi, Ga, Gb = E[:m, :m], E[:m, m : m + 2], E[:m, m + 2 :]
+            self._Phi[j] = Phi
+            self._Gu[j] = Ga[:, 0]
+            self._Gq0[j] = Ga[:, 1] - Gb[:, 1] / dt
+            self._Gq1[j] = Gb[:, 1] / dt
+        self.reset()
+
+    def reset(self) -> None:
+        n, m = self.context.n, self.config.p + 2
+        self._x = np.zeros((n, m))
+        self._q_prev: np.ndarray | None = None
+        v = np.asarray(self.config.initial_normal, dtype=float)
+        self._normal = v / np.linalg.norm(v)
+
+    def _model_term(self, q: np.ndarray, qdot_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13)."""
+        dyn = self.context.dynamics
+        N = dyn.bias(q, qdot_hat) + dyn.D @ qdot_hat
+        return np.linalg.solve(dyn.mass_matrix(q), tau - N)
+
+    def update(self, m: Measurement) -> Estimate:
+        q = np.asarray(m.q, dtype=float)
+        if self._q_prev is None:
+            self._x[:] = 0.0
+            self._x[:, 0] = q
+        else:
+            u = self._model_term(self._q_prev, self._x[:, 1], np.asarray(m.tau, dtype=float))
+            x = np.einsum("nij,nj->ni", self._Phi, self._x)
+            x += self._Gu * u[:, None] + self._Gq0 * self._q_prev[:, None] + self._Gq1 * q[:, None]
+            self._x = x
+        first = self._q_prev is None
+        self._q_prev = q.copy()
+
+        s = clutch(m.t, self.config.clutch_time_s)
+        qdot_hat = s * self._x[:, 1]
+        z_hat = s * self._x[:, 2:].T  # p x n
+        # eqs. (18)-(19): J^-T H z1 = J_phix^T lambda
+        dyn, dim = self.context.dynamics, self.context.task_dim
+        J = dyn.tip_jacobian(q)[:dim]
+        w = np.linalg.lstsq(J.T, dyn.mass_matrix(q) @ z_hat[0], rcond=None)[0]
+        force = float(np.linalg.norm(w))
+        if self.config.estimate_normal and not first:
+            jn = self._normal
+            step = self.config.gamma / (force + self.config.epsilon_N) * (w - jn * (jn @ w))
+            jn = jn + self.context.dt * step  # eq. (20), explicit Euler
+            self._normal = jn / np.linalg.norm(jn)
+        return Estimate(qdot=qdot_hat, force_N=force, normal=self._normal.copy(), disturbance=z_hat)

@@ -1,0 +1,140 @@
+"""The Levant differentiator of any order k >= 1 (paper eqs. 23-27, corrected; Levant 2003).
+
+Per joint, with f(t) the measured position and v_{-1} = f,
+
+    v_i    = -lambda_{k-i} L^{1/(k+1-i)} |z_i - v_{i-1}|^{(k-i)/(k+1-i)} sign(z_i - v_{i-1})
+             + z_{i+1},                                   zdot_i = v_i,   i = 0 .. k-1
+    zdot_k = -lambda_0 L sign(z_k - v_{k-1}),
+
+so that z_i -> f^(i) in finite time when |f^(k+1)| <= L. The paper's eq. (24)
+prints the exponent (k+1)/k; that is a typo (NOTES.md): the homogeneous
+exponent is (k-i)/(k+1-i).
+
+Discrete time, step tau = the control period, sample f_j = f(t_j):
+
+- ``euler``:  z_i(t_{j+1}) = z_i + tau v_i;
+- ``proper`` (Livne & Levant 2014): the same plus the Taylor terms
+  sum_{s=2}^{k-i} tau^s / s! z_{i+s}, which keeps the continuous
+  differentiator's accuracy, |z_i - f^(i)| = O(L tau^{k+1-i}).
+
+The estimate returned at t_j is z(t_j), built from the samples before t_j
+(the standard sampled scheme). The first sample initialises z_0 = f(t_0)
+and z_{i>0} = 0, so the start has no spurious peak.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjforce.estimator import (
+    Estimate,
+    Estimator,
+    EstimatorContext,
+    Measurement,
+    per_joint,
+    positive,
+)
+
+#: Levant (2003)'s recommended lambda_0 .. lambda_5
+LEVANT_2003 = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
+#: a newer recommended recursive set, lambda_0 .. lambda_7 (NOTES.md)
+NEWER = (1.1, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0, 12.0)
+GAIN_SETS = {"levant2003": LEVANT_2003, "newer": NEWER}
+
+
+@dataclass(frozen=True)
+class LevantConfig:
+    """Parameters of the Levant differentiator.
+
+    Attributes:
+        order: k >= 1; outputs z_0 .. z_k. The paper's scheme uses k = 3.
+        lipschitz: L, a bound on |f^(k+1)| (rad/s^(k+1)), one number or one per joint.
+        gains: "levant2003", "newer", or explicit lambda_0 .. lambda_k.
+        discretization: "proper" (Livne-Levant 2014) or "euler".
+    """
+
+    order: int = 3
+    lipschitz: float | tuple[float, ...] = 50.0
+    gains: str | tuple[float, ...] = "levant2003"
+    discretization: str = "proper"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.order, bool) or not isinstance(self.order, int) or self.order < 1:
+            raise ValueError(f"order must be a whole number >= 1, got {self.order!r}")
+        positive("lipschitz", self.lipschitz)
+        if isinstance(self.gains, str):
+            if self.gains not in GAIN_SETS:
+                raise ValueError(
+                    f"gains must be one of {sorted(GAIN_SETS)} or a list, got {self.gains!r}"
+                )
+        else:
+            positive("gains", self.gains)
+        if len(self.lambdas) < self.order + 1:
+            raise ValueError(
+                f"gains: order {self.order} needs {self.order + 1} values lambda_0..lambda_k, "
+                f"the set has {len(self.lambdas)}"
+            )
+        if self.discretization not in ("proper", "euler"):
+            raise ValueError(
+                f"discretization must be 'proper' or 'euler', got {self.discretization!r}"
+            )
+
+    @property
+    def lambdas(self) -> tuple[float, ...]:
+        g = GAIN_SETS[self.gains] if isinstance(self.gains, str) else tuple(self.gains)
+        return tuple(float(x) for x in g)
+
+
+class LevantDifferentiator(Estimator):
+    """Model-free velocity (and higher derivatives) from joint positions alone."""
+
+    Config = LevantConfig
+
+    def __init__(self, config: LevantConfig, context: EstimatorContext) -> None:
+        super().__init__(config, context)
+        k, n = config.order, context.n
+        self.k = k
+        L = per_joint("lipschitz", config.lipschitz, n)
+        lam = np.asarray(config.lambdas[: k + 1])
+        # c[i] = lambda_{k-i} L^{1/(k+1-i)} and exponent a[i] = (k-i)/(k+1-i), i = 0..k
+        self._c = np.array([lam[k - i] * L ** (1.0 / (k + 1 - i)) for i in range(k + 1)])
+        self._a = np.array([(k - i) / (k + 1 - i) for i in range(k + 1)])
+        tau = context.dt
+        # Taylor coefficients tau^s / s! for the proper discretisation, s = 2 .. k
+        self._taylor = [tau**s / math.factorial(s) for s in range(k + 1)]
+        self._proper = config.discretization == "proper"
+        self.reset()
+
+    def reset(self) -> None:
+        self._z = np.zeros((self.k + 1, self.context.n))
+        self._f_prev: np.ndarray | None = None
+
+    def _advance(self, f: np.ndarray) -> None:
+        """z(t_j) -> z(t_{j+1}) with the sample f = f(t_j)."""
+        z, k, tau = self._z, self.k, self.context.dt
+        zdot = np.empty_like(z)
+        prev = f
+        for i in range(k):
+            e = z[i] - prev
+            zdot[i] = -self._c[i] * np.abs(e) ** self._a[i] * np.sign(e) + z[i + 1]
+            prev = zdot[i]
+        zdot[k] = -self._c[k] * np.sign(z[k] - prev)
+        new = z + tau * zdot
+        if self._proper:
+            for i in range(k - 1):
+                for s in range(2, k - i + 1):
+                    new[i] += self._taylor[s] * z[i + s]
+        self._z = new
+
+    def update(self, m: Measurement) -> Estimate:
+        q = np.asarray(m.q, dtype=float)
+        if self._f_prev is None:
+            self._z[:] = 0.0
+            self._z[0] = q
+        else:
+            self._advance(self._f_prev)
+        self._f_prev = q.copy()
+        return Estimate(qdot=self._z[1].copy(), derivatives=self._z.copy())

@@ -1,0 +1,143 @@
+"""The estimator plugin interface: joint positions (and torque, force) in, estimates out.
+
+An estimator is called once per control step, after the sensors are read and
+before the controller runs. It sees only the measurement and the analytic
+model (``Dynamics``), never MuJoCo. Each has a frozen ``Config`` dataclass
+whose ``__post_init__`` rejects bad parameters with a ``ValueError`` naming
+the parameter, a ``reset()``, and an ``update()``.
+
+Estimators are found by name in the entry-point group ``mjforce.estimators``
+(see ``mjforce.registry``), so another installed package can add one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from mjforce.dynamics import Dynamics
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """What only the simulator knows, at the same instant as a measurement (SI)."""
+
+    qdot: np.ndarray  #: joint velocity, rad/s
+    force_N: float  #: true normal contact force, N
+    normal: np.ndarray  #: true unit outward surface normal at the tip (task space)
+    in_contact: bool
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """The inputs of one estimator update.
+
+    Attributes:
+        t: time, s.
+        q: measured joint positions, rad.
+        tau: the torque applied over the last control period, N m (zeros at t = 0).
+        force_N: measured normal contact force, N, or None without a force sensor.
+        truth: ground truth, given only to estimators whose ``uses_truth`` is True.
+    """
+
+    t: float
+    q: np.ndarray
+    tau: np.ndarray
+    force_N: float | None = None
+    truth: GroundTruth | None = None
+
+
+@dataclass
+class Estimate:
+    """What an estimator returns. Only ``qdot`` is required.
+
+    Attributes:
+        qdot: joint velocity estimate, rad/s.
+        force_N: contact force estimate, N (None if not estimated).
+        normal: unit surface-normal estimate J_phix in task space (None if not estimated).
+        derivatives: (order + 1) x n array z_0 .. z_k of position derivatives (Levant).
+        disturbance: p x n array of the extended states z_1 .. z_p (GPI), 1/s^2 ...
+    """
+
+    qdot: np.ndarray
+    force_N: float | None = None
+    normal: np.ndarray | None = None
+    derivatives: np.ndarray | None = None
+    disturbance: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class EstimatorContext:
+    """What an estimator may know at construction.
+
+    Attributes:
+        dynamics: the analytic model (Pinocchio).
+        dt: control period, s.
+        task_dim: dimension of task space (2 for the planar arm).
+    """
+
+    dynamics: Dynamics
+    dt: float
+    task_dim: int = 2
+
+    @property
+    def n(self) -> int:
+        return self.dynamics.n
+
+
+class Estimator(ABC):
+    """Base class of every estimator plugin."""
+
+    #: the frozen dataclass of this estimator's parameters
+    Config: ClassVar[type]
+    #: True if the estimator reads ``Measurement.truth`` (reference runs only)
+    uses_truth: ClassVar[bool] = False
+    #: True if it estimates the contact force / the surface normal
+    estimates_force: ClassVar[bool] = False
+    estimates_normal: ClassVar[bool] = False
+
+    def __init__(self, config: Any, context: EstimatorContext) -> None:
+        if not isinstance(config, self.Config):
+            raise TypeError(f"{type(self).__name__} needs a {self.Config.__name__}")
+        if not context.dt > 0:
+            raise ValueError(f"dt must be positive, got {context.dt}")
+        self.config = config
+        self.context = context
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Forget all state; the next update is treated as the first sample."""
+
+    @abstractmethod
+    def update(self, m: Measurement) -> Estimate:
+        """Take one sample and return the estimate at time m.t."""
+
+
+def build_config(config_cls: type, params: dict[str, Any]) -> Any:
+    """Make a Config from a parameter table, with a clear error for unknown names."""
+    names = {f.name for f in dataclasses.fields(config_cls)}
+    unknown = sorted(set(params) - names)
+    if unknown:
+        raise ValueError(f"unknown parameter {unknown[0]!r}; known: {', '.join(sorted(names))}")
+    return config_cls(**params)
+
+
+def per_joint(name: str, value: float | list[float] | np.ndarray, n: int) -> np.ndarray:
+    """A per-joint parameter given as one number or as n numbers."""
+    a = np.atleast_1d(np.asarray(value, dtype=float))
+    if a.size == 1:
+        return np.full(n, float(a[0]))
+    if a.shape != (n,):
+        raise ValueError(f"{name} must be one number or {n} numbers (one per joint), got {a.size}")
+    return a.copy()
+
+
+def positive(name: str, value: Any) -> None:
+    """Raise ValueError naming the parameter unless every entry is finite and > 0."""
+    a = np.atleast_1d(np.asarray(value, dtype=float))
+    if a.size == 0 or not np.all(np.isfinite(a)) or not np.all(a > 0):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
