@@ -30,7 +30,7 @@ def test_all_built_ins_are_registered_by_name() -> None:
 
 
 def test_unknown_name_lists_the_installed_ones() -> None:
-    with pytest.raises(ValueError, match="unknown estimator 'kalman'; installed: .*gpi.*levant"):
+    with pytest.raises(ValueError, match=r"unknown estimator .kalman.; installed: .*gpi.*levant"):
         registry.load(registry.ESTIMATORS, "kalman")
 
 

@@ -79,9 +79,9 @@ def test_force_and_normal_estimates_in_a_press(paper: Robot, angle: float) -> No
     th = np.radians(angle + 20.0)
     n0 = np.array([np.cos(th), np.sin(th)])
     true_n = np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
-    for t, e, d in _press(paper, angle, 30.0, n0, 2.0):
-        if t == 0.0:
-            assert np.degrees(np.arccos(e.normal @ true_n)) == pytest.approx(20.0)
+    steps = list(_press(paper, angle, 30.0, n0, 2.0))
+    assert np.degrees(np.arccos(steps[0][1].normal @ true_n)) == pytest.approx(20.0)
+    _, e, d = steps[-1]
     c = read_contact(paper.mj, d, paper.surface_geom, paper.tip_geom)
     assert e.force_N == pytest.approx(c.normal_force_N, rel=0.05)
     assert np.degrees(np.arccos(min(1.0, e.normal @ true_n))) < 1.0
