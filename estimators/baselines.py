@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement, positive
+from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.params import positive
 
 
 @dataclass(frozen=True)
@@ -52,7 +53,7 @@ class DirtyDerivativeConfig:
 
 
 class DirtyDerivative(Estimator):
-    """v = s w / (s + w) q, discretised by Tustin's (bilinear) rule:
+    """Band-limited derivative s w / (s + w), by Tustin's (bilinear) rule:
     v_j = ((2 - w tau) v_{j-1} + 2 w (q_j - q_{j-1})) / (2 + w tau)."""
 
     Config = DirtyDerivativeConfig
@@ -101,6 +102,4 @@ class Truth(Estimator):
     def update(self, m: Measurement) -> Estimate:
         if m.truth is None:
             raise RuntimeError("the truth estimator was given no ground truth")
-        return Estimate(
-            qdot=m.truth.qdot.copy(), force_N=m.truth.force_N, normal=m.truth.normal.copy()
-        )
+        return Estimate(qdot=m.truth.qdot.copy(), force_N=m.truth.force_N, normal=m.truth.normal.copy())

@@ -42,14 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from mjforce.estimator import (
-    Estimate,
-    Estimator,
-    EstimatorContext,
-    Measurement,
-    per_joint,
-    positive,
-)
+from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.params import per_joint, positive
 
 
 def hurwitz_gains(p: int, Lambda: float) -> np.ndarray:
@@ -110,9 +104,7 @@ class GPIConfig:
         positive("epsilon_N", self.epsilon_N)
         v = np.asarray(self.initial_normal, dtype=float)
         if v.ndim != 1 or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
-            raise ValueError(
-                f"initial_normal must be a non-zero vector, got {self.initial_normal!r}"
-            )
+            raise ValueError(f"initial_normal must be a non-zero vector, got {self.initial_normal!r}")
 
 
 class GPIObserver(Estimator):
@@ -127,8 +119,7 @@ class GPIObserver(Estimator):
         n, p, dt = context.n, config.p, context.dt
         if len(config.initial_normal) != context.task_dim:
             raise ValueError(
-                f"initial_normal must have {context.task_dim} entries (task space), "
-                f"got {len(config.initial_normal)}"
+                f"initial_normal must have {context.task_dim} entries (task space), got {len(config.initial_normal)}"
             )
         if config.gains is not None:
             gains = np.tile(np.asarray(config.gains, dtype=float), (n, 1))

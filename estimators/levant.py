@@ -29,14 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.estimator import (
-    Estimate,
-    Estimator,
-    EstimatorContext,
-    Measurement,
-    per_joint,
-    positive,
-)
+from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.params import per_joint, positive
 
 #: Levant (2003)'s recommended lambda_0 .. lambda_5
 LEVANT_2003 = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
@@ -67,9 +61,7 @@ class LevantConfig:
         positive("lipschitz", self.lipschitz)
         if isinstance(self.gains, str):
             if self.gains not in GAIN_SETS:
-                raise ValueError(
-                    f"gains must be one of {sorted(GAIN_SETS)} or a list, got {self.gains!r}"
-                )
+                raise ValueError(f"gains must be one of {sorted(GAIN_SETS)} or a list, got {self.gains!r}")
         else:
             positive("gains", self.gains)
         if len(self.lambdas) < self.order + 1:
@@ -78,9 +70,7 @@ class LevantConfig:
                 f"the set has {len(self.lambdas)}"
             )
         if self.discretization not in ("proper", "euler"):
-            raise ValueError(
-                f"discretization must be 'proper' or 'euler', got {self.discretization!r}"
-            )
+            raise ValueError(f"discretization must be 'proper' or 'euler', got {self.discretization!r}")
 
     @property
     def lambdas(self) -> tuple[float, ...]:

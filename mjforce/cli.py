@@ -1,18 +1,22 @@
 """The ``mjforce`` command.
 
-Exit codes: 0 success, 1 the run failed (or a check did not pass), 2 bad input.
+Exit codes: 0 success, 1 the run failed (diverged, or a check did not pass), 2 bad
+input, 130 interrupted (Ctrl-C; what was recorded so far is written).
 Errors are one line on stderr; ``--debug`` shows the traceback instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from mjforce.errors import InputError
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _validate_model(args: argparse.Namespace) -> int:
@@ -21,22 +25,149 @@ def _validate_model(args: argparse.Namespace) -> int:
 
     names = args.model or ["paper", *EXAMPLE_ROBOTS]
     worst = 0.0
-    print(
-        f"Pinocchio vs MuJoCo, {args.states} random states each (relative error, tol {TOLERANCE:g})"
-    )
+    print(f"Pinocchio vs MuJoCo, {args.states} random states each (relative error, tol {TOLERANCE:g})")
     print(f"{'model':<24} {'n':>3} {'H':>10} {'Cqd+g':>10} {'g':>10} {'J':>10}")
     for name in names:
         robot = load_robot(name)
         a = compare(robot, states=args.states, seed=args.seed)
         worst = max(worst, a.worst())
         flag = "" if a.ok() else "  FAIL"
-        print(
-            f"{name!s:<24} {robot.n:>3} {a.H:10.2e} {a.bias:10.2e} "
-            f"{a.gravity:10.2e} {a.jacobian:10.2e}{flag}"
-        )
+        print(f"{name!s:<24} {robot.n:>3} {a.H:10.2e} {a.bias:10.2e} {a.gravity:10.2e} {a.jacobian:10.2e}{flag}")
     ok = worst <= TOLERANCE
     print(f"largest disagreement {worst:.2e}: {'ok' if ok else 'exceeds tolerance'}")
     return EXIT_OK if ok else EXIT_FAILED
+
+
+class _Interrupt:
+    """Ctrl-C (SIGINT) asks the running simulation to stop at the current step."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._old = None
+
+    def __enter__(self) -> _Interrupt:
+        self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.requested = True
+
+    def __exit__(self, *exc: object) -> None:
+        signal.signal(signal.SIGINT, self._old)
+
+    def __call__(self) -> bool:
+        return self.requested
+
+
+def _progress(quiet: bool, label: str):
+    """A tqdm bar on a terminal (stderr), nothing otherwise; returns (callback, close)."""
+    if quiet or not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, desc=label, unit="step", leave=False, dynamic_ncols=True)
+
+    def update(k: int, total: int) -> None:
+        bar.total = total
+        bar.n = k
+        bar.refresh()
+
+    return update, bar.close
+
+
+def _default_out(name: str) -> Path:
+    return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _run_one(sc, out: Path, force: bool, quiet: bool, interrupt: _Interrupt):
+    from mjforce.outputs import run_scenario
+
+    update, close = _progress(quiet, sc.name)
+    try:
+        return run_scenario(sc, out, force=force, progress=update, stop=interrupt)
+    finally:
+        close()
+
+
+def _status_code(status: str) -> int:
+    return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
+
+
+def _summary(o) -> str:
+    m = o.metrics
+
+    def f(key: str, scale: float, fmt: str) -> str:
+        return "n/a" if m.get(key) is None else fmt.format(m[key] * scale)
+
+    return (
+        f"{o.scenario.name}: {m['status']}"
+        + (f" ({m['reason']})" if m.get("reason") else "")
+        + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}')} mm"
+        + f", force RMS {f('rms_force_error_N', 1, '{:.3f}')} N"
+        + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.4f}')} rad/s"
+        + f", out of contact {f('contact_lost_s', 1, '{:.3f}')} s -> {o.folder}"
+    )
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from mjforce.scenario import load
+
+    sc = load(args.scenario, args.set)
+    out = Path(args.out) if args.out else _default_out(sc.name)
+    with _Interrupt() as interrupt:
+        o = _run_one(sc, out, args.force, args.quiet, interrupt)
+    print(_summary(o))
+    return _status_code(o.metrics["status"])
+
+
+PAPER = ("paper-gpi", "paper-levant")
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from mjforce.outputs import prepare_folder, write_comparison
+    from mjforce.scenario import load
+
+    names = [n for arg in args.scenarios for n in (PAPER if arg == "paper" else (arg,))]
+    scenarios = [load(n, args.set) for n in names]  # every file checked before any run
+    labels = [sc.name for sc in scenarios]
+    if len(set(labels)) != len(labels):
+        raise InputError(f"compare: two scenarios share a name: {labels}")
+    out = Path(args.out) if args.out else _default_out("compare")
+    prepare_folder(out, args.force)
+    outcomes: dict = {}
+    code = EXIT_OK
+    with _Interrupt() as interrupt:
+        for sc in scenarios:
+            if interrupt():
+                break
+            o = _run_one(sc, out / sc.name, True, args.quiet, interrupt)
+            outcomes[sc.name] = o
+            print(_summary(o))
+            code = max(code, _status_code(o.metrics["status"])) if code != EXIT_INTERRUPTED else code
+    md = write_comparison(outcomes, out, scenarios[0]["simulation.t_eval_s"])
+    print()
+    print(md, end="")
+    print(f"\nwritten: {out / 'comparison.md'}, {out / 'comparison.csv'}, {out / 'figures'}")
+    return code
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from mjforce import registry
+    from mjforce.scenario import built_in_names, load
+
+    print("built-in scenarios:")
+    for name in built_in_names():
+        print(f"  {name:<18} {load(name)['description']}")
+    for title, group in (
+        ("estimators", registry.ESTIMATORS),
+        ("controllers", registry.CONTROLLERS),
+    ):
+        print(f"{title}:")
+        for name in registry.names(group):
+            cls = registry.load(group, name)
+            doc = (cls.__doc__ or "").strip().splitlines()
+            print(f"  {name:<18} {doc[0] if doc else cls.__name__}")
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,6 +185,31 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--states", type=int, default=100)
     v.add_argument("--seed", type=int, default=0)
     v.set_defaults(func=_validate_model)
+
+    r = sub.add_parser("run", help="run one scenario headless and write its outputs")
+    r.add_argument("scenario", help="a built-in scenario name or a .toml file")
+    r.add_argument("--out", help="output folder (default runs/<scenario>-<timestamp>)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key")
+    r.add_argument("--force", action="store_true", help="write into an existing output folder")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    c = sub.add_parser("compare", help="run several scenarios and tabulate them ('paper': the two schemes)")
+    c.add_argument("scenarios", nargs="+", help="scenario names or files, or 'paper'")
+    c.add_argument("--out", help="output folder (default runs/compare-<timestamp>)")
+    c.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a key in every scenario",
+    )
+    c.add_argument("--force", action="store_true", help="write into an existing output folder")
+    c.add_argument("--quiet", action="store_true", help="no progress bars")
+    c.set_defaults(func=_cmd_compare)
+
+    ls = sub.add_parser("list", help="built-in scenarios, installed estimators and controllers")
+    ls.set_defaults(func=_cmd_list)
     return p
 
 

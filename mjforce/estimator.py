@@ -12,7 +12,6 @@ Estimators are found by name in the entry-point group ``mjforce.estimators``
 
 from __future__ import annotations
 
-import dataclasses
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -115,29 +114,3 @@ class Estimator(ABC):
     @abstractmethod
     def update(self, m: Measurement) -> Estimate:
         """Take one sample and return the estimate at time m.t."""
-
-
-def build_config(config_cls: type, params: dict[str, Any]) -> Any:
-    """Make a Config from a parameter table, with a clear error for unknown names."""
-    names = {f.name for f in dataclasses.fields(config_cls)}
-    unknown = sorted(set(params) - names)
-    if unknown:
-        raise ValueError(f"unknown parameter {unknown[0]!r}; known: {', '.join(sorted(names))}")
-    return config_cls(**params)
-
-
-def per_joint(name: str, value: float | list[float] | np.ndarray, n: int) -> np.ndarray:
-    """A per-joint parameter given as one number or as n numbers."""
-    a = np.atleast_1d(np.asarray(value, dtype=float))
-    if a.size == 1:
-        return np.full(n, float(a[0]))
-    if a.shape != (n,):
-        raise ValueError(f"{name} must be one number or {n} numbers (one per joint), got {a.size}")
-    return a.copy()
-
-
-def positive(name: str, value: Any) -> None:
-    """Raise ValueError naming the parameter unless every entry is finite and > 0."""
-    a = np.atleast_1d(np.asarray(value, dtype=float))
-    if a.size == 0 or not np.all(np.isfinite(a)) or not np.all(a > 0):
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")

@@ -15,6 +15,7 @@ the surface must be a worldbody geom; every body needs an explicit
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
@@ -29,8 +30,16 @@ from mjforce.dynamics import Dynamics
 from mjforce.errors import InputError
 from mjforce.surface import Circle
 
+
+def _models_dir() -> Path:
+    """models/ beside the package (a checkout, or an editable install), else the copy that a
+    regular install puts under <prefix>/share/mjforce/models."""
+    here = Path(__file__).resolve().parent.parent / "models"
+    return here if here.is_dir() else Path(sys.prefix) / "share" / "mjforce" / "models"
+
+
 #: where the shipped model files live
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = _models_dir()
 PAPER_MODEL = MODELS_DIR / "two_link_surface.xml"
 
 
@@ -38,9 +47,7 @@ def example_robot_data_dir() -> Path:
     """The robots folder that the example-robot-data wheel installs (it has no Python module)."""
     import cmeel  # example-robot-data's wheel lays its files under cmeel's prefix
 
-    return (
-        Path(cmeel.__path__[0]).parent / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-    )
+    return Path(cmeel.__path__[0]).parent / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 
 
 #: example-robot-data robots mjforce knows by name: (URDF path under robots/, tip link)

@@ -48,8 +48,7 @@ def read_contact(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) 
         return out
     pairs = d.contact.geom[: d.ncon]
     hits = np.nonzero(
-        ((pairs[:, 0] == geom_a) & (pairs[:, 1] == geom_b))
-        | ((pairs[:, 0] == geom_b) & (pairs[:, 1] == geom_a))
+        ((pairs[:, 0] == geom_a) & (pairs[:, 1] == geom_b)) | ((pairs[:, 0] == geom_b) & (pairs[:, 1] == geom_a))
     )[0]
     if hits.size == 0:
         return out

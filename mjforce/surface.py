@@ -92,8 +92,7 @@ class Circle(Surface):
         for name, p in (("start", start), ("end", end)):
             if abs(self.distance(p)) > tol:
                 raise ValueError(
-                    f"path {name} point {tuple(map(float, p))} is {self.distance(p):+.3g} m "
-                    f"from the surface, not on it"
+                    f"path {name} point {tuple(map(float, p))} is {self.distance(p):+.3g} m from the surface, not on it"
                 )
         a0, a1 = self.angle(start), self.angle(end)
         sweep = (a1 - a0 + math.pi) % (2 * math.pi) - math.pi  # shorter way round

@@ -9,15 +9,9 @@ from estimators.baselines import DirtyDerivativeConfig
 from estimators.gpi import GPIConfig, GPIObserver
 from estimators.levant import LevantConfig, LevantDifferentiator
 from mjforce import registry
-from mjforce.estimator import (
-    Estimate,
-    Estimator,
-    EstimatorContext,
-    GroundTruth,
-    Measurement,
-    build_config,
-)
+from mjforce.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
 from mjforce.model import Robot
+from mjforce.params import build_config
 
 BUILT_IN = ["dirty-derivative", "finite-difference", "gpi", "levant", "truth"]
 
@@ -53,9 +47,7 @@ def test_every_model_free_estimator_follows_a_ramp_and_resets(name: str, paper: 
     assert e.qdot.shape == (2,)
     assert np.allclose(e.qdot, slope, atol=1e-6)
     est.reset()
-    first = est.update(
-        Measurement(0.0, np.zeros(2), np.zeros(2), truth=GroundTruth(slope, 0.0, np.ones(2), False))
-    )
+    first = est.update(Measurement(0.0, np.zeros(2), np.zeros(2), truth=GroundTruth(slope, 0.0, np.ones(2), False)))
     if name == "truth":
         assert np.array_equal(first.qdot, slope)
     else:

@@ -61,10 +61,7 @@ def _press(paper: Robot, angle: float, force: float, n0: np.ndarray, seconds: fl
     q0 = two_link_ik(surface_point(surf.centre, surf.radius, angle))
 
     def press(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return (
-            dyn.gravity(q)
-            - surf.constraint_jacobian(dyn.tip_position(q), dyn.tip_jacobian(q)) * force
-        )
+        return dyn.gravity(q) - surf.constraint_jacobian(dyn.tip_position(q), dyn.tip_jacobian(q)) * force
 
     obs = GPIObserver(GPIConfig(initial_normal=tuple(n0)), EstimatorContext(dyn, 1e-3))
     for t, q, tau, d in simulate(paper, q0, press, seconds):

@@ -68,9 +68,7 @@ def _paper_parameters() -> dict[str, float]:
 
 def _textbook(p: dict[str, float], q: np.ndarray, v: np.ndarray):
     """The planar two-link arm with gravity along -y (e.g. Spong, Robot Modeling and Control)."""
-    m1, m2, l1, lc1, lc2, I1, I2, g = (
-        p[k] for k in ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g")
-    )
+    m1, m2, l1, lc1, lc2, I1, I2, g = (p[k] for k in ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g"))
     c1, c2, c12, s2 = np.cos(q[0]), np.cos(q[1]), np.cos(q[0] + q[1]), np.sin(q[1])
     H = np.array(
         [

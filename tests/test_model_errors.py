@@ -53,9 +53,7 @@ def test_cli_reports_one_line_and_exits_2(tmp_path: Path, case: str) -> None:
         p = tmp_path / "nope.xml"
     else:
         p = _variant(tmp_path, '<site name="tip"', '<site name="x"')
-    r = subprocess.run(
-        [sys.executable, "-m", "mjforce", "validate-model", str(p)], capture_output=True, text=True
-    )
+    r = subprocess.run([sys.executable, "-m", "mjforce", "validate-model", str(p)], capture_output=True, text=True)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and str(p) in lines[0]

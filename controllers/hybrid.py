@@ -1,0 +1,90 @@
+"""The hybrid position/force control law (paper eqs. 29-34).
+
+    tau = -Kp e1 - Kv (q^_2 - qd_dot) - Q^ Ki int_0^t e1 - J^_phi^T lambda_d
+          + J^_phi^+ kFi DeltaF                                          (29)
+    J^_phi   = J^_phix J(q)                    (30; a 1 x n row)
+    J^_phi^+ = J^_phi^T (J^_phi J^_phi^T)^-1   (31)
+    Q^       = I - J^_phi^+ J^_phi             (32; projects onto the tangent)
+    Delta lambda = lambda^ - lambda_d          (33)
+    DeltaF   = int_0^t Delta lambda            (34)
+
+with e1 = q - qd. There is no gravity term: the integral terms absorb it.
+Signs follow model (1) with phi > 0 outside and J_phix the outward normal:
+the surface pushes the tip outward, so pressing needs tau ~ -J_phi^T lambda_d,
+and too much force (Delta lambda > 0) adds +J_phi^+ kFi DeltaF, outward.
+
+The integrals are accumulated by the rectangle rule at the control period,
+with the current sample (backward Euler).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjforce.controller import ControlInput, Controller, ControllerContext
+from mjforce.params import per_joint, positive
+
+
+@dataclass(frozen=True)
+class HybridConfig:
+    """Gains of eq. (29), diagonal; each one number or one per joint.
+
+    Attributes:
+        Kp: N m/rad.  Kv: N m s/rad.  Ki: N m/(rad s).  kFi: the force integral gain, 1/s.
+    """
+
+    Kp: float | tuple[float, ...] = 1000.0
+    Kv: float | tuple[float, ...] = 10.0
+    Ki: float | tuple[float, ...] = 990.0
+    kFi: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("Kp", "Kv", "Ki", "kFi"):
+            positive(name, getattr(self, name))
+
+
+class HybridController(Controller):
+    """Position tracking along the surface and force tracking across it."""
+
+    Config = HybridConfig
+    needs_force = True
+    needs_normal = True
+
+    def __init__(self, config: HybridConfig, context: ControllerContext) -> None:
+        super().__init__(config, context)
+        n = context.n
+        self.Kp = per_joint("Kp", config.Kp, n)
+        self.Kv = per_joint("Kv", config.Kv, n)
+        self.Ki = per_joint("Ki", config.Ki, n)
+        self._eye = np.eye(n)
+        self.reset()
+
+    def reset(self) -> None:
+        self.int_e1 = np.zeros(self.context.n)  # rad s
+        self.delta_F = 0.0  # N s, eq. (34)
+
+    def projections(self, q: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, ...]:
+        """J^_phi, J^_phi^+ and Q^ of eqs. (30)-(32) at q for the normal J^_phix."""
+        J = self.context.dynamics.tip_jacobian(q)[: self.context.task_dim]
+        Jphi = normal @ J
+        Jphi_pinv = Jphi / (Jphi @ Jphi)
+        Q = self._eye - np.outer(Jphi_pinv, Jphi)
+        return Jphi, Jphi_pinv, Q
+
+    def update(self, u: ControlInput) -> np.ndarray:
+        if u.force_N is None or u.normal is None:
+            raise ValueError("the hybrid controller needs a contact force and a surface normal")
+        dt, ref = self.context.dt, u.ref
+        e1 = u.q - ref.qd
+        self.int_e1 += e1 * dt
+        self.delta_F += (u.force_N - ref.force_N) * dt  # eqs. (33)-(34)
+        Jphi, Jphi_pinv, Q = self.projections(u.q, u.normal)
+        return (
+            -self.Kp * e1
+            - self.Kv * (u.qdot - ref.qd_dot)
+            - Q @ (self.Ki * self.int_e1)
+            - Jphi * ref.force_N
+            + Jphi_pinv * (self.config.kFi * self.delta_F)
+        )

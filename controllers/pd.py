@@ -1,0 +1,43 @@
+"""A joint PD law with gravity compensation, for free-motion scenarios and tests:
+
+tau = g(q) - Kp (q - qd) - Kv (qdot^ - qd_dot).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjforce.controller import ControlInput, Controller, ControllerContext
+from mjforce.params import per_joint, positive
+
+
+@dataclass(frozen=True)
+class PDConfig:
+    """Attributes: Kp (N m/rad), Kv (N m s/rad), each one number or one per joint."""
+
+    Kp: float | tuple[float, ...] = 400.0
+    Kv: float | tuple[float, ...] = 40.0
+
+    def __post_init__(self) -> None:
+        positive("Kp", self.Kp)
+        positive("Kv", self.Kv)
+
+
+class JointPD(Controller):
+    """Joint PD with gravity compensation (free motion)."""
+
+    Config = PDConfig
+
+    def __init__(self, config: PDConfig, context: ControllerContext) -> None:
+        super().__init__(config, context)
+        self.Kp = per_joint("Kp", config.Kp, context.n)
+        self.Kv = per_joint("Kv", config.Kv, context.n)
+
+    def reset(self) -> None:
+        pass
+
+    def update(self, u: ControlInput) -> np.ndarray:
+        g = self.context.dynamics.gravity(u.q)
+        return g - self.Kp * (u.q - u.ref.qd) - self.Kv * (u.qdot - u.ref.qd_dot)

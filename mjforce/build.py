@@ -1,0 +1,155 @@
+"""From a checked scenario to a ready ``Simulation``: model, surface, task and plugins.
+
+Every problem that can be found before the run starts is found here, as an
+``InputError`` naming the scenario file and the key: a model file that is
+missing or lacks the tip site or the surface, plugin names that are not
+installed, plugin parameters their Config rejects, task points off the
+surface or out of reach.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mjforce import registry
+from mjforce.controller import ControllerContext
+from mjforce.errors import InputError
+from mjforce.estimator import EstimatorContext
+from mjforce.model import Robot, load_mjcf
+from mjforce.params import build_config
+from mjforce.scenario import Scenario
+from mjforce.simulation import SimConfig, Simulation
+from mjforce.surface import Circle
+from mjforce.task import ForceProfile, FreeTask, SurfaceTask, Task, TwoLinkIK
+
+
+def _where(sc: Scenario, key: str) -> str:
+    return str(sc.source) if sc.source else "scenario"
+
+
+def load_model(sc: Scenario) -> Robot:
+    """The model file, with the scenario's surface and friction written into it."""
+    path = sc.model_path()
+
+    def edit(spec: mujoco.MjSpec) -> None:
+        joints = [j for j in spec.joints]
+        for key, attr in (
+            ("model.joint_damping", "damping"),
+            ("model.joint_coulomb", "frictionloss"),
+        ):
+            vals = sc[key]
+            if vals is None:
+                continue
+            if len(vals) != len(joints):
+                raise InputError(f"{_where(sc, key)}: {key}: {len(vals)} values for {len(joints)} joints")
+            for j, val in zip(joints, vals, strict=True):
+                setattr(j, attr, float(val))
+        geom = spec.geom("surface")
+        tip = spec.geom("tip")
+        tip_r = float(tip.size[0]) if tip is not None else 0.0
+        if geom is not None:
+            if sc["surface.centre"] is not None:
+                geom.pos = [*sc["surface.centre"], geom.pos[2]]
+            if sc["surface.radius"] is not None:
+                if sc["surface.radius"] <= tip_r:
+                    raise InputError(
+                        f"{_where(sc, 'surface.radius')}: surface.radius: must exceed the tip radius {tip_r:g} m"
+                    )
+                geom.size = [sc["surface.radius"] - tip_r, *geom.size[1:]]
+        mu = sc["surface.friction"]
+        for pair in spec.pairs:
+            pair.friction = [mu, mu, *pair.friction[2:]]
+            pair.condim = 3 if mu > 0 else 1
+
+    try:
+        return load_mjcf(path, edit=edit)
+    except InputError as e:
+        raise InputError(f"{_where(sc, 'model.file')}: model.file: {e}") from None
+
+
+def build_task(sc: Scenario, robot: Robot, surface: Circle) -> Task:
+    where = _where(sc, "task")
+    try:
+        ik = TwoLinkIK(robot.dynamics, sc["task.elbow"])
+    except ValueError as e:
+        raise InputError(f"{where}: task: {e}") from None
+    start, end = np.asarray(sc["task.start"]), np.asarray(sc["task.end"])
+    for key, p in (("task.start", start), ("task.end", end)):
+        if not ik.reachable(p):
+            raise InputError(f"{where}: {key}: {tuple(p)} is out of the arm's reach")
+    if sc["task.kind"] == "free":
+        return FreeTask(start, end, sc["task.tf_s"], ik)
+    try:
+        arc = surface.arc(start, end)
+    except ValueError as e:
+        key = "task.start" if "start" in str(e) else "task.end"
+        raise InputError(f"{where}: {key}: {e}") from None
+    prof = sc["force.profile"]
+    force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
+    return SurfaceTask(arc, sc["task.tf_s"], force, ik)
+
+
+def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
+    where = _where(sc, kind)
+    try:
+        cls = registry.load(group, sc[f"{kind}.name"])
+    except ValueError as e:
+        raise InputError(f"{where}: {kind}.name: {e}") from None
+    params = dict(sc[f"{kind}.params"])
+    for k, v in params.items():
+        if isinstance(v, list):
+            params[k] = tuple(v)
+    try:
+        return cls(build_config(cls.Config, params), context)
+    except (ValueError, TypeError) as e:
+        msg = str(e)
+        unknown = re.match(r"unknown parameter '([^']+)'", msg)
+        first = msg.split()[0] if msg else ""
+        fields = {f.name for f in dataclasses.fields(cls.Config)}
+        name = unknown.group(1) if unknown else first if first in fields else ""
+        w = sc[f"{kind}.params.where"].get(name, where)
+        key = f"{kind}.params.{name}" if name else f"{kind}.params"
+        raise InputError(f"{w}: {key}: {msg}") from None
+
+
+def build(sc: Scenario) -> Simulation:
+    """Everything a run needs, checked."""
+    robot = load_model(sc)
+    if robot.surface is None:
+        raise InputError(f"{_where(sc, 'model.file')}: model.file: the model has no surface")
+    surface = robot.surface
+    task = build_task(sc, robot, surface)
+    dt = sc["simulation.control_dt_s"]
+    estimator = _plugin(sc, "estimator", registry.ESTIMATORS, EstimatorContext(robot.dynamics, dt, surface.dim))
+    controller = _plugin(sc, "controller", registry.CONTROLLERS, ControllerContext(robot.dynamics, dt, surface.dim))
+    where = _where(sc, "controller")
+    if sc["controller.force_source"] == "estimator" and not type(estimator).estimates_force:
+        raise InputError(
+            f"{where}: controller.force_source: the estimator {sc['estimator.name']!r} does not estimate the force"
+        )
+    if sc["controller.normal_source"] == "estimator" and not type(estimator).estimates_normal:
+        raise InputError(
+            f"{where}: controller.normal_source: the estimator {sc['estimator.name']!r} does not estimate the normal"
+        )
+    if type(controller).needs_force and sc["controller.force_source"] == "none":
+        raise InputError(f"{where}: controller.force_source: {sc['controller.name']!r} needs a force")
+    if type(controller).needs_normal and sc["controller.normal_source"] == "none":
+        raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
+    cfg = SimConfig(
+        physics_dt_s=sc["simulation.physics_dt_s"],
+        control_dt_s=dt,
+        duration_s=sc["simulation.duration_s"],
+        force_sensor=sc["sensors.force_sensor"],
+        force_source=sc["controller.force_source"],
+        normal_source=sc["controller.normal_source"],
+        position_noise_rad=sc["sensors.position_noise_rad"],
+        force_noise_N=sc["sensors.force_noise_N"],
+        seed=sc["seed"],
+        max_joint_velocity_rad_s=sc["simulation.max_joint_velocity_rad_s"],
+    )
+    return Simulation(robot, surface, task, estimator, controller, cfg)

@@ -1,0 +1,159 @@
+"""Figures of a run (the paper's Figs. 2-11, plus force tracking) and of a comparison.
+
+PNG files drawn with matplotlib's Agg backend (no display needed). Truth is
+drawn solid, estimates and references dashed, with the same colours
+throughout.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from mjforce.surface import Circle
+
+TRUTH, ESTIMATE, REFERENCE = "tab:blue", "tab:orange", "tab:green"
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _surface(ax: plt.Axes, surface: Circle | None) -> None:
+    if surface is None:
+        return
+    th = np.linspace(0, 2 * np.pi, 400)
+    cx, cy = surface.centre
+    ax.fill(cx + surface.radius * np.cos(th), cy + surface.radius * np.sin(th), color="0.85", zorder=0)
+    ax.plot(
+        cx + surface.radius * np.cos(th),
+        cy + surface.radius * np.sin(th),
+        color="0.4",
+        lw=1,
+        label="surface",
+    )
+
+
+def run_figures(s: dict[str, np.ndarray], title: str, surface: Circle | None, out: Path) -> list[Path]:
+    """Write the figures of one run into ``out``; return their paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    t, n = s["t_s"], s["q_rad"].shape[1]
+    paths = []
+
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
+    for i, (ax, c) in enumerate(zip(axes, "xy", strict=True)):
+        ax.plot(t, s["x_m"][:, i], color=TRUTH, label=f"{c} (MuJoCo)")
+        ax.plot(t, s["xd_m"][:, i], "--", color=REFERENCE, label=f"{c} desired")
+        ax.set_ylabel(f"{c} [m]")
+        ax.legend(loc="best")
+    axes[0].set_title(f"Position tracking in Cartesian coordinates, {title}")
+    axes[-1].set_xlabel("time [s]")
+    paths.append(_save(fig, out / "cartesian_tracking.png"))
+
+    fig, axes = plt.subplots(n, 1, sharex=True, figsize=(8, 2.5 * n), squeeze=False)
+    for j, ax in enumerate(axes[:, 0]):
+        ax.plot(t, s["qdot_rad_s"][:, j], color=TRUTH, label=f"q{j + 1} dot true")
+        ax.plot(t, s["qdot_hat_rad_s"][:, j], "--", color=ESTIMATE, label=f"q{j + 1} dot estimated")
+        ax.set_ylabel("[rad/s]")
+        ax.legend(loc="best")
+    axes[0, 0].set_title(f"Joint velocity, {title}")
+    axes[-1, 0].set_xlabel("time [s]")
+    paths.append(_save(fig, out / "joint_velocity.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for j in range(n):
+        ax.plot(t, s["qdot_hat_rad_s"][:, j] - s["qdot_rad_s"][:, j], label=f"joint {j + 1}")
+    ax.set_title(f"Velocity estimation error (estimate - true), {title}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("[rad/s]")
+    ax.legend(loc="best")
+    paths.append(_save(fig, out / "velocity_error.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for i, c in enumerate("xy"):
+        ax.plot(t, 1e3 * (s["x_m"][:, i] - s["xd_m"][:, i]), label=f"e_{c}")
+    ax.set_title(f"Position tracking error (actual - desired), {title}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("[mm]")
+    ax.legend(loc="best")
+    paths.append(_save(fig, out / "position_error.png"))
+
+    fig, ax = plt.subplots(figsize=(6, 5))
+    _surface(ax, surface)
+    ax.plot(s["xd_m"][:, 0], s["xd_m"][:, 1], "--", color=REFERENCE, label="desired")
+    ax.plot(s["x_m"][:, 0], s["x_m"][:, 1], color=TRUTH, label="actual (MuJoCo)")
+    pad = 0.03
+    ax.set_xlim(np.nanmin(s["x_m"][:, 0]) - pad, np.nanmax(s["x_m"][:, 0]) + pad)
+    ax.set_ylim(np.nanmin(s["x_m"][:, 1]) - pad, np.nanmax(s["x_m"][:, 1]) + pad)
+    ax.set_aspect("equal")
+    ax.set_title(f"Position tracking in the xy plane, {title}")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best")
+    paths.append(_save(fig, out / "xy_path.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(t, s["force_d_N"], "--", color=REFERENCE, label="desired lambda_d")
+    ax.plot(t, s["force_N"], color=TRUTH, label="true (MuJoCo)")
+    if np.isfinite(s["force_hat_N"]).any():
+        ax.plot(t, s["force_hat_N"], ":", color=ESTIMATE, label="estimated")
+    ax.set_title(f"Force tracking, {title}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("normal force [N]")
+    ax.legend(loc="best")
+    paths.append(_save(fig, out / "force.png"))
+    return paths
+
+
+def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Circle | None, out: Path) -> list[Path]:
+    """The schemes on shared axes: errors, force and path."""
+    out.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 8))
+    for name, s in runs.items():
+        t = s["t_s"]
+        axes[0].plot(t, np.linalg.norm(s["qdot_hat_rad_s"] - s["qdot_rad_s"], axis=1), label=name)
+        axes[1].plot(t, 1e3 * np.linalg.norm(s["x_m"] - s["xd_m"], axis=1), label=name)
+        axes[2].plot(t, s["force_N"] - s["force_d_N"], label=name)
+    axes[0].set_ylabel("|velocity error| [rad/s]")
+    axes[1].set_ylabel("|position error| [mm]")
+    axes[2].set_ylabel("force error [N]")
+    axes[2].set_xlabel("time [s]")
+    axes[0].set_title("Schemes compared (errors against MuJoCo ground truth)")
+    for ax in axes:
+        ax.legend(loc="best")
+    paths = [_save(fig, out / "compare_errors.png")]
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    first = next(iter(runs.values()))
+    ax.plot(first["t_s"], first["force_d_N"], "--", color="k", label="desired")
+    for name, s in runs.items():
+        ax.plot(s["t_s"], s["force_N"], label=f"{name} true")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("normal force [N]")
+    ax.set_title("Force tracking, schemes compared")
+    ax.legend(loc="best")
+    paths.append(_save(fig, out / "compare_force.png"))
+
+    fig, ax = plt.subplots(figsize=(6, 5))
+    _surface(ax, surface)
+    ax.plot(first["xd_m"][:, 0], first["xd_m"][:, 1], "--", color="k", label="desired")
+    for name, s in runs.items():
+        ax.plot(s["x_m"][:, 0], s["x_m"][:, 1], label=name)
+    xs = np.concatenate([s["x_m"] for s in runs.values()])
+    ax.set_xlim(np.nanmin(xs[:, 0]) - 0.03, np.nanmax(xs[:, 0]) + 0.03)
+    ax.set_ylim(np.nanmin(xs[:, 1]) - 0.03, np.nanmax(xs[:, 1]) + 0.03)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Path in the xy plane, schemes compared")
+    ax.legend(loc="best")
+    paths.append(_save(fig, out / "compare_xy_path.png"))
+    return paths

@@ -1,0 +1,203 @@
+"""Running a scenario into an output folder: metrics.json, the time series and the figures.
+
+Layout of a run folder:
+
+    metrics.json       figures of merit and how the run ended (written last)
+    timeseries.npz     one array per signal (names carry their SI units)
+    timeseries.csv     the same, one column per component
+    scenario.json      every scenario key as it was used, defaults filled in
+    figures/*.png      the paper's Figs. 2-11 for this run, plus force tracking
+
+Every file is written to a temporary name and renamed, so a file that exists
+is complete.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjforce import __version__
+from mjforce.build import build
+from mjforce.errors import InputError
+from mjforce.figures import comparison_figures, run_figures
+from mjforce.metrics import compute
+from mjforce.scenario import Scenario
+from mjforce.simulation import Result
+from mjforce.surface import Circle
+
+
+def prepare_folder(out: Path, force: bool) -> None:
+    """Refuse an existing folder (unless force) and check it can be written, before a run."""
+    if out.exists() and not force:
+        raise InputError(f"{out}: output folder already exists (use --force to write into it)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".mjforce-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise InputError(f"{out}: output folder cannot be written: {e.strerror or e}") from None
+
+
+def _atomic(path: Path, write: Callable[[Path], None]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def write_series(series: dict[str, np.ndarray], out: Path) -> None:
+    def npz(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.savez(f, **series)
+
+    _atomic(out / "timeseries.npz", npz)
+
+    columns: list[tuple[str, np.ndarray]] = []
+    for name, a in series.items():
+        if a.ndim == 1:
+            columns.append((name, a))
+        else:
+            columns.extend((f"{name}[{i}]", a[:, i]) for i in range(a.shape[1]))
+
+    def write_csv(p: Path) -> None:
+        with open(p, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow([c for c, _ in columns])
+            w.writerows(
+                zip(
+                    *(col.astype(float) if col.dtype == bool else col for _, col in columns),
+                    strict=True,
+                )
+            )
+
+    _atomic(out / "timeseries.csv", write_csv)
+
+
+def write_json(obj: Any, path: Path) -> None:
+    def dump(p: Path) -> None:
+        p.write_text(json.dumps(obj, indent=2, default=str) + "\n")
+
+    _atomic(path, dump)
+
+
+@dataclass
+class RunOutcome:
+    scenario: Scenario
+    result: Result
+    metrics: dict[str, Any]
+    folder: Path
+    surface: Circle | None = None
+
+
+def run_scenario(
+    sc: Scenario,
+    out: Path,
+    force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> RunOutcome:
+    """Check, run and write one scenario. InputError before anything is written."""
+    sim = build(sc)
+    prepare_folder(out, force)
+    steps = sim.config.steps
+    result = sim.run(
+        progress=(lambda k: progress(k, steps)) if progress else None,
+        stop=stop,
+    )
+    write_series(result.series, out)
+    public = {k: v for k, v in sc.values.items() if not k.endswith(".where")}
+    write_json({"name": sc.name, "source": str(sc.source), **public}, out / "scenario.json")
+    if sc["outputs.figures"]:
+        run_figures(result.series, sc.name, sim.surface, out / "figures")
+    if not sc["outputs.csv"]:
+        (out / "timeseries.csv").unlink(missing_ok=True)
+    cfg = sim.config
+    sim_time = result.t_end_s
+    metrics = {
+        "status": result.status,
+        "reason": result.reason or None,
+        "scenario": sc.name,
+        "estimator": sc["estimator.name"],
+        "controller": sc["controller.name"],
+        "seed": sc["seed"],
+        "duration_s": cfg.duration_s,
+        "t_end_s": sim_time,
+        "physics_dt_s": cfg.physics_dt_s,
+        "control_dt_s": cfg.control_dt_s,
+        **compute(result.series, sc["simulation.t_eval_s"], cfg.control_dt_s, sim.task.in_contact),
+        "force_measured": sc["controller.force_source"] == "sensor",
+        "wall_time_s": result.wall_time_s,
+        "realtime_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
+        "mjforce_version": __version__,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    if metrics["force_measured"]:
+        metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
+        metrics["max_force_estimate_error_N"] = None
+    write_json(metrics, out / "metrics.json")
+    return RunOutcome(sc, result, metrics, out, sim.surface)
+
+
+#: the rows of the comparison table: (metrics key, label, scale, format)
+TABLE_ROWS = [
+    ("status", "status", None, "{}"),
+    ("rms_position_error_m", "RMS position error [mm]", 1e3, "{:.3f}"),
+    ("max_position_error_m", "max position error [mm]", 1e3, "{:.3f}"),
+    ("rms_force_error_N", "RMS force error [N]", 1.0, "{:.3f}"),
+    ("max_force_error_N", "max force error [N]", 1.0, "{:.3f}"),
+    ("rms_velocity_error_rad_s", "RMS velocity estimate error [rad/s]", 1.0, "{:.4f}"),
+    ("max_velocity_error_rad_s", "max velocity estimate error [rad/s]", 1.0, "{:.4f}"),
+    ("rms_force_estimate_error_N", "RMS force estimate error [N]", 1.0, "{:.3f}"),
+    ("rms_normal_estimate_error_deg", "RMS normal estimate error [deg]", 1.0, "{:.3f}"),
+    ("contact_lost_s", "time out of contact after 0.1 s [s]", 1.0, "{:.3f}"),
+    ("max_penetration_m", "max penetration [mm]", 1e3, "{:.5f}"),
+    ("realtime_factor", "real-time factor", 1.0, "{:.2f}"),
+]
+
+
+def _cell(metrics: dict[str, Any], key: str, scale: float | None, fmt: str) -> str:
+    v = metrics.get(key)
+    if v is None:
+        return "n/a"
+    return fmt.format(v * scale if scale is not None else v)
+
+
+def comparison_table(outcomes: dict[str, dict[str, Any]], t_eval_s: float) -> tuple[str, list[list[str]]]:
+    """(markdown, csv rows) of the metrics side by side."""
+    names = list(outcomes)
+    rows = [["metric", *names]]
+    for key, label, scale, fmt in TABLE_ROWS:
+        rows.append([label, *(_cell(outcomes[n], key, scale, fmt) for n in names)])
+    md = [f"Average performance over [{t_eval_s:g} s, end] (MuJoCo ground truth)", ""]
+    md.append("| " + " | ".join(rows[0]) + " |")
+    md.append("|" + "---|" * len(rows[0]))
+    md.extend("| " + " | ".join(r) + " |" for r in rows[1:])
+    return "\n".join(md) + "\n", rows
+
+
+def write_comparison(outcomes: dict[str, RunOutcome | dict[str, Any]], out: Path, t_eval_s: float) -> str:
+    metrics = {n: (o.metrics if isinstance(o, RunOutcome) else o) for n, o in outcomes.items()}
+    md, rows = comparison_table(metrics, t_eval_s)
+    _atomic(out / "comparison.md", lambda p: p.write_text(md))
+
+    def write_csv(p: Path) -> None:
+        with open(p, "w", newline="") as f:
+            csv.writer(f).writerows(rows)
+
+    _atomic(out / "comparison.csv", write_csv)
+    runs = {n: o.result.series for n, o in outcomes.items() if isinstance(o, RunOutcome)}
+    if runs:
+        first = next(o for o in outcomes.values() if isinstance(o, RunOutcome))
+        comparison_figures(runs, first.surface, out / "figures")
+    return md

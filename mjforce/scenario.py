@@ -1,0 +1,302 @@
+"""Scenario files: one TOML file describes a whole run, and is checked before it starts.
+
+A scenario names the model, the surface, friction, rates, the task and its
+force profile, the sensors, the estimator and controller (by their
+entry-point names, never by code) with their parameters, where the
+controller's force and normal come from, the seed and the outputs. Every key,
+its type, default and unit is in ``SCHEMA`` below; README.md lists them too.
+
+Overrides (``--set key=value``) use the same dotted keys; the value is read
+as a TOML value (``--set controller.params.Kp=[1000,1000]``), or as a string
+if it is not one.
+
+Every problem is an ``InputError`` with one line that names the file (or
+``--set``), the dotted key and what is wrong.
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from mjforce.errors import InputError
+
+_BUILT_IN = "mjforce.scenarios"
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key: its kind, default (None = required or taken from the model) and check."""
+
+    kind: str  # "str", "int", "float", "bool", "vec2", "floats", "table", "points"
+    default: Any = None
+    check: Callable[[Any], str] | None = None  # returns "" or what is wrong
+    required: bool = False
+    help: str = ""
+
+
+def _positive(v: Any) -> str:
+    return "" if v > 0 else "must be > 0"
+
+
+def _nonneg(v: Any) -> str:
+    return "" if v >= 0 else "must be >= 0"
+
+
+def _one_of(*options: str) -> Callable[[Any], str]:
+    def check(v: Any) -> str:
+        return "" if v in options else f"must be one of {', '.join(map(repr, options))}"
+
+    return check
+
+
+def _all_nonneg(v: list[float]) -> str:
+    return "" if all(x >= 0 for x in v) else "every entry must be >= 0"
+
+
+SCHEMA: dict[str, Field] = {
+    "name": Field("str", None, help="scenario name (default: the file name)"),
+    "description": Field("str", ""),
+    "seed": Field("int", 0, _nonneg, help="seed of the sensor-noise generator"),
+    "model.file": Field("str", "two_link_surface.xml", help="MJCF file, relative to the scenario or models/"),
+    "model.joint_damping": Field("floats", None, _all_nonneg, help="viscous friction per joint, N m s/rad"),
+    "model.joint_coulomb": Field("floats", None, _all_nonneg, help="Coulomb friction per joint, N m"),
+    "surface.centre": Field("vec2", None, help="circle centre (h, k), m (default: the model's)"),
+    "surface.radius": Field("float", None, _positive, help="circle radius r, m (default: the model's)"),
+    "surface.friction": Field("float", 0.0, _nonneg, help="tip-surface Coulomb friction coefficient"),
+    "simulation.physics_dt_s": Field("float", 1e-4, _positive),
+    "simulation.control_dt_s": Field("float", 1e-3, _positive),
+    "simulation.duration_s": Field("float", 10.0, _positive),
+    "simulation.t_eval_s": Field("float", 1.0, _nonneg, help="start of the metrics window, s"),
+    "simulation.max_joint_velocity_rad_s": Field("float", 50.0, _positive, help="divergence bound"),
+    "task.kind": Field("str", "surface", _one_of("surface", "free")),
+    "task.start": Field("vec2", None, required=True, help="start point, m"),
+    "task.end": Field("vec2", None, required=True, help="end point, m"),
+    "task.tf_s": Field("float", 10.0, _positive, help="time to go from start to end, s"),
+    "task.elbow": Field("str", "up", _one_of("up", "down")),
+    "force.profile": Field("str", "paper", _one_of("paper", "constant", "table")),
+    "force.value_N": Field("float", 20.0, _nonneg, help="the constant profile's force, N"),
+    "force.table": Field("points", (), help="[[t_s, force_N], ...] for the table profile"),
+    "sensors.force_sensor": Field("bool", True),
+    "sensors.position_noise_rad": Field("float", 0.0, _nonneg, help="uniform noise bound, rad"),
+    "sensors.force_noise_N": Field("float", 0.0, _nonneg, help="uniform noise bound, N"),
+    "estimator.name": Field("str", None, required=True, help="an installed estimator"),
+    "estimator.params": Field("table", {}, help="the estimator's Config fields"),
+    "controller.name": Field("str", None, required=True, help="an installed controller"),
+    "controller.params": Field("table", {}, help="the controller's Config fields"),
+    "controller.force_source": Field("str", "sensor", _one_of("sensor", "estimator", "none")),
+    "controller.normal_source": Field("str", "surface", _one_of("surface", "estimator", "none")),
+    "outputs.figures": Field("bool", True),
+    "outputs.csv": Field("bool", True),
+}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _coerce(kind: str, v: Any) -> tuple[Any, str]:
+    """(value, "") or (None, what is wrong) for a raw TOML value."""
+    if kind == "str":
+        return (v, "") if isinstance(v, str) else (None, f"must be a string, got {v!r}")
+    if kind == "bool":
+        return (v, "") if isinstance(v, bool) else (None, f"must be true or false, got {v!r}")
+    if kind == "int":
+        return (
+            (v, "") if isinstance(v, int) and not isinstance(v, bool) else (None, f"must be a whole number, got {v!r}")
+        )
+    if kind == "float":
+        if not _is_number(v):
+            return None, f"must be a number, got {v!r}"
+        return (float(v), "") if math.isfinite(v) else (None, f"must be finite, got {v!r}")
+    if kind in ("vec2", "floats"):
+        if not isinstance(v, list) or not all(_is_number(x) for x in v):
+            return None, f"must be a list of numbers, got {v!r}"
+        if not all(math.isfinite(x) for x in v):
+            return None, f"must be finite numbers, got {v!r}"
+        if kind == "vec2" and len(v) != 2:
+            return None, f"must be 2 numbers [x, y], got {len(v)}"
+        return tuple(float(x) for x in v), ""
+    if kind == "points":
+        ok = isinstance(v, list) and all(
+            isinstance(p, list) and len(p) == 2 and all(_is_number(x) and math.isfinite(x) for x in p) for p in v
+        )
+        if not ok:
+            return None, "must be a list of [t_s, force_N] pairs of finite numbers"
+        return tuple((float(a), float(b)) for a, b in v), ""
+    if kind == "table":
+        return (dict(v), "") if isinstance(v, dict) else (None, f"must be a table, got {v!r}")
+    raise AssertionError(kind)
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and SCHEMA.get(key, Field("x")).kind != "table":
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _plugin_params_key(key: str) -> str | None:
+    """'estimator.params' for 'estimator.params.Lambda', else None."""
+    for table in ("estimator.params", "controller.params"):
+        if key.startswith(table + "."):
+            return table
+    return None
+
+
+def _suggest(key: str) -> str:
+    close = difflib.get_close_matches(key, list(SCHEMA), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'a.b=1' -> ('a.b', 1); the value as TOML, or a string if it is not TOML."""
+    if "=" not in text:
+        raise InputError(f"--set {text}: must be key=value")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    if not key:
+        raise InputError(f"--set {text}: the key is empty")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario: ``values`` holds every key of ``SCHEMA`` (defaults filled in)."""
+
+    name: str
+    source: Path | None
+    values: dict[str, Any]
+
+    def __getitem__(self, key: str) -> Any:
+        return self.values[key]
+
+    def model_path(self) -> Path:
+        from mjforce.model import MODELS_DIR
+
+        f = Path(self["model.file"])
+        candidates = [f] if f.is_absolute() else []
+        if self.source is not None and not f.is_absolute():
+            candidates.append(self.source.parent / f)
+        candidates.append(MODELS_DIR / f)
+        for c in candidates:
+            if c.is_file():
+                return c
+        return candidates[0]
+
+
+def built_in_names() -> list[str]:
+    return sorted(p.name[:-5] for p in resources.files(_BUILT_IN).iterdir() if p.name.endswith(".toml"))
+
+
+def resolve(name_or_path: str) -> Path:
+    """A built-in scenario name or a .toml path -> the file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise InputError(f"{p}: scenario file not found")
+        return p
+    if name_or_path in built_in_names():
+        return Path(str(resources.files(_BUILT_IN) / f"{name_or_path}.toml"))
+    raise InputError(f"{name_or_path}: not a scenario file nor a built-in scenario ({', '.join(built_in_names())})")
+
+
+def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, override and check a scenario; InputError on the first problem."""
+    path = resolve(name_or_path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{path}: TOML syntax error: {e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read it: {e}") from None
+    flat = {k: (v, str(path)) for k, v in _flatten(raw).items()}
+    for text in overrides:
+        key, value = parse_override(text)
+        flat[key] = (value, f"--set {key}")
+    return check(flat, path)
+
+
+def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
+    """Validate flat {dotted key: (value, where)} against SCHEMA."""
+    values: dict[str, Any] = {}
+    params: dict[str, dict[str, Any]] = {"estimator.params": {}, "controller.params": {}}
+    for key, (v, where) in flat.items():
+        table = _plugin_params_key(key)
+        if table is not None:
+            params[table][key[len(table) + 1 :]] = (v, where)
+            continue
+        if key not in SCHEMA:
+            raise InputError(f"{where}: {key}: unknown key{_suggest(key)}")
+        value, problem = _coerce(SCHEMA[key].kind, v)
+        if not problem and SCHEMA[key].check is not None:
+            problem = SCHEMA[key].check(value)
+        if problem:
+            raise InputError(f"{where}: {key}: {problem}")
+        if SCHEMA[key].kind == "table":
+            for name, pv in value.items():
+                params[key][name] = (pv, where)
+            continue
+        values[key] = value
+    where_file = str(path) if path else "scenario"
+    for key, field in SCHEMA.items():
+        if key in values or field.kind == "table":
+            continue
+        if field.required:
+            raise InputError(f"{where_file}: {key}: missing (required)")
+        values[key] = field.default
+    for table, entries in params.items():
+        for name, (v, where) in entries.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise InputError(f"{where}: {table}.{name}: must be finite, got {v!r}")
+        values[table] = {name: v for name, (v, _) in entries.items()}
+        values[table + ".where"] = {name: w for name, (_, w) in entries.items()}
+    _cross_checks(values, where_file, flat)
+    name = values["name"] or (path.stem if path else "scenario")
+    return Scenario(name=name, source=path, values=values)
+
+
+def _where(flat: dict[str, tuple[Any, str]], key: str, default: str) -> str:
+    return flat[key][1] if key in flat else default
+
+
+def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]]) -> None:
+    phys, ctrl = v["simulation.physics_dt_s"], v["simulation.control_dt_s"]
+    ratio = ctrl / phys
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        w = _where(flat, "simulation.control_dt_s", where)
+        raise InputError(
+            f"{w}: simulation.control_dt_s: {ctrl:g} s is not a whole multiple of simulation.physics_dt_s = {phys:g} s"
+        )
+    if v["simulation.duration_s"] < ctrl:
+        w = _where(flat, "simulation.duration_s", where)
+        raise InputError(f"{w}: simulation.duration_s: shorter than one control period")
+    if v["force.profile"] == "table":
+        pts = v["force.table"]
+        w = _where(flat, "force.table", where)
+        if len(pts) < 1:
+            raise InputError(f"{w}: force.table: the table profile needs at least one [t_s, force_N] point")
+        if any(b[0] <= a[0] for a, b in itertools.pairwise(pts)):
+            raise InputError(f"{w}: force.table: times must increase")
+        if any(p[1] < 0 for p in pts):
+            raise InputError(f"{w}: force.table: forces must be >= 0")
+    if v["controller.force_source"] == "sensor" and not v["sensors.force_sensor"]:
+        w = _where(flat, "controller.force_source", where)
+        raise InputError(f"{w}: controller.force_source: 'sensor' but sensors.force_sensor is false")
+    if v["task.kind"] == "free" and v["controller.normal_source"] == "surface" and v["controller.name"] == "hybrid":
+        w = _where(flat, "task.kind", where)
+        raise InputError(f"{w}: task.kind: a free-motion task has no contact for the hybrid controller")
