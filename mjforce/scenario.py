@@ -266,8 +266,8 @@ def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
         values[table] = {name: v for name, (v, _) in entries.items()}
         values[table + ".where"] = {name: w for name, (_, w) in entries.items()}
     _cross_checks(values, where_file, flat)
-    name = values["name"] or (path.stem if path else "scenario")
-    return Scenario(name=name, source=path, values=values)
+    values["name"] = values["name"] or (path.stem if path else "scenario")
+    return Scenario(name=values["name"], source=path, values=values)
 
 
 def _where(flat: dict[str, tuple[Any, str]], key: str, default: str) -> str:

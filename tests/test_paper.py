@@ -1,0 +1,86 @@
+"""Issue 4: the paper's two schemes, run to the end on MuJoCo ground truth, against the targets.
+
+Targets over [1 s, 10 s]: contact kept after 0.1 s, RMS force error <= 2 N, RMS position
+error <= 1 mm. The paper's GPI gains (Lambda = 20) do not meet them in our stiff contact;
+that gap is asserted as a strict expected failure (it turns into a test failure the day it
+is closed) and explained in README.md. gpi-lambda50, the same scheme with Lambda = 50,
+meets them.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Any
+
+import pytest
+
+from mjforce.build import build
+from mjforce.metrics import compute
+from mjforce.scenario import load
+
+pytestmark = pytest.mark.slow
+
+
+@cache
+def _metrics(name: str, *overrides: str) -> dict[str, Any]:
+    sc = load(name, list(overrides))
+    sim = build(sc)
+    result = sim.run()
+    assert result.status == "ok", result.reason
+    assert result.t_end_s == pytest.approx(sc["simulation.duration_s"])
+    return compute(result.series, sc["simulation.t_eval_s"], sc["simulation.control_dt_s"])
+
+
+def _assert_targets(m: dict[str, Any]) -> None:
+    assert m["contact_lost_s"] == 0.0, m
+    assert m["rms_force_error_N"] <= 2.0, m
+    assert m["rms_position_error_m"] <= 1e-3, m
+
+
+def test_paper_levant_meets_the_targets() -> None:
+    _assert_targets(_metrics("paper-levant"))
+
+
+def test_paper_gpi_runs_to_the_end() -> None:
+    m = _metrics("paper-gpi")
+    assert m["rms_force_estimate_error_N"] is not None
+
+
+@pytest.mark.xfail(strict=True, reason="Lambda = 20 leaves a lightly damped observer mode in contact (README)")
+def test_paper_gpi_meets_the_targets() -> None:
+    _assert_targets(_metrics("paper-gpi"))
+
+
+def test_gpi_with_lambda_50_meets_the_targets() -> None:
+    m = _metrics("gpi-lambda50")
+    _assert_targets(m)
+    assert m["rms_force_estimate_error_N"] < 1.0
+    assert m["rms_normal_estimate_error_deg"] < 3.0
+
+
+def test_controller_alone_with_exact_velocity_and_force_meets_the_targets() -> None:
+    """The hybrid law with MuJoCo's own velocity, force and the known surface (truth estimator)."""
+    for gains in ("paper-gpi", "paper-levant"):
+        m = _metrics(
+            gains,
+            "estimator.name=truth",
+            "estimator.params={}",
+            "sensors.force_sensor=true",
+            "controller.force_source=sensor",
+            "controller.normal_source=surface",
+        )
+        _assert_targets(m)
+        assert m["rms_velocity_error_rad_s"] == 0.0
+
+
+def test_other_surface_and_constant_force_track() -> None:
+    m = _metrics("surface-variant")
+    assert m["contact_lost_s"] == 0.0
+    assert m["rms_position_error_m"] <= 1e-3
+    assert m["rms_force_error_N"] <= 5.0
+
+
+def test_free_motion_with_pd_tracks() -> None:
+    m = _metrics("free-motion")
+    assert m["rms_position_error_m"] <= 1e-3
+    assert m["max_penetration_m"] == 0.0
