@@ -17,7 +17,7 @@ def test_quintic_starts_and_ends_at_rest() -> None:
     assert quintic(5.0, 10.0)[0] == pytest.approx(0.5)
     h = 1e-6
     for t in (1.0, 3.3, 7.9):
-        s0, sd, sdd = quintic(t, 10.0)
+        _, sd, sdd = quintic(t, 10.0)
         assert sd == pytest.approx((quintic(t + h, 10.0)[0] - quintic(t - h, 10.0)[0]) / (2 * h), rel=1e-6)
         assert sdd == pytest.approx((quintic(t + h, 10.0)[1] - quintic(t - h, 10.0)[1]) / (2 * h), rel=1e-5)
 
@@ -43,7 +43,7 @@ def test_arc_length_parametrisation() -> None:
     # unit speed along s
     h = 1e-7
     assert np.linalg.norm(arc.point(0.05 + h) - arc.point(0.05 - h)) / (2 * h) == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="start point .* from the surface"):
+    with pytest.raises(ValueError, match=r"start point .* from the surface"):
         c.arc(np.array([0.32, 0.07]), np.array([0.48, 0.06]))
 
 
