@@ -79,14 +79,37 @@ def _default_out(name: str) -> Path:
     return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def _run_one(sc, out: Path, force: bool, quiet: bool, interrupt: _Interrupt):
+def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt, recorder):
     from mjforce.outputs import run_scenario
 
     update, close = _progress(quiet, sc.name)
     try:
-        return run_scenario(sc, out, force=force, progress=update, stop=interrupt)
+        return run_scenario(sc, out, force=force, progress=update, stop=interrupt, recorder=recorder, sim=sim)
     finally:
         close()
+
+
+def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, name: str):
+    """The Rerun recording the options ask for, or None."""
+    from mjforce.recording import Recorder, RecordingOptions
+
+    path = None if args.no_rrd else Path(args.rrd) if args.rrd else out / "recording.rrd"
+    opts = RecordingOptions(path=path, spawn=args.spawn, connect=args.connect)
+    return Recorder(opts, prefixes, n, name) if opts.enabled else None
+
+
+def _add_recording_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("Rerun recording")
+    g.add_argument("--no-rrd", action="store_true", help="do not write recording.rrd")
+    g.add_argument("--rrd", metavar="PATH", help="write the recording here instead of <out>/recording.rrd")
+    g.add_argument("--spawn", action="store_true", help="open a Rerun viewer and stream to it (needs a display)")
+    g.add_argument(
+        "--connect",
+        nargs="?",
+        const="rerun+http://127.0.0.1:9876/proxy",
+        metavar="ADDR",
+        help="stream to a running Rerun viewer (default rerun+http://127.0.0.1:9876/proxy)",
+    )
 
 
 def _status_code(status: str) -> int:
@@ -110,12 +133,21 @@ def _summary(o) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from mjforce.build import build
+    from mjforce.outputs import prepare_folder
     from mjforce.scenario import load
 
     sc = load(args.scenario, args.set)
+    sim = build(sc)
     out = Path(args.out) if args.out else _default_out(sc.name)
-    with _Interrupt() as interrupt:
-        o = _run_one(sc, out, args.force, args.quiet, interrupt)
+    prepare_folder(out, args.force)
+    recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name)
+    try:
+        with _Interrupt() as interrupt:
+            o = _run_one(sc, sim, out, True, args.quiet, interrupt, recorder)
+    finally:
+        if recorder is not None:
+            recorder.close()
     print(_summary(o))
     return _status_code(o.metrics["status"])
 
@@ -124,26 +156,33 @@ PAPER = ("paper-gpi", "paper-levant")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    from mjforce.build import build
     from mjforce.outputs import prepare_folder, write_comparison
     from mjforce.scenario import load
 
     names = [n for arg in args.scenarios for n in (PAPER if arg == "paper" else (arg,))]
-    scenarios = [load(n, args.set) for n in names]  # every file checked before any run
+    scenarios = [load(n, args.set) for n in names]
     labels = [sc.name for sc in scenarios]
     if len(set(labels)) != len(labels):
         raise InputError(f"compare: two scenarios share a name: {labels}")
+    sims = [build(sc) for sc in scenarios]  # every scenario checked before any run
     out = Path(args.out) if args.out else _default_out("compare")
     prepare_folder(out, args.force)
+    recorder = _recorder(args, out, labels, max(s.robot.n for s in sims), "compare " + " ".join(labels))
     outcomes: dict = {}
     code = EXIT_OK
-    with _Interrupt() as interrupt:
-        for sc in scenarios:
-            if interrupt():
-                break
-            o = _run_one(sc, out / sc.name, True, args.quiet, interrupt)
-            outcomes[sc.name] = o
-            print(_summary(o))
-            code = max(code, _status_code(o.metrics["status"])) if code != EXIT_INTERRUPTED else code
+    try:
+        with _Interrupt() as interrupt:
+            for sc, sim in zip(scenarios, sims, strict=True):
+                if interrupt():
+                    break
+                o = _run_one(sc, sim, out / sc.name, True, args.quiet, interrupt, recorder)
+                outcomes[sc.name] = o
+                print(_summary(o))
+                code = EXIT_INTERRUPTED if code == EXIT_INTERRUPTED else max(code, _status_code(o.metrics["status"]))
+    finally:
+        if recorder is not None:
+            recorder.close()
     md = write_comparison(outcomes, out, scenarios[0]["simulation.t_eval_s"])
     print()
     print(md, end="")
@@ -192,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key")
     r.add_argument("--force", action="store_true", help="write into an existing output folder")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_recording_flags(r)
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser("compare", help="run several scenarios and tabulate them ('paper': the two schemes)")
@@ -206,6 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--force", action="store_true", help="write into an existing output folder")
     c.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_recording_flags(c)
     c.set_defaults(func=_cmd_compare)
 
     ls = sub.add_parser("list", help="built-in scenarios, installed estimators and controllers")

@@ -31,8 +31,9 @@ from mjforce.build import build
 from mjforce.errors import InputError
 from mjforce.figures import comparison_figures, run_figures
 from mjforce.metrics import compute
+from mjforce.recording import Recorder
 from mjforce.scenario import Scenario
-from mjforce.simulation import Result
+from mjforce.simulation import Result, Simulation
 from mjforce.surface import Circle
 
 
@@ -105,15 +106,30 @@ def run_scenario(
     force: bool = False,
     progress: Callable[[int, int], None] | None = None,
     stop: Callable[[], bool] | None = None,
+    recorder: Recorder | None = None,
+    sim: Simulation | None = None,
 ) -> RunOutcome:
-    """Check, run and write one scenario. InputError before anything is written."""
-    sim = build(sc)
+    """Check, run and write one scenario (and its part of a Rerun recording).
+
+    InputError before anything is written; ``sim`` may be given already built.
+    """
+    sim = build(sc) if sim is None else sim
     prepare_folder(out, force)
     steps = sim.config.steps
+    logger, every = None, 0
+    logged_before = recorder.seconds if recorder is not None else 0.0
+    if recorder is not None:
+        logger = recorder.run_logger(sc.name, sim.robot.dynamics, sim.surface, sim.task.path())
+        if recorder.options.live:
+            every = max(1, round(recorder.options.chunk_s / sim.config.control_dt_s))
     result = sim.run(
         progress=(lambda k: progress(k, steps)) if progress else None,
         stop=stop,
+        rows=logger.send if logger is not None else None,
+        rows_every=every,
     )
+    if recorder is not None:
+        recorder.flush()  # the file holds this run before anything else is written
     write_series(result.series, out)
     public = {k: v for k, v in sc.values.items() if not k.endswith(".where")}
     write_json({"name": sc.name, "source": str(sc.source), **public}, out / "scenario.json")
@@ -137,6 +153,7 @@ def run_scenario(
         **compute(result.series, sc["simulation.t_eval_s"], cfg.control_dt_s, sim.task.in_contact),
         "force_measured": sc["controller.force_source"] == "sensor",
         "wall_time_s": result.wall_time_s,
+        "logging_s": recorder.seconds - logged_before if recorder is not None else None,
         "realtime_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
         "mjforce_version": __version__,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",

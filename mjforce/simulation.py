@@ -145,10 +145,14 @@ class Simulation:
         self,
         progress: Callable[[int], None] | None = None,
         stop: Callable[[], bool] | None = None,
+        rows: Callable[[dict[str, np.ndarray], int], None] | None = None,
+        rows_every: int = 0,
     ) -> Result:
         """Run to the end, or until it diverges or ``stop()`` returns True.
 
         ``progress(k)`` is called every 100 control steps with the step reached.
+        ``rows(arrays, k)`` is handed the recording arrays, filled up to row k (exclusive),
+        every ``rows_every`` steps (if > 0) and once at the end: a live recording reads them.
         """
         cfg, robot, m, d = self.config, self.robot, self.robot.mj, self.data
         dyn, surf, dim = robot.dynamics, self.surface, self.dim
@@ -225,6 +229,8 @@ class Simulation:
                 break
             if progress is not None and k % 100 == 0:
                 progress(k)
+            if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
+                rows(S, k + 1)
             if k == N - 1:
                 break
             # 6. physics, torque held
@@ -234,6 +240,8 @@ class Simulation:
         if progress is not None:
             progress(k_done)
         wall = time.perf_counter() - wall0
+        if rows is not None:
+            rows(S, k_done + 1)
         series = {key: v[: k_done + 1] for key, v in S.items()}
         return Result(series, status, reason, k_done * cfg.control_dt_s, wall)
 

@@ -119,6 +119,10 @@ class Task(ABC):
     def reference(self, t: float) -> Reference:
         """The references at time t, s."""
 
+    @abstractmethod
+    def path(self, points: int = 200) -> np.ndarray:
+        """The planned tip path as points x 2 positions, m (for drawing)."""
+
 
 class SurfaceTask(Task):
     """Slide along ``arc`` in tf seconds with the quintic law, pressing with ``force``."""
@@ -135,6 +139,9 @@ class SurfaceTask(Task):
         q, qd, qdd = self.ik.solve(x, xd, xdd)
         return Reference(qd=q, qd_dot=qd, qd_ddot=qdd, xd=x, force_N=self.force(t))
 
+    def path(self, points: int = 200) -> np.ndarray:
+        return np.array([self.arc.point(s) for s in np.linspace(0.0, self.arc.length, points)])
+
 
 class FreeTask(Task):
     """A straight line from start to end in free space, no contact force."""
@@ -149,3 +156,6 @@ class FreeTask(Task):
         d = self.end - self.start
         q, qd, qdd = self.ik.solve(self.start + s * d, sd * d, sdd * d)
         return Reference(qd=q, qd_dot=qd, qd_ddot=qdd, xd=self.start + s * d, force_N=0.0)
+
+    def path(self, points: int = 200) -> np.ndarray:
+        return self.start + np.linspace(0.0, 1.0, points)[:, None] * (self.end - self.start)

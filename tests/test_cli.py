@@ -57,6 +57,7 @@ def test_run_writes_metrics_series_and_figures(tmp_path: Path) -> None:
     assert "t_s" in header and "qdot_hat_rad_s[1]" in header
     assert {p.stem for p in (out / "figures").glob("*.png")} == FIGURES
     assert json.loads((out / "scenario.json").read_text())["simulation.duration_s"] == 0.3
+    assert (out / "recording.rrd").stat().st_size > 0  # every run writes a recording by default
 
 
 def test_measured_force_gives_null_estimate_error(tmp_path: Path) -> None:
@@ -89,6 +90,7 @@ def test_compare_writes_a_table_and_a_folder_per_scenario(tmp_path: Path) -> Non
     rows = (out / "comparison.csv").read_text().splitlines()
     assert rows[0] == "metric,paper-gpi,paper-levant"
     assert {p.stem for p in (out / "figures").glob("*.png")} == {"compare_errors", "compare_force", "compare_xy_path"}
+    assert (out / "recording.rrd").stat().st_size > 0  # one recording for all schemes
 
 
 def test_bad_input_exits_2_and_writes_nothing(tmp_path: Path) -> None:

@@ -1,0 +1,258 @@
+"""Rerun recordings of runs: estimates against truth, the arm, the surface and the forces.
+
+A run's time series are sent to Rerun as columns (``rr.send_columns``) on the
+timeline ``sim_time``: all at once after a headless run, or in chunks of
+``chunk_s`` simulated seconds while the run goes on when a viewer is
+attached (``--spawn`` / ``--connect``). Nothing is logged per step.
+
+Entities, under one prefix per scenario (``/<scenario>/...``, so that the
+schemes of a ``compare`` sit side by side in one recording):
+
+    world/surface                 the circle (static)
+    world/tip_path/desired        the planned path (static)
+    world/tip_path/actual         the path the tip took (static, grows per chunk)
+    world/arm, world/joints       the links and joints at each step
+    world/tip                     the tip point
+    world/force/true|estimated    the contact force as an arrow (1 mm per N)
+    world/normal/estimated        the estimated surface normal (3 cm long)
+    joint<i>/position/true|desired, joint<i>/velocity/true|estimated,
+    joint<i>/velocity_error, joint<i>/torque
+    force/desired|true|estimated|measured
+    position_error/x|y|norm       tip minus desired, m
+
+A default blueprint is saved with the recording: the spatial view beside the
+time-series panels, truth and estimate in the same panel with fixed colours.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from mjforce.dynamics import Dynamics
+from mjforce.surface import Circle
+
+TIMELINE = "sim_time"
+FORCE_SCALE_M_PER_N = 1e-3
+NORMAL_LENGTH_M = 0.03
+TRUTH, ESTIMATE, DESIRED, MEASURED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189)
+EXTRA = [(214, 39, 40), (140, 86, 75), (227, 119, 194), (127, 127, 127)]
+
+
+@dataclass(frozen=True)
+class RecordingOptions:
+    """Where a recording goes.
+
+    Attributes:
+        path: the .rrd file, or None for no file.
+        spawn: start a Rerun viewer and stream to it (needs a display).
+        connect: the gRPC address of a running viewer to stream to, or None.
+        chunk_s: simulated seconds per chunk when streaming live.
+    """
+
+    path: Path | None = None
+    spawn: bool = False
+    connect: str | None = None
+    chunk_s: float = 0.5
+
+    @property
+    def live(self) -> bool:
+        return self.spawn or self.connect is not None
+
+    @property
+    def enabled(self) -> bool:
+        return self.path is not None or self.live
+
+
+def _panel(origin: str, name: str) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(origin=origin, name=name)
+
+
+def scheme_layout(prefix: str, n: int) -> rrb.Container:
+    """One scheme: the spatial view beside velocity, force, error and torque panels."""
+    p = f"/{prefix}"
+    velocity = [_panel(f"{p}/joint{j + 1}/velocity", f"joint {j + 1} velocity [rad/s]") for j in range(n)]
+    return rrb.Horizontal(
+        rrb.Spatial2DView(origin=f"{p}/world", name=f"{prefix}: arm, surface, forces"),
+        rrb.Vertical(
+            *velocity,
+            _panel(f"{p}/force", "contact force [N]"),
+            rrb.Tabs(
+                rrb.TimeSeriesView(origin=p, contents=[f"{p}/joint*/velocity_error"], name="velocity error [rad/s]"),
+                _panel(f"{p}/position_error", "position error [m]"),
+                rrb.TimeSeriesView(origin=p, contents=[f"{p}/joint*/torque"], name="torque [N m]"),
+                rrb.TimeSeriesView(origin=p, contents=[f"{p}/joint*/position/**"], name="joint position [rad]"),
+            ),
+        ),
+        column_shares=[2, 3],
+        name=prefix,
+    )
+
+
+def blueprint(prefixes: Sequence[str], n: int) -> rrb.Blueprint:
+    """One tab per scheme; with several, a first tab of the schemes side by side."""
+    tabs = [scheme_layout(p, n) for p in prefixes]
+    if len(prefixes) > 1:
+        side = rrb.Vertical(
+            rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/{p}/world", name=p) for p in prefixes)),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(
+                    contents=[f"/{p}/position_error/norm" for p in prefixes], name="|position error| [m]"
+                ),
+                rrb.TimeSeriesView(contents=[f"/{p}/force/true" for p in prefixes], name="true force [N]"),
+                rrb.TimeSeriesView(
+                    contents=[f"/{p}/joint*/velocity_error" for p in prefixes], name="velocity error [rad/s]"
+                ),
+            ),
+            name="side by side",
+        )
+        tabs.insert(0, side)
+    return rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=True)
+
+
+class Recorder:
+    """One Rerun recording stream with its sinks and blueprint; ``close()`` when done."""
+
+    def __init__(self, options: RecordingOptions, prefixes: Sequence[str], n: int, name: str) -> None:
+        self.options = options
+        self.rec = rr.RecordingStream("mjforce", recording_id=f"{name}-{time.time_ns()}")
+        self.rec.send_recording_name(name)
+        bp = blueprint(prefixes, n)
+        sinks: list[rr.LogSinkLike] = []
+        if options.path is not None:
+            options.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(options.path)))
+        if options.spawn:
+            rr.spawn(connect=False)
+            sinks.append(rr.GrpcSink())
+        if options.connect is not None:
+            sinks.append(rr.GrpcSink(options.connect))
+        self.rec.set_sinks(*sinks, default_blueprint=bp)
+        self.seconds = 0.0  # wall time spent logging
+
+    def run_logger(self, prefix: str, dyn: Dynamics, surface: Circle | None, desired_path: np.ndarray) -> RunLogger:
+        return RunLogger(self, prefix, dyn, surface, desired_path)
+
+    def flush(self) -> None:
+        t0 = time.perf_counter()
+        self.rec.flush()
+        self.seconds += time.perf_counter() - t0
+
+    def close(self) -> None:
+        self.flush()
+        self.rec.disconnect()
+
+
+class RunLogger:
+    """Sends one run's rows [k0, k1) as columns; static entities once, at the start."""
+
+    def __init__(
+        self, recorder: Recorder, prefix: str, dyn: Dynamics, surface: Circle | None, desired_path: np.ndarray
+    ) -> None:
+        t0 = time.perf_counter()
+        self.recorder, self.rec, self.p, self.dyn = recorder, recorder.rec, f"/{prefix}", dyn
+        self.sent = 0
+        rec, p = self.rec, self.p
+        if surface is not None:
+            th = np.linspace(0, 2 * np.pi, 361)
+            circle = np.column_stack([np.cos(th), np.sin(th)]) * surface.radius + np.asarray(surface.centre)
+            rec.log(f"{p}/world/surface", rr.LineStrips2D([circle], colors=[(120, 120, 120)]), static=True)
+        rec.log(
+            f"{p}/world/tip_path/desired", rr.LineStrips2D([desired_path], colors=[DESIRED], radii=0.0008), static=True
+        )
+        styles = {
+            "position/true": (TRUTH, "true"),
+            "position/desired": (DESIRED, "desired"),
+            "velocity/true": (TRUTH, "true"),
+            "velocity/estimated": (ESTIMATE, "estimated"),
+            "velocity_error": (None, "estimate - true"),
+            "torque": (None, "torque"),
+        }
+        for j in range(dyn.n):
+            for leaf, (colour, label) in styles.items():
+                colour = colour or EXTRA[j % len(EXTRA)]
+                rec.log(
+                    f"{p}/joint{j + 1}/{leaf}",
+                    rr.SeriesLines(colors=[colour], names=f"joint {j + 1} {label}"),
+                    static=True,
+                )
+        for leaf, colour in (("desired", DESIRED), ("true", TRUTH), ("estimated", ESTIMATE), ("measured", MEASURED)):
+            rec.log(f"{p}/force/{leaf}", rr.SeriesLines(colors=[colour], names=f"{leaf} force"), static=True)
+        for leaf, colour in zip(("x", "y", "norm"), EXTRA, strict=False):
+            rec.log(f"{p}/position_error/{leaf}", rr.SeriesLines(colors=[colour], names=f"e_{leaf}"), static=True)
+        recorder.seconds += time.perf_counter() - t0
+
+    def _scalars(self, path: str, times: rr.TimeColumn, values: np.ndarray) -> None:
+        if np.all(np.isnan(values)):
+            return  # a signal this run does not have (e.g. no force estimate)
+        self.rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=values))
+
+    def send(self, S: dict[str, np.ndarray], k1: int) -> None:
+        """Send rows [sent, k1) of the run's arrays."""
+        k0 = self.sent
+        if k1 <= k0:
+            return
+        t0 = time.perf_counter()
+        rec, p = self.rec, self.p
+        sl = slice(k0, k1)
+        times = rr.TimeColumn(TIMELINE, duration=S["t_s"][sl])
+        for j in range(self.dyn.n):
+            q = f"{p}/joint{j + 1}"
+            self._scalars(f"{q}/position/true", times, S["q_rad"][sl, j])
+            self._scalars(f"{q}/position/desired", times, S["qd_rad"][sl, j])
+            self._scalars(f"{q}/velocity/true", times, S["qdot_rad_s"][sl, j])
+            self._scalars(f"{q}/velocity/estimated", times, S["qdot_hat_rad_s"][sl, j])
+            self._scalars(f"{q}/velocity_error", times, S["qdot_hat_rad_s"][sl, j] - S["qdot_rad_s"][sl, j])
+            self._scalars(f"{q}/torque", times, S["tau_Nm"][sl, j])
+        self._scalars(f"{p}/force/desired", times, S["force_d_N"][sl])
+        self._scalars(f"{p}/force/true", times, S["force_N"][sl])
+        self._scalars(f"{p}/force/estimated", times, S["force_hat_N"][sl])
+        self._scalars(f"{p}/force/measured", times, S["force_meas_N"][sl])
+        err = S["x_m"][sl] - S["xd_m"][sl]
+        self._scalars(f"{p}/position_error/x", times, err[:, 0])
+        self._scalars(f"{p}/position_error/y", times, err[:, 1])
+        self._scalars(f"{p}/position_error/norm", times, np.linalg.norm(err, axis=1))
+
+        x = S["x_m"][sl]
+        arm = [self.dyn.joint_positions(q)[:, :2] for q in S["q_rad"][sl]]
+        rec.send_columns(
+            f"{p}/world/arm",
+            indexes=[times],
+            columns=rr.LineStrips2D.columns(strips=arm).partition([1] * len(arm)),
+        )
+        joints = np.concatenate([a[:-1] for a in arm])
+        rec.send_columns(
+            f"{p}/world/joints",
+            indexes=[times],
+            columns=rr.Points2D.columns(positions=joints).partition([self.dyn.n] * len(arm)),
+        )
+        rec.send_columns(f"{p}/world/tip", indexes=[times], columns=rr.Points2D.columns(positions=x))
+        self._arrow("force/true", times, x, S["normal"][sl] * S["force_N"][sl, None] * FORCE_SCALE_M_PER_N)
+        f_hat = S["force_hat_N"][sl, None] * FORCE_SCALE_M_PER_N
+        self._arrow("force/estimated", times, x, S["normal_hat"][sl] * f_hat)
+        self._arrow("normal/estimated", times, x, S["normal_hat"][sl] * NORMAL_LENGTH_M)
+        rec.log(
+            f"{p}/world/tip_path/actual",
+            rr.LineStrips2D([S["x_m"][:k1]], colors=[TRUTH], radii=0.0008),
+            static=True,
+        )
+        self.sent = k1
+        self.recorder.seconds += time.perf_counter() - t0
+
+    def _arrow(self, leaf: str, times: rr.TimeColumn, origins: np.ndarray, vectors: np.ndarray) -> None:
+        if np.all(np.isnan(vectors)):
+            return
+        colour = TRUTH if leaf.endswith("true") else ESTIMATE
+        vectors = np.nan_to_num(vectors)
+        self.rec.send_columns(
+            f"{self.p}/world/{leaf}",
+            indexes=[times],
+            columns=rr.Arrows2D.columns(origins=origins, vectors=vectors),
+        )
+        self.rec.log(f"{self.p}/world/{leaf}", rr.Arrows2D.from_fields(colors=[colour]), static=True)

@@ -1,0 +1,137 @@
+"""Issue 5: Rerun recordings, read back from the .rrd file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun.chunk as rc
+
+from mjforce.build import build
+from mjforce.outputs import run_scenario
+from mjforce.recording import Recorder, RecordingOptions
+from mjforce.scenario import load
+
+SHORT = ["simulation.duration_s=0.4", "simulation.t_eval_s=0.1", "outputs.figures=false"]
+
+
+def _read(path: Path) -> dict[str, dict[str, np.ndarray]]:
+    """{entity: {"t": sim_time in s, column name: values}} of the time-indexed chunks."""
+    out: dict[str, dict[str, list]] = {}
+    for chunk in rc.RrdReader(path).stream():
+        if chunk.is_static or "sim_time" not in chunk.timeline_names:
+            continue
+        batch = chunk.to_record_batch()
+        e = out.setdefault(chunk.entity_path, {})
+        t = batch.column("sim_time").cast(pa.int64()).to_numpy() / 1e9
+        e.setdefault("t", []).append(t)
+        for name in batch.schema.names:
+            if ":" in name:
+                e.setdefault(name, []).append(batch.column(name).to_pylist())
+    res: dict[str, dict[str, np.ndarray]] = {}
+    for ent, cols in out.items():
+        t = np.concatenate(cols["t"])
+        order = np.argsort(t, kind="stable")
+        res[ent] = {"t": t[order]}
+        for name, parts in cols.items():
+            if name != "t":
+                res[ent][name] = [v for p in parts for v in p]
+                res[ent][name] = [res[ent][name][i] for i in order]
+    return res
+
+
+def _record(tmp_path: Path, names: list[str], stop_after: int | None = None):
+    scenarios = [load(n, SHORT) for n in names]
+    sims = [build(sc) for sc in scenarios]
+    rrd = tmp_path / "recording.rrd"
+    recorder = Recorder(RecordingOptions(path=rrd), [sc.name for sc in scenarios], 2, "test")
+    outcomes = {}
+    calls = {"n": 0}
+
+    def stop() -> bool:
+        calls["n"] += 1
+        return stop_after is not None and calls["n"] >= stop_after
+
+    for sc, sim in zip(scenarios, sims, strict=True):
+        outcomes[sc.name] = run_scenario(sc, tmp_path / sc.name, recorder=recorder, sim=sim, stop=stop)
+    recorder.close()
+    return rrd, outcomes
+
+
+def test_recording_holds_every_step_exactly(tmp_path: Path) -> None:
+    rrd, outcomes = _record(tmp_path, ["paper-gpi"])
+    s = outcomes["paper-gpi"].result.series
+    data = _read(rrd)
+    p = "/paper-gpi"
+    expected = {
+        f"{p}/joint1/velocity/true": s["qdot_rad_s"][:, 0],
+        f"{p}/joint2/velocity/estimated": s["qdot_hat_rad_s"][:, 1],
+        f"{p}/joint1/velocity_error": s["qdot_hat_rad_s"][:, 0] - s["qdot_rad_s"][:, 0],
+        f"{p}/joint2/position/desired": s["qd_rad"][:, 1],
+        f"{p}/joint1/torque": s["tau_Nm"][:, 0],
+        f"{p}/force/true": s["force_N"],
+        f"{p}/force/desired": s["force_d_N"],
+        f"{p}/force/estimated": s["force_hat_N"],
+        f"{p}/position_error/x": s["x_m"][:, 0] - s["xd_m"][:, 0],
+    }
+    n = len(s["t_s"])
+    assert n == 401
+    for ent, values in expected.items():
+        assert ent in data, ent
+        assert len(data[ent]["t"]) == n, ent  # one row per control step
+        assert np.allclose(data[ent]["t"], s["t_s"], rtol=0, atol=1e-9)  # sim_time is kept in ns
+        got = np.array([v[0] for v in data[ent]["Scalars:scalars"]])
+        assert np.array_equal(got, values), ent  # the run's own numbers, exactly
+    for ent in (
+        "world/arm",
+        "world/joints",
+        "world/tip",
+        "world/force/true",
+        "world/force/estimated",
+        "world/normal/estimated",
+    ):
+        assert len(data[f"{p}/{ent}"]["t"]) == n, ent
+    tips = np.array([v[0] for v in data[f"{p}/world/tip"]["Points2D:positions"]])
+    assert np.array_equal(tips, s["x_m"].astype(np.float32))
+    assert rc.RrdReader(rrd).blueprints(), "the default blueprint is in the file"
+    static = {c.entity_path for c in rc.RrdReader(rrd).stream() if c.is_static}
+    assert {f"{p}/world/surface", f"{p}/world/tip_path/desired", f"{p}/world/tip_path/actual"} <= static
+
+
+def test_compare_puts_both_schemes_in_one_recording(tmp_path: Path) -> None:
+    rrd, _ = _record(tmp_path, ["paper-gpi", "paper-levant"])
+    data = _read(rrd)
+    for p in ("/paper-gpi", "/paper-levant"):
+        assert len(data[f"{p}/joint1/velocity/estimated"]["t"]) == 401
+    assert "/paper-levant/force/estimated" not in data  # the Levant scheme measures the force
+    assert len(data["/paper-levant/force/measured"]["t"]) == 401
+
+
+def test_a_run_stopped_early_is_still_readable(tmp_path: Path) -> None:
+    rrd, outcomes = _record(tmp_path, ["paper-levant"], stop_after=150)
+    o = outcomes["paper-levant"]
+    assert o.result.status == "interrupted"
+    n = len(o.result.series["t_s"])
+    assert n == 150
+    data = _read(rrd)
+    assert len(data["/paper-levant/joint1/velocity/true"]["t"]) == n
+    assert rc.RrdReader(rrd).blueprints()
+
+
+@pytest.mark.parametrize("flag", ["--no-rrd", "--rrd"])
+def test_cli_recording_flags(tmp_path: Path, flag: str) -> None:
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    extra = [flag] if flag == "--no-rrd" else [flag, str(tmp_path / "elsewhere.rrd")]
+    args = ["run", "paper-levant", "--out", str(out), "--quiet", *extra]
+    for s in SHORT:
+        args += ["--set", s]
+    r = subprocess.run([sys.executable, "-m", "mjforce", *args], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert not (out / "recording.rrd").exists()
+    if flag == "--rrd":
+        assert rc.RrdReader(tmp_path / "elsewhere.rrd").recordings()
