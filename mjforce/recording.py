@@ -15,8 +15,8 @@ schemes of a ``compare`` sit side by side in one recording):
     world/tip                     the tip point
     world/force/true|estimated    the contact force as an arrow (1 mm per N)
     world/normal/estimated        the estimated surface normal (3 cm long)
-    joint<i>/position/true|desired, joint<i>/velocity/true|estimated,
-    joint<i>/velocity_error, joint<i>/torque
+    position/joint<i>/true|desired, velocity/joint<i>/true|estimated,
+    velocity_error/joint<i>, torque/joint<i>
     force/desired|true|estimated|measured
     position_error/x|y|norm       tip minus desired, m
 
@@ -43,6 +43,8 @@ FORCE_SCALE_M_PER_N = 1e-3
 NORMAL_LENGTH_M = 0.03
 TRUTH, ESTIMATE, DESIRED, MEASURED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189)
 EXTRA = [(214, 39, 40), (140, 86, 75), (227, 119, 194), (127, 127, 127)]
+SCHEMES = [(31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14)]
+ARM = (200, 200, 210)
 
 
 @dataclass(frozen=True)
@@ -74,20 +76,26 @@ def _panel(origin: str, name: str) -> rrb.TimeSeriesView:
     return rrb.TimeSeriesView(origin=origin, name=name)
 
 
+def _world_view(prefix: str, name: str) -> rrb.Spatial3DView:
+    """The arm's plane seen from +z, y up (the paper's x-y coordinates)."""
+    eye = rrb.EyeControls3D(position=(0.25, 0.15, 0.75), look_target=(0.25, 0.15, 0.0), eye_up=(0.0, 1.0, 0.0))
+    return rrb.Spatial3DView(origin=f"/{prefix}/world", name=name, eye_controls=eye, line_grid=False)
+
+
 def scheme_layout(prefix: str, n: int) -> rrb.Container:
     """One scheme: the spatial view beside velocity, force, error and torque panels."""
     p = f"/{prefix}"
-    velocity = [_panel(f"{p}/joint{j + 1}/velocity", f"joint {j + 1} velocity [rad/s]") for j in range(n)]
+    velocity = [_panel(f"{p}/velocity/joint{j + 1}", f"joint {j + 1} velocity [rad/s]") for j in range(n)]
     return rrb.Horizontal(
-        rrb.Spatial2DView(origin=f"{p}/world", name=f"{prefix}: arm, surface, forces"),
+        _world_view(prefix, f"{prefix}: arm, surface, forces"),
         rrb.Vertical(
             *velocity,
             _panel(f"{p}/force", "contact force [N]"),
             rrb.Tabs(
-                rrb.TimeSeriesView(origin=p, contents=[f"{p}/joint*/velocity_error"], name="velocity error [rad/s]"),
+                _panel(f"{p}/velocity_error", "velocity error [rad/s]"),
                 _panel(f"{p}/position_error", "position error [m]"),
-                rrb.TimeSeriesView(origin=p, contents=[f"{p}/joint*/torque"], name="torque [N m]"),
-                rrb.TimeSeriesView(origin=p, contents=[f"{p}/joint*/position/**"], name="joint position [rad]"),
+                _panel(f"{p}/torque", "torque [N m]"),
+                _panel(f"{p}/position", "joint position [rad]"),
             ),
         ),
         column_shares=[2, 3],
@@ -99,21 +107,32 @@ def blueprint(prefixes: Sequence[str], n: int) -> rrb.Blueprint:
     """One tab per scheme; with several, a first tab of the schemes side by side."""
     tabs = [scheme_layout(p, n) for p in prefixes]
     if len(prefixes) > 1:
+
+        def across(leaves: list[str], name: str) -> rrb.TimeSeriesView:
+            # one colour per scheme here, where the schemes share a panel
+            paths = {f"/{p}/{leaf}": (i, p, leaf) for i, p in enumerate(prefixes) for leaf in leaves}
+            overrides = {
+                path: rr.SeriesLines(colors=[SCHEMES[i % len(SCHEMES)]], names=f"{p} {leaf}")
+                for path, (i, p, leaf) in paths.items()
+            }
+            return rrb.TimeSeriesView(contents=list(paths), name=name, overrides=overrides)
+
         side = rrb.Vertical(
-            rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/{p}/world", name=p) for p in prefixes)),
+            rrb.Horizontal(*(_world_view(p, p) for p in prefixes)),
             rrb.Horizontal(
-                rrb.TimeSeriesView(
-                    contents=[f"/{p}/position_error/norm" for p in prefixes], name="|position error| [m]"
-                ),
-                rrb.TimeSeriesView(contents=[f"/{p}/force/true" for p in prefixes], name="true force [N]"),
-                rrb.TimeSeriesView(
-                    contents=[f"/{p}/joint*/velocity_error" for p in prefixes], name="velocity error [rad/s]"
-                ),
+                across(["position_error/norm"], "|position error| [m]"),
+                across(["force/true"], "true force [N]"),
+                across([f"velocity_error/joint{j + 1}" for j in range(n)], "velocity error [rad/s]"),
             ),
             name="side by side",
         )
         tabs.insert(0, side)
     return rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=True)
+
+
+def _3d(xy: np.ndarray) -> np.ndarray:
+    """Task-plane points (..., 2) to world points (..., 3) at z = 0."""
+    return np.concatenate([xy[..., :2], np.zeros((*xy.shape[:-1], 1))], axis=-1)
 
 
 class Recorder:
@@ -159,26 +178,32 @@ class RunLogger:
         self.recorder, self.rec, self.p, self.dyn = recorder, recorder.rec, f"/{prefix}", dyn
         self.sent = 0
         rec, p = self.rec, self.p
+        rec.log(f"{p}/world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
         if surface is not None:
             th = np.linspace(0, 2 * np.pi, 361)
             circle = np.column_stack([np.cos(th), np.sin(th)]) * surface.radius + np.asarray(surface.centre)
-            rec.log(f"{p}/world/surface", rr.LineStrips2D([circle], colors=[(120, 120, 120)]), static=True)
+            rec.log(f"{p}/world/surface", rr.LineStrips3D([_3d(circle)], colors=[(150, 150, 150)]), static=True)
         rec.log(
-            f"{p}/world/tip_path/desired", rr.LineStrips2D([desired_path], colors=[DESIRED], radii=0.0008), static=True
+            f"{p}/world/tip_path/desired",
+            rr.LineStrips3D([_3d(desired_path)], colors=[DESIRED], radii=0.0015),
+            static=True,
         )
+        rec.log(f"{p}/world/arm", rr.LineStrips3D.from_fields(colors=[ARM], radii=0.006), static=True)
+        rec.log(f"{p}/world/joints", rr.Points3D.from_fields(colors=[(90, 90, 100)], radii=0.012), static=True)
+        rec.log(f"{p}/world/tip", rr.Points3D.from_fields(colors=[TRUTH], radii=0.006), static=True)
         styles = {
-            "position/true": (TRUTH, "true"),
-            "position/desired": (DESIRED, "desired"),
-            "velocity/true": (TRUTH, "true"),
-            "velocity/estimated": (ESTIMATE, "estimated"),
-            "velocity_error": (None, "estimate - true"),
-            "torque": (None, "torque"),
+            "position/joint{j}/true": (TRUTH, "true"),
+            "position/joint{j}/desired": (DESIRED, "desired"),
+            "velocity/joint{j}/true": (TRUTH, "true"),
+            "velocity/joint{j}/estimated": (ESTIMATE, "estimated"),
+            "velocity_error/joint{j}": (None, "estimate - true"),
+            "torque/joint{j}": (None, "torque"),
         }
         for j in range(dyn.n):
             for leaf, (colour, label) in styles.items():
                 colour = colour or EXTRA[j % len(EXTRA)]
                 rec.log(
-                    f"{p}/joint{j + 1}/{leaf}",
+                    f"{p}/{leaf.format(j=j + 1)}",
                     rr.SeriesLines(colors=[colour], names=f"joint {j + 1} {label}"),
                     static=True,
                 )
@@ -203,13 +228,13 @@ class RunLogger:
         sl = slice(k0, k1)
         times = rr.TimeColumn(TIMELINE, duration=S["t_s"][sl])
         for j in range(self.dyn.n):
-            q = f"{p}/joint{j + 1}"
-            self._scalars(f"{q}/position/true", times, S["q_rad"][sl, j])
-            self._scalars(f"{q}/position/desired", times, S["qd_rad"][sl, j])
-            self._scalars(f"{q}/velocity/true", times, S["qdot_rad_s"][sl, j])
-            self._scalars(f"{q}/velocity/estimated", times, S["qdot_hat_rad_s"][sl, j])
-            self._scalars(f"{q}/velocity_error", times, S["qdot_hat_rad_s"][sl, j] - S["qdot_rad_s"][sl, j])
-            self._scalars(f"{q}/torque", times, S["tau_Nm"][sl, j])
+            J = f"joint{j + 1}"
+            self._scalars(f"{p}/position/{J}/true", times, S["q_rad"][sl, j])
+            self._scalars(f"{p}/position/{J}/desired", times, S["qd_rad"][sl, j])
+            self._scalars(f"{p}/velocity/{J}/true", times, S["qdot_rad_s"][sl, j])
+            self._scalars(f"{p}/velocity/{J}/estimated", times, S["qdot_hat_rad_s"][sl, j])
+            self._scalars(f"{p}/velocity_error/{J}", times, S["qdot_hat_rad_s"][sl, j] - S["qdot_rad_s"][sl, j])
+            self._scalars(f"{p}/torque/{J}", times, S["tau_Nm"][sl, j])
         self._scalars(f"{p}/force/desired", times, S["force_d_N"][sl])
         self._scalars(f"{p}/force/true", times, S["force_N"][sl])
         self._scalars(f"{p}/force/estimated", times, S["force_hat_N"][sl])
@@ -219,27 +244,27 @@ class RunLogger:
         self._scalars(f"{p}/position_error/y", times, err[:, 1])
         self._scalars(f"{p}/position_error/norm", times, np.linalg.norm(err, axis=1))
 
-        x = S["x_m"][sl]
-        arm = [self.dyn.joint_positions(q)[:, :2] for q in S["q_rad"][sl]]
+        x = _3d(S["x_m"][sl])
+        arm = [self.dyn.joint_positions(q) for q in S["q_rad"][sl]]
         rec.send_columns(
             f"{p}/world/arm",
             indexes=[times],
-            columns=rr.LineStrips2D.columns(strips=arm).partition([1] * len(arm)),
+            columns=rr.LineStrips3D.columns(strips=arm).partition([1] * len(arm)),
         )
         joints = np.concatenate([a[:-1] for a in arm])
         rec.send_columns(
             f"{p}/world/joints",
             indexes=[times],
-            columns=rr.Points2D.columns(positions=joints).partition([self.dyn.n] * len(arm)),
+            columns=rr.Points3D.columns(positions=joints).partition([self.dyn.n] * len(arm)),
         )
-        rec.send_columns(f"{p}/world/tip", indexes=[times], columns=rr.Points2D.columns(positions=x))
-        self._arrow("force/true", times, x, S["normal"][sl] * S["force_N"][sl, None] * FORCE_SCALE_M_PER_N)
+        rec.send_columns(f"{p}/world/tip", indexes=[times], columns=rr.Points3D.columns(positions=x))
+        self._arrow("force/true", times, x, _3d(S["normal"][sl] * S["force_N"][sl, None] * FORCE_SCALE_M_PER_N))
         f_hat = S["force_hat_N"][sl, None] * FORCE_SCALE_M_PER_N
-        self._arrow("force/estimated", times, x, S["normal_hat"][sl] * f_hat)
-        self._arrow("normal/estimated", times, x, S["normal_hat"][sl] * NORMAL_LENGTH_M)
+        self._arrow("force/estimated", times, x, _3d(S["normal_hat"][sl] * f_hat))
+        self._arrow("normal/estimated", times, x, _3d(S["normal_hat"][sl] * NORMAL_LENGTH_M))
         rec.log(
             f"{p}/world/tip_path/actual",
-            rr.LineStrips2D([S["x_m"][:k1]], colors=[TRUTH], radii=0.0008),
+            rr.LineStrips3D([_3d(S["x_m"][:k1])], colors=[TRUTH], radii=0.001),
             static=True,
         )
         self.sent = k1
@@ -253,6 +278,7 @@ class RunLogger:
         self.rec.send_columns(
             f"{self.p}/world/{leaf}",
             indexes=[times],
-            columns=rr.Arrows2D.columns(origins=origins, vectors=vectors),
+            columns=rr.Arrows3D.columns(origins=origins, vectors=vectors),
         )
-        self.rec.log(f"{self.p}/world/{leaf}", rr.Arrows2D.from_fields(colors=[colour]), static=True)
+        if self.sent == 0:
+            self.rec.log(f"{self.p}/world/{leaf}", rr.Arrows3D.from_fields(colors=[colour], radii=0.002), static=True)

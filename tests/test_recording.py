@@ -66,11 +66,11 @@ def test_recording_holds_every_step_exactly(tmp_path: Path) -> None:
     data = _read(rrd)
     p = "/paper-gpi"
     expected = {
-        f"{p}/joint1/velocity/true": s["qdot_rad_s"][:, 0],
-        f"{p}/joint2/velocity/estimated": s["qdot_hat_rad_s"][:, 1],
-        f"{p}/joint1/velocity_error": s["qdot_hat_rad_s"][:, 0] - s["qdot_rad_s"][:, 0],
-        f"{p}/joint2/position/desired": s["qd_rad"][:, 1],
-        f"{p}/joint1/torque": s["tau_Nm"][:, 0],
+        f"{p}/velocity/joint1/true": s["qdot_rad_s"][:, 0],
+        f"{p}/velocity/joint2/estimated": s["qdot_hat_rad_s"][:, 1],
+        f"{p}/velocity_error/joint1": s["qdot_hat_rad_s"][:, 0] - s["qdot_rad_s"][:, 0],
+        f"{p}/position/joint2/desired": s["qd_rad"][:, 1],
+        f"{p}/torque/joint1": s["tau_Nm"][:, 0],
         f"{p}/force/true": s["force_N"],
         f"{p}/force/desired": s["force_d_N"],
         f"{p}/force/estimated": s["force_hat_N"],
@@ -93,8 +93,8 @@ def test_recording_holds_every_step_exactly(tmp_path: Path) -> None:
         "world/normal/estimated",
     ):
         assert len(data[f"{p}/{ent}"]["t"]) == n, ent
-    tips = np.array([v[0] for v in data[f"{p}/world/tip"]["Points2D:positions"]])
-    assert np.array_equal(tips, s["x_m"].astype(np.float32))
+    tips = np.array([v[0] for v in data[f"{p}/world/tip"]["Points3D:positions"]])
+    assert np.array_equal(tips[:, :2], s["x_m"].astype(np.float32)) and np.all(tips[:, 2] == 0)
     assert rc.RrdReader(rrd).blueprints(), "the default blueprint is in the file"
     static = {c.entity_path for c in rc.RrdReader(rrd).stream() if c.is_static}
     assert {f"{p}/world/surface", f"{p}/world/tip_path/desired", f"{p}/world/tip_path/actual"} <= static
@@ -104,7 +104,7 @@ def test_compare_puts_both_schemes_in_one_recording(tmp_path: Path) -> None:
     rrd, _ = _record(tmp_path, ["paper-gpi", "paper-levant"])
     data = _read(rrd)
     for p in ("/paper-gpi", "/paper-levant"):
-        assert len(data[f"{p}/joint1/velocity/estimated"]["t"]) == 401
+        assert len(data[f"{p}/velocity/joint1/estimated"]["t"]) == 401
     assert "/paper-levant/force/estimated" not in data  # the Levant scheme measures the force
     assert len(data["/paper-levant/force/measured"]["t"]) == 401
 
@@ -116,7 +116,7 @@ def test_a_run_stopped_early_is_still_readable(tmp_path: Path) -> None:
     n = len(o.result.series["t_s"])
     assert n == 150
     data = _read(rrd)
-    assert len(data["/paper-levant/joint1/velocity/true"]["t"]) == n
+    assert len(data["/paper-levant/velocity/joint1/true"]["t"]) == n
     assert rc.RrdReader(rrd).blueprints()
 
 
