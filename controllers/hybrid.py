@@ -65,13 +65,15 @@ class HybridController(Controller):
         self.int_e1 = np.zeros(self.context.n)  # rad s
         self.delta_F = 0.0  # N s, eq. (34)
 
+    def constraint_row(self, q: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """J^_phi = J^_phix J(q) (eq. 30) and J^_phi^+ = J^_phi^T (J^_phi J^_phi^T)^-1 (eq. 31)."""
+        Jphi = normal @ self.context.dynamics.tip_jacobian(q)[: self.context.task_dim]
+        return Jphi, Jphi / (Jphi @ Jphi)
+
     def projections(self, q: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, ...]:
-        """J^_phi, J^_phi^+ and Q^ of eqs. (30)-(32) at q for the normal J^_phix."""
-        J = self.context.dynamics.tip_jacobian(q)[: self.context.task_dim]
-        Jphi = normal @ J
-        Jphi_pinv = Jphi / (Jphi @ Jphi)
-        Q = self._eye - np.outer(Jphi_pinv, Jphi)
-        return Jphi, Jphi_pinv, Q
+        """J^_phi, J^_phi^+ and the matrix Q^ = I - J^_phi^+ J^_phi of eq. (32)."""
+        Jphi, Jphi_pinv = self.constraint_row(q, normal)
+        return Jphi, Jphi_pinv, self._eye - np.outer(Jphi_pinv, Jphi)
 
     def update(self, u: ControlInput) -> np.ndarray:
         if u.force_N is None or u.normal is None:
@@ -80,11 +82,13 @@ class HybridController(Controller):
         e1 = u.q - ref.qd
         self.int_e1 += e1 * dt
         self.delta_F += (u.force_N - ref.force_N) * dt  # eqs. (33)-(34)
-        Jphi, Jphi_pinv, Q = self.projections(u.q, u.normal)
+        Jphi, Jphi_pinv = self.constraint_row(u.q, u.normal)
+        integral = self.Ki * self.int_e1
+        projected = integral - Jphi_pinv * (Jphi @ integral)  # Q^ v = v - J^+ (J_phi v), eq. (32)
         return (
             -self.Kp * e1
             - self.Kv * (u.qdot - ref.qd_dot)
-            - Q @ (self.Ki * self.int_e1)
+            - projected
             - Jphi * ref.force_N
             + Jphi_pinv * (self.config.kFi * self.delta_F)
         )

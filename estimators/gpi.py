@@ -43,6 +43,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.linalg import solve
 from mjforce.params import per_joint, positive
 
 
@@ -128,11 +129,12 @@ class GPIObserver(Estimator):
             gains = np.array([hurwitz_gains(p, lam) for lam in Lam])
         self.gains = gains  # n x (p+2): lambda_{p+1} .. lambda_0
         m = p + 2
+        self._m = m
         A = np.diag(np.ones(m - 1), 1)  # chain of integrators: x = (q1, q2, z1 .. zp)
-        self._Phi = np.empty((n, m, m))
-        self._Gu = np.empty((n, m))
-        self._Gq0 = np.empty((n, m))
-        self._Gq1 = np.empty((n, m))
+        # one block per joint in a block-diagonal system: x_flat[j m + i] is state i of joint j,
+        # driven by the inputs w = (u_1..u_n, q_prev_1..q_prev_n, q_1..q_n)
+        self._Phi = np.zeros((n * m, n * m))
+        self._G = np.zeros((n * m, 3 * n))
         for j in range(n):
             Lg = gains[j]
             F = A - np.outer(Lg, np.eye(m)[0])  # error dynamics A - L C
@@ -142,49 +144,52 @@ class GPIObserver(Estimator):
             big[:m, :m], big[:m, m : m + 2], big[m : m + 2, m + 2 :] = F, G, np.eye(2)
             E = expm(big * dt)
             Phi, Ga, Gb = E[:m, :m], E[:m, m : m + 2], E[:m, m + 2 :]
-            self._Phi[j] = Phi
-            self._Gu[j] = Ga[:, 0]
-            self._Gq0[j] = Ga[:, 1] - Gb[:, 1] / dt
-            self._Gq1[j] = Gb[:, 1] / dt
+            rows = slice(j * m, (j + 1) * m)
+            self._Phi[rows, rows] = Phi
+            self._G[rows, j] = Ga[:, 0]  # u held over the period
+            self._G[rows, n + j] = Ga[:, 1] - Gb[:, 1] / dt  # q at the start of the ramp
+            self._G[rows, 2 * n + j] = Gb[:, 1] / dt  # q at its end
+        self._w = np.zeros(3 * n)
         self.reset()
 
     def reset(self) -> None:
-        n, m = self.context.n, self.config.p + 2
-        self._x = np.zeros((n, m))
+        self._x = np.zeros(self.context.n * self._m)
         self._q_prev: np.ndarray | None = None
         v = np.asarray(self.config.initial_normal, dtype=float)
         self._normal = v / np.linalg.norm(v)
 
     def _model_term(self, q: np.ndarray, qdot_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13)."""
+        """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13), by the ABA."""
         dyn = self.context.dynamics
-        N = dyn.bias(q, qdot_hat) + dyn.D @ qdot_hat
-        return np.linalg.solve(dyn.mass_matrix(q), tau - N)
+        return dyn.acceleration(q, qdot_hat, tau - dyn.D @ qdot_hat)
 
     def update(self, m: Measurement) -> Estimate:
         q = np.asarray(m.q, dtype=float)
-        if self._q_prev is None:
-            self._x[:] = 0.0
-            self._x[:, 0] = q
-        else:
-            u = self._model_term(self._q_prev, self._x[:, 1], np.asarray(m.tau, dtype=float))
-            x = np.einsum("nij,nj->ni", self._Phi, self._x)
-            x += self._Gu * u[:, None] + self._Gq0 * self._q_prev[:, None] + self._Gq1 * q[:, None]
-            self._x = x
+        n, mm = self.context.n, self._m
         first = self._q_prev is None
+        if first:
+            self._x[:] = 0.0
+            self._x[::mm] = q
+        else:
+            w = self._w
+            w[:n] = self._model_term(self._q_prev, self._x[1::mm], np.asarray(m.tau, dtype=float))
+            w[n : 2 * n] = self._q_prev
+            w[2 * n :] = q
+            self._x = self._Phi @ self._x + self._G @ w
         self._q_prev = q.copy()
 
         s = clutch(m.t, self.config.clutch_time_s)
-        qdot_hat = s * self._x[:, 1]
-        z_hat = s * self._x[:, 2:].T  # p x n
+        qdot_hat = s * self._x[1::mm]
+        z_hat = s * self._x.reshape(n, mm)[:, 2:].T  # p x n
         # eqs. (18)-(19): J^-T H z1 = J_phix^T lambda
         dyn, dim = self.context.dynamics, self.context.task_dim
         J = dyn.tip_jacobian(q)[:dim]
-        w = np.linalg.lstsq(J.T, dyn.mass_matrix(q) @ z_hat[0], rcond=None)[0]
-        force = float(np.linalg.norm(w))
+        Hz = dyn.mass_matrix(q) @ z_hat[0]
+        w_x = solve(J.T, Hz) if dim == n else np.linalg.lstsq(J.T, Hz, rcond=None)[0]
+        force = float(np.sqrt(w_x @ w_x))
         if self.config.estimate_normal and not first:
             jn = self._normal
-            step = self.config.gamma / (force + self.config.epsilon_N) * (w - jn * (jn @ w))
+            step = self.config.gamma / (force + self.config.epsilon_N) * (w_x - jn * (jn @ w_x))
             jn = jn + self.context.dt * step  # eq. (20), explicit Euler
-            self._normal = jn / np.linalg.norm(jn)
+            self._normal = jn / np.sqrt(jn @ jn)
         return Estimate(qdot=qdot_hat, force_N=force, normal=self._normal.copy(), disturbance=z_hat)

@@ -90,41 +90,45 @@ class LevantDifferentiator(Estimator):
         L = per_joint("lipschitz", config.lipschitz, n)
         lam = np.asarray(config.lambdas[: k + 1])
         # c[i] = lambda_{k-i} L^{1/(k+1-i)} and exponent a[i] = (k-i)/(k+1-i), i = 0..k
-        self._c = np.array([lam[k - i] * L ** (1.0 / (k + 1 - i)) for i in range(k + 1)])
-        self._a = np.array([(k - i) / (k + 1 - i) for i in range(k + 1)])
+        # per joint j: c[i] = lambda_{k-i} L_j^{1/(k+1-i)}; exponent a[i] = (k-i)/(k+1-i), i = 0..k
+        self._cj = [[float(lam[k - i] * Lj ** (1.0 / (k + 1 - i))) for i in range(k + 1)] for Lj in L]
+        self._a = [(k - i) / (k + 1 - i) for i in range(k + 1)]
         tau = context.dt
-        # Taylor coefficients tau^s / s! for the proper discretisation, s = 2 .. k
-        self._taylor = [tau**s / math.factorial(s) for s in range(k + 1)]
-        self._proper = config.discretization == "proper"
+        # the proper discretisation's Taylor terms: row i holds (i + s, tau^s / s!), s = 2 .. k-i
+        proper = config.discretization == "proper"
+        self._T_rows = [
+            [(i + s, tau**s / math.factorial(s)) for s in range(2, k - i + 1)] if proper else [] for i in range(k + 1)
+        ]
         self.reset()
 
     def reset(self) -> None:
-        self._z = np.zeros((self.k + 1, self.context.n))
-        self._f_prev: np.ndarray | None = None
+        # one list of floats z_0 .. z_k per joint: for a few channels, plain floats are several
+        # times faster than numpy arrays in this inner loop
+        self._z = [[0.0] * (self.k + 1) for _ in range(self.context.n)]
+        self._f_prev: list[float] | None = None
 
-    def _advance(self, f: np.ndarray) -> None:
-        """z(t_j) -> z(t_{j+1}) with the sample f = f(t_j)."""
-        z, k, tau = self._z, self.k, self.context.dt
-        zdot = np.empty_like(z)
-        prev = f
-        for i in range(k):
-            e = z[i] - prev
-            zdot[i] = -self._c[i] * np.abs(e) ** self._a[i] * np.sign(e) + z[i + 1]
-            prev = zdot[i]
-        zdot[k] = -self._c[k] * np.sign(z[k] - prev)
-        new = z + tau * zdot
-        if self._proper:
-            for i in range(k - 1):
-                for s in range(2, k - i + 1):
-                    new[i] += self._taylor[s] * z[i + s]
-        self._z = new
+    def _advance(self, f: list[float]) -> None:
+        """z(t_j) -> z(t_{j+1}) with the samples f = f(t_j) of every joint."""
+        k, tau, T = self.k, self.context.dt, self._T_rows
+        for j, z in enumerate(self._z):
+            c, a = self._cj[j], self._a
+            zdot = [0.0] * (k + 1)
+            prev = f[j]
+            for i in range(k):
+                e = z[i] - prev
+                zdot[i] = z[i + 1] - c[i] * math.copysign(abs(e) ** a[i], e)
+                prev = zdot[i]
+            e = z[k] - prev
+            zdot[k] = -c[k] * ((e > 0) - (e < 0))  # -lambda_0 L sign(e)
+            self._z[j] = [z[i] + tau * zdot[i] + sum(coef * z[col] for col, coef in T[i]) for i in range(k + 1)]
 
     def update(self, m: Measurement) -> Estimate:
         q = np.asarray(m.q, dtype=float)
         if self._f_prev is None:
-            self._z[:] = 0.0
-            self._z[0] = q
+            for j, z in enumerate(self._z):
+                z[:] = [float(q[j])] + [0.0] * self.k
         else:
             self._advance(self._f_prev)
-        self._f_prev = q.copy()
-        return Estimate(qdot=self._z[1].copy(), derivatives=self._z.copy())
+        self._f_prev = q.tolist()
+        derivatives = np.array(self._z).T
+        return Estimate(qdot=derivatives[1].copy(), derivatives=derivatives)

@@ -37,6 +37,7 @@ class Dynamics:
         self._tip = model.getFrameId(tip_frame)
         self.n = int(model.nv)
         self._zero = np.zeros(self.n)
+        self._lower = np.tril_indices(self.n, -1)
         #: viscous friction matrix D (N m s/rad), eq. (1)
         self.D = np.diag(np.asarray(model.damping, dtype=float))
         #: Coulomb friction levels Fc (N m), eq. (1)
@@ -45,10 +46,9 @@ class Dynamics:
     # -- joint-space terms of eq. (1) ------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """H(q), symmetric positive definite (Property 2.1), kg m^2."""
-        pin.crba(self.model, self.data, q)
-        H = self.data.M
-        # crba fills the upper triangle only
-        return np.triu(H) + np.triu(H, 1).T
+        H = pin.crba(self.model, self.data, q).copy()
+        H[self._lower] = H.T[self._lower]  # crba fills the upper triangle only
+        return H
 
     def coriolis_matrix(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """C(q, qdot) in the Christoffel form, so Hdot - 2C is skew (Property 2.2)."""
@@ -61,6 +61,13 @@ class Dynamics:
     def bias(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """C(q, qdot) qdot + g(q), N m (one RNEA pass)."""
         return pin.rnea(self.model, self.data, q, qdot, self._zero).copy()
+
+    def acceleration(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """H^-1(q) (tau - C(q, qdot) qdot - g(q)), rad/s^2, by the ABA (O(n), no H formed).
+
+        Joint friction is not included: pass it in tau (Pinocchio's ABA ignores damping).
+        """
+        return pin.aba(self.model, self.data, q, qdot, tau).copy()
 
     def friction(self, qdot: np.ndarray) -> np.ndarray:
         """tau_F = Fc sign(qdot) + D qdot of eq. (1), N m (for sliding joints)."""

@@ -67,3 +67,20 @@ def read_contact(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) 
     out.normal = sign * c.frame[:3].copy()
     out.penetration_m = float(-c.dist)
     return out
+
+
+def contact_force(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> tuple[bool, float, float]:
+    """(in contact, normal force N, penetration m) of the two geoms: the per-step fast path
+    of ``read_contact`` (the same numbers, without the point and the frame)."""
+    ncon = d.ncon
+    if ncon == 0 or geom_a < 0 or geom_b < 0:
+        return False, 0.0, 0.0
+    con = d.contact
+    force, depth, found = 0.0, -np.inf, False
+    for i, (a, b) in enumerate(con.geom[:ncon].tolist()):
+        if (a == geom_a and b == geom_b) or (a == geom_b and b == geom_a):
+            mujoco.mj_contactForce(m, d, i, _FORCE)
+            force += _FORCE[0]
+            depth = max(depth, -con.dist[i])
+            found = True
+    return (True, float(force), float(depth)) if found else (False, 0.0, 0.0)

@@ -31,9 +31,9 @@ import numpy as np
 from mjforce.controller import ControlInput, Controller
 from mjforce.estimator import Estimator, GroundTruth, Measurement
 from mjforce.model import Robot
-from mjforce.sensors import read_contact
+from mjforce.sensors import contact_force
 from mjforce.surface import Surface
-from mjforce.task import Task
+from mjforce.task import ReferenceTable, Task
 
 FORCE_SOURCES = ("sensor", "estimator", "none")
 NORMAL_SOURCES = ("surface", "estimator", "none")
@@ -147,18 +147,22 @@ class Simulation:
         stop: Callable[[], bool] | None = None,
         rows: Callable[[dict[str, np.ndarray], int], None] | None = None,
         rows_every: int = 0,
+        profile: dict[str, float] | None = None,
     ) -> Result:
         """Run to the end, or until it diverges or ``stop()`` returns True.
 
         ``progress(k)`` is called every 100 control steps with the step reached.
         ``rows(arrays, k)`` is handed the recording arrays, filled up to row k (exclusive),
         every ``rows_every`` steps (if > 0) and once at the end: a live recording reads them.
+        ``profile``, if given, receives the seconds spent in each stage (for the benchmark).
         """
         cfg, robot, m, d = self.config, self.robot, self.robot.mj, self.data
         dyn, surf, dim = robot.dynamics, self.surface, self.dim
         n, N, sub = robot.n, cfg.steps + 1, cfg.substeps
+        dt = cfg.control_dt_s
         rng = np.random.default_rng(cfg.seed)
         S = self._allocate(N)
+        refs = self.task.table(np.arange(N) * dt)
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.q0
         self.estimator.reset()
@@ -166,27 +170,40 @@ class Simulation:
         tau_prev = np.zeros(n)
         status, reason, k_done = "ok", "", -1
         uses_truth = type(self.estimator).uses_truth
-        wall0 = time.perf_counter()
+        pos_noise, force_noise = cfg.position_noise_rad, cfg.force_noise_N
+        site, g_surf, g_tip = robot.tip_site, robot.surface_geom, robot.tip_geom
+        clock = time.perf_counter
+        stages = dict.fromkeys(("physics", "sensors", "estimator", "controller", "record"), 0.0)
+        nan_normal = np.full(dim, np.nan)
+        # the record's arrays as locals: the loop writes one row of each per step
+        r_t, r_q, r_qm, r_qdot = S["t_s"], S["q_rad"], S["q_meas_rad"], S["qdot_rad_s"]
+        r_qhat, r_tau, r_x, r_f = S["qdot_hat_rad_s"], S["tau_Nm"], S["x_m"], S["force_N"]
+        r_fhat, r_fmeas, r_fused = S["force_hat_N"], S["force_meas_N"], S["force_used_N"]
+        r_n, r_nhat, r_nused = S["normal"], S["normal_hat"], S["normal_used"]
+        r_pen, r_in = S["penetration_m"], S["in_contact"]
+        wall0 = clock()
         for k in range(N):
-            t = k * cfg.control_dt_s
+            t = k * dt
             # 1. sensors (the torque of the last period still held)
+            c0 = clock()
             mujoco.mj_forward(m, d)
             q = d.qpos.copy()
             qdot = d.qvel.copy()
-            q_meas = q + cfg.position_noise_rad * rng.uniform(-1, 1, n) if cfg.position_noise_rad else q
-            contact = read_contact(m, d, robot.surface_geom, robot.tip_geom)
-            x = d.site_xpos[robot.tip_site][:dim].copy()
-            f_true = contact.normal_force_N
+            q_meas = q + pos_noise * rng.uniform(-1, 1, n) if pos_noise else q
+            active, f_true, penetration = contact_force(m, d, g_surf, g_tip)
+            x = d.site_xpos[site][:dim].copy()
             f_meas = None
             if cfg.force_sensor:
-                f_meas = f_true + (cfg.force_noise_N * rng.uniform(-1, 1) if cfg.force_noise_N else 0.0)
-            n_true = surf.normal(x) if surf is not None else np.full(dim, np.nan)
-            truth = GroundTruth(qdot, f_true, n_true, contact.active) if uses_truth else None
+                f_meas = f_true + force_noise * rng.uniform(-1, 1) if force_noise else f_true
+            n_true = surf.normal(x) if surf is not None else nan_normal
+            truth = GroundTruth(qdot, f_true, n_true, active) if uses_truth else None
             # 2. estimator
+            c1 = clock()
             est = self.estimator.update(Measurement(t, q_meas, tau_prev, f_meas, truth))
             # 3. references and sources
-            ref = self.task.reference(t)
-            force = {"sensor": f_meas, "estimator": est.force_N, "none": None}[cfg.force_source]
+            c2 = clock()
+            ref = refs.at(k)
+            force = f_meas if cfg.force_source == "sensor" else est.force_N if cfg.force_source == "estimator" else None
             if cfg.normal_source == "surface":
                 normal = surf.normal(dyn.tip_position(q_meas)[:dim])
             else:
@@ -194,33 +211,31 @@ class Simulation:
             # 4. controller
             tau = np.asarray(self.controller.update(ControlInput(t, q_meas, est.qdot, force, normal, ref)))
             # 5. record
-            S["t_s"][k] = t
-            S["q_rad"][k], S["q_meas_rad"][k], S["qd_rad"][k] = q, q_meas, ref.qd
-            S["qdot_rad_s"][k], S["qdot_hat_rad_s"][k], S["qd_dot_rad_s"][k] = (
-                qdot,
-                est.qdot,
-                ref.qd_dot,
-            )
-            S["tau_Nm"][k] = tau
-            S["x_m"][k], S["xd_m"][k] = x, ref.xd[:dim]
-            S["force_N"][k], S["force_d_N"][k] = f_true, ref.force_N
+            c3 = clock()
+            r_t[k] = t
+            r_q[k] = q
+            r_qm[k] = q_meas
+            r_qdot[k] = qdot
+            r_qhat[k] = est.qdot
+            r_tau[k] = tau
+            r_x[k] = x
+            r_f[k] = f_true
             if est.force_N is not None:
-                S["force_hat_N"][k] = est.force_N
+                r_fhat[k] = est.force_N
             if f_meas is not None:
-                S["force_meas_N"][k] = f_meas
+                r_fmeas[k] = f_meas
             if force is not None:
-                S["force_used_N"][k] = force
-            S["normal"][k] = n_true
+                r_fused[k] = force
+            r_n[k] = n_true
             if est.normal is not None:
-                S["normal_hat"][k] = est.normal
+                r_nhat[k] = est.normal
             if normal is not None:
-                S["normal_used"][k] = normal
-            S["penetration_m"][k] = contact.penetration_m
-            S["surface_distance_m"][k] = surf.distance(x) if surf is not None else np.nan
-            S["in_contact"][k] = contact.active
+                r_nused[k] = normal
+            r_pen[k] = penetration
+            r_in[k] = active
             k_done = k
             # divergence and interruption
-            reason = self._diverged(q, qdot, tau, est.qdot, d)
+            reason = self._diverged(k, q, qdot, tau, est.qdot, d)
             if reason:
                 status = "diverged"
                 break
@@ -230,41 +245,83 @@ class Simulation:
             if progress is not None and k % 100 == 0:
                 progress(k)
             if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
+                self._fill_references(S, refs, k + 1)
                 rows(S, k + 1)
+            c4 = clock()
             if k == N - 1:
                 break
-            # 6. physics, torque held
+            # 6. physics, torque held; mj_forward above already did this step's position and
+            # velocity stages, so mj_step2 finishes the first physics step with the new torque
             d.ctrl[:] = tau
-            mujoco.mj_step(m, d, sub)
+            mujoco.mj_step2(m, d)
+            if sub > 1:
+                mujoco.mj_step(m, d, sub - 1)
             tau_prev = tau
+            if profile is not None:
+                c5 = clock()
+                stages["sensors"] += c1 - c0
+                stages["estimator"] += c2 - c1
+                stages["controller"] += c3 - c2
+                stages["record"] += c4 - c3
+                stages["physics"] += c5 - c4
         if progress is not None:
             progress(k_done)
-        wall = time.perf_counter() - wall0
+        wall = clock() - wall0
+        self._fill_references(S, refs, k_done + 1)
+        if surf is not None:
+            S["surface_distance_m"][: k_done + 1] = (
+                np.linalg.norm(S["x_m"][: k_done + 1] - surf._c, axis=1) - surf.radius
+            )
         if rows is not None:
             rows(S, k_done + 1)
+        if profile is not None:
+            profile.update(stages)
         series = {key: v[: k_done + 1] for key, v in S.items()}
-        return Result(series, status, reason, k_done * cfg.control_dt_s, wall)
+        return Result(series, status, reason, k_done * dt, wall)
 
-    def _diverged(self, q, qdot, tau, qdot_hat, d: mujoco.MjData) -> str:
-        for name, v in (
-            ("joint position", q),
-            ("joint velocity", qdot),
-            ("torque", tau),
-            ("velocity estimate", qdot_hat),
+    @staticmethod
+    def _fill_references(S: dict[str, np.ndarray], refs: ReferenceTable, k1: int) -> None:
+        """The references are known in advance: copy them into the record in one go."""
+        S["qd_rad"][:k1] = refs.qd[:k1]
+        S["qd_dot_rad_s"][:k1] = refs.qd_dot[:k1]
+        S["xd_m"][:k1] = refs.xd[:k1]
+        S["force_d_N"][:k1] = refs.force_N[:k1]
+
+    def _diverged(
+        self, k: int, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, qdot_hat: np.ndarray, d: mujoco.MjData
+    ) -> str:
+        """Why the run must stop now, or "". Cheap checks each step, the detail only on failure."""
+        v2 = qdot @ qdot
+        if not math.isfinite(q @ q + v2 + tau @ tau + qdot_hat @ qdot_hat):
+            for name, v in (
+                ("joint position", q),
+                ("joint velocity", qdot),
+                ("torque", tau),
+                ("velocity estimate", qdot_hat),
+            ):
+                if not np.all(np.isfinite(v)):
+                    return f"{name} is not finite"
+        vmax = self.config.max_joint_velocity_rad_s
+        if v2 > vmax * vmax:
+            fastest = float(np.max(np.abs(qdot)))
+            if fastest > vmax:
+                return f"joint velocity {fastest:.3g} rad/s exceeds the bound {vmax:g} rad/s"
+        # on a bad state MuJoCo warns and resets the data, which sets its clock back to 0
+        if abs(d.time - k * self.config.control_dt_s) > 0.5 * self.config.physics_dt_s or (
+            k % 50 == 0 and d.warning.number[_BAD_STATE].any()
         ):
-            if not np.all(np.isfinite(v)):
-                return f"{name} is not finite"
-        vmax = float(np.max(np.abs(qdot)))
-        if vmax > self.config.max_joint_velocity_rad_s:
-            return f"joint velocity {vmax:.3g} rad/s exceeds the bound {self.config.max_joint_velocity_rad_s:g} rad/s"
-        for w in (
-            mujoco.mjtWarning.mjWARN_BADQACC,
-            mujoco.mjtWarning.mjWARN_BADQVEL,
-            mujoco.mjtWarning.mjWARN_BADQPOS,
-        ):
-            if d.warning[int(w)].number > 0:
-                return f"MuJoCo warning {w.name} (the physics became unstable)"
+            w = next((w for w in _BAD_STATE_NAMES if d.warning.number[int(w)] > 0), None)
+            what = w.name if w is not None else "a reset of the simulation"
+            return f"MuJoCo warning {what} (the physics became unstable)"
         return ""
+
+
+_BAD_STATE_NAMES = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+)
+_BAD_STATE = np.array([int(w) for w in _BAD_STATE_NAMES])
 
 
 def is_finite_number(x: object) -> bool:

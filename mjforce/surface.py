@@ -38,7 +38,7 @@ class Surface(ABC):
     def normal(self, x: np.ndarray) -> np.ndarray:
         """J_phix: the unit outward normal at x (the normalised gradient)."""
         g = self.gradient(x)
-        return g / np.linalg.norm(g)
+        return g / math.sqrt(g @ g)
 
     def constraint_jacobian(self, x: np.ndarray, J: np.ndarray) -> np.ndarray:
         """J_phi(q) = J_phix J(q) (eq. 4), a 1 x n row, with J the task-space Jacobian."""
@@ -60,10 +60,7 @@ class Circle(Surface):
     def __post_init__(self) -> None:
         if not self.radius > 0 or not math.isfinite(self.radius):
             raise ValueError(f"radius must be a positive number of metres, got {self.radius}")
-
-    @property
-    def _c(self) -> np.ndarray:
-        return np.asarray(self.centre, dtype=float)
+        object.__setattr__(self, "_c", np.asarray(self.centre, dtype=float))  # cached: used per step
 
     def phi(self, x: np.ndarray) -> float:
         d = np.asarray(x[:2], dtype=float) - self._c
@@ -74,6 +71,10 @@ class Circle(Surface):
 
     def distance(self, x: np.ndarray) -> float:
         return float(np.linalg.norm(np.asarray(x[:2], dtype=float) - self._c) - self.radius)
+
+    def normal(self, x: np.ndarray) -> np.ndarray:
+        d = x[:2] - self._c  # the gradient 2 (x - c), normalised
+        return d / math.sqrt(d @ d)
 
     def closest_point(self, x: np.ndarray) -> np.ndarray:
         d = np.asarray(x[:2], dtype=float) - self._c
@@ -111,21 +112,20 @@ class Arc:
     def length(self) -> float:
         return abs(self.sweep) * self.circle.radius
 
-    def _theta(self, s: float) -> float:
-        return self.angle0 + math.copysign(s / self.circle.radius, self.sweep)
+    def _theta(self, s: np.ndarray | float) -> np.ndarray:
+        return self.angle0 + np.copysign(np.asarray(s, dtype=float) / self.circle.radius, self.sweep)
 
-    def point(self, s: float) -> np.ndarray:
-        """Position at arc length s, m."""
+    def point(self, s: np.ndarray | float) -> np.ndarray:
+        """Position at arc length s (one value or an array), m: shape (..., 2)."""
         th = self._theta(s)
-        return self.circle._c + self.circle.radius * np.array([math.cos(th), math.sin(th)])
+        return self.circle._c + self.circle.radius * np.stack([np.cos(th), np.sin(th)], axis=-1)
 
-    def kinematics(self, s: float, sd: float, sdd: float) -> tuple[np.ndarray, ...]:
-        """Position, velocity and acceleration of a point moving with s(t), sdot, sddot."""
+    def kinematics(self, s: np.ndarray, sd: np.ndarray, sdd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Position, velocity and acceleration (..., 2) of points moving with s(t), sdot, sddot."""
         r, sgn = self.circle.radius, math.copysign(1.0, self.sweep)
         th = self._theta(s)
-        c, si = math.cos(th), math.sin(th)
-        w, wd = sgn * sd / r, sgn * sdd / r  # angular rate and acceleration
-        p = self.circle._c + r * np.array([c, si])
-        v = r * w * np.array([-si, c])
-        a = r * wd * np.array([-si, c]) - r * w * w * np.array([c, si])
-        return p, v, a
+        radial = np.stack([np.cos(th), np.sin(th)], axis=-1)
+        tangent = np.stack([-np.sin(th), np.cos(th)], axis=-1)
+        w = (sgn * np.asarray(sd) / r)[..., None]  # angular rate
+        wd = (sgn * np.asarray(sdd) / r)[..., None]  # angular acceleration
+        return self.circle._c + r * radial, r * w * tangent, r * wd * tangent - r * w * w * radial

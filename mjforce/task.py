@@ -20,7 +20,6 @@ qd_ddot = J^-1 (xd_ddot - Jdot qd_dot).
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -31,16 +30,13 @@ from mjforce.dynamics import Dynamics
 from mjforce.surface import Arc
 
 
-def quintic(t: float, tf: float) -> tuple[float, float, float]:
-    """Normalised minimum-jerk law: (s, sdot, sddot) with s going 0 -> 1 over [0, tf]."""
-    if t <= 0:
-        return 0.0, 0.0, 0.0
-    if t >= tf:
-        return 1.0, 0.0, 0.0
-    u = t / tf
+def quintic(t: np.ndarray | float, tf: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised minimum-jerk law: (s, sdot, sddot) with s going 0 -> 1 over [0, tf], held outside."""
+    u = np.clip(np.asarray(t, dtype=float) / tf, 0.0, 1.0)
+    inside = (u > 0) & (u < 1)
     s = u**3 * (10 - 15 * u + 6 * u * u)
-    sd = 30 * u**2 * (1 - u) ** 2 / tf
-    sdd = 60 * u * (1 - u) * (1 - 2 * u) / tf**2
+    sd = np.where(inside, 30 * u**2 * (1 - u) ** 2 / tf, 0.0)
+    sdd = np.where(inside, 60 * u * (1 - u) * (1 - 2 * u) / tf**2, 0.0)
     return s, sd, sdd
 
 
@@ -60,14 +56,15 @@ class ForceProfile:
     value_N: float = 20.0
     table: tuple[tuple[float, float], ...] = ()
 
-    def __call__(self, t: float) -> float:
+    def __call__(self, t: np.ndarray | float) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
         if self.kind == "paper":  # eq. (36), held at its tf value after tf
-            u = min(t, self.tf_s) / self.tf_s
-            return 20.0 + 40.0 * math.cos(0.8 * math.pi * u) * math.sin(1.6 * math.pi * u)
+            u = np.minimum(t, self.tf_s) / self.tf_s
+            return 20.0 + 40.0 * np.cos(0.8 * np.pi * u) * np.sin(1.6 * np.pi * u)
         if self.kind == "constant":
-            return self.value_N
+            return np.full(t.shape, self.value_N)
         ts, fs = zip(*self.table, strict=True)
-        return float(np.interp(t, ts, fs))
+        return np.interp(t, ts, fs)
 
 
 class TwoLinkIK:
@@ -86,27 +83,59 @@ class TwoLinkIK:
         self.l2 = float(np.linalg.norm(pts[2] - pts[1]))
         self.base = pts[0][:2].copy()
         self.sign = -1.0 if elbow == "up" else 1.0
+        if not np.allclose(pts[2][:2], self.base + np.array([self.l1 + self.l2, 0.0]), atol=1e-9):
+            raise ValueError("closed-form IK needs both links along +x at q = 0 in the x-y plane")
 
     def reachable(self, x: np.ndarray) -> bool:
         r = float(np.linalg.norm(np.asarray(x) - self.base))
         return abs(self.l1 - self.l2) <= r <= self.l1 + self.l2
 
     def position(self, x: np.ndarray) -> np.ndarray:
-        px, py = np.asarray(x, dtype=float) - self.base
-        c2 = (px * px + py * py - self.l1**2 - self.l2**2) / (2 * self.l1 * self.l2)
-        if abs(c2) > 1:
-            raise ValueError(f"point {tuple(map(float, x))} is out of the arm's reach")
-        q2 = self.sign * math.acos(c2)
-        q1 = math.atan2(py, px) - math.atan2(self.l2 * math.sin(q2), self.l1 + self.l2 * math.cos(q2))
-        return np.array([q1, q2])
+        """Joint positions for tip positions x (..., 2), rad."""
+        x = np.asarray(x, dtype=float)
+        p = x - self.base
+        c2 = (np.sum(p * p, axis=-1) - self.l1**2 - self.l2**2) / (2 * self.l1 * self.l2)
+        if np.any(np.abs(c2) > 1):
+            bad = np.reshape(x, (-1, 2))[np.argmax(np.abs(np.reshape(c2, -1)))]
+            raise ValueError(f"point {tuple(map(float, bad))} is out of the arm's reach")
+        q2 = self.sign * np.arccos(c2)
+        q1 = np.arctan2(p[..., 1], p[..., 0]) - np.arctan2(self.l2 * np.sin(q2), self.l1 + self.l2 * np.cos(q2))
+        return np.stack([q1, q2], axis=-1)
 
     def solve(self, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray) -> tuple[np.ndarray, ...]:
-        """qd, qd_dot, qd_ddot for a task-space position, velocity, acceleration."""
+        """qd, qd_dot, qd_ddot for task-space positions, velocities, accelerations (..., 2).
+
+        With the planar Jacobian J = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]]:
+        qd_dot = J^-1 xd_dot, qd_ddot = J^-1 (xd_ddot - Jdot qd_dot).
+        """
         q = self.position(x)
-        J = self.dyn.tip_jacobian(q)[:2]
-        qd = np.linalg.solve(J, xd)
-        qdd = np.linalg.solve(J, xdd - self.dyn.tip_jdot_qdot(q, qd)[:2])
-        return q, qd, qdd
+        l1, l2 = self.l1, self.l2
+        s1, c1 = np.sin(q[..., 0]), np.cos(q[..., 0])
+        s12, c12 = np.sin(q[..., 0] + q[..., 1]), np.cos(q[..., 0] + q[..., 1])
+        a, b, c, d = -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
+        det = a * d - b * c
+
+        def inv(v: np.ndarray) -> np.ndarray:
+            return np.stack([(d * v[..., 0] - b * v[..., 1]) / det, (a * v[..., 1] - c * v[..., 0]) / det], -1)
+
+        qd = inv(xd)
+        w1, w12 = qd[..., 0], qd[..., 0] + qd[..., 1]
+        jdot_qd = np.stack([-l1 * c1 * w1**2 - l2 * c12 * w12**2, -l1 * s1 * w1**2 - l2 * s12 * w12**2], -1)
+        return q, qd, inv(xdd - jdot_qd)
+
+
+@dataclass(frozen=True)
+class ReferenceTable:
+    """References at many instants: arrays with time along the first axis (SI)."""
+
+    qd: np.ndarray
+    qd_dot: np.ndarray
+    qd_ddot: np.ndarray
+    xd: np.ndarray
+    force_N: np.ndarray
+
+    def at(self, k: int) -> Reference:
+        return Reference(self.qd[k], self.qd_dot[k], self.qd_ddot[k], self.xd[k], float(self.force_N[k]))
 
 
 class Task(ABC):
@@ -116,8 +145,12 @@ class Task(ABC):
     in_contact: bool = False
 
     @abstractmethod
+    def table(self, t: np.ndarray) -> ReferenceTable:
+        """The references at the instants t, s (computed once per run, vectorised)."""
+
     def reference(self, t: float) -> Reference:
-        """The references at time t, s."""
+        """The references at one instant t, s."""
+        return self.table(np.array([t])).at(0)
 
     @abstractmethod
     def path(self, points: int = 200) -> np.ndarray:
@@ -132,15 +165,15 @@ class SurfaceTask(Task):
     def __init__(self, arc: Arc, tf_s: float, force: ForceProfile, ik: TwoLinkIK) -> None:
         self.arc, self.tf, self.force, self.ik = arc, tf_s, force, ik
 
-    def reference(self, t: float) -> Reference:
+    def table(self, t: np.ndarray) -> ReferenceTable:
         s, sd, sdd = quintic(t, self.tf)
         S = self.arc.length
         x, xd, xdd = self.arc.kinematics(s * S, sd * S, sdd * S)
         q, qd, qdd = self.ik.solve(x, xd, xdd)
-        return Reference(qd=q, qd_dot=qd, qd_ddot=qdd, xd=x, force_N=self.force(t))
+        return ReferenceTable(q, qd, qdd, x, self.force(t))
 
     def path(self, points: int = 200) -> np.ndarray:
-        return np.array([self.arc.point(s) for s in np.linspace(0.0, self.arc.length, points)])
+        return self.arc.point(np.linspace(0.0, self.arc.length, points))
 
 
 class FreeTask(Task):
@@ -151,11 +184,12 @@ class FreeTask(Task):
         self.end = np.asarray(end, dtype=float)
         self.tf, self.ik = tf_s, ik
 
-    def reference(self, t: float) -> Reference:
+    def table(self, t: np.ndarray) -> ReferenceTable:
         s, sd, sdd = quintic(t, self.tf)
         d = self.end - self.start
-        q, qd, qdd = self.ik.solve(self.start + s * d, sd * d, sdd * d)
-        return Reference(qd=q, qd_dot=qd, qd_ddot=qdd, xd=self.start + s * d, force_N=0.0)
+        x = self.start + s[:, None] * d
+        q, qd, qdd = self.ik.solve(x, sd[:, None] * d, sdd[:, None] * d)
+        return ReferenceTable(q, qd, qdd, x, np.zeros(len(t)))
 
     def path(self, points: int = 200) -> np.ndarray:
         return self.start + np.linspace(0.0, 1.0, points)[:, None] * (self.end - self.start)

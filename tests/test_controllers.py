@@ -42,6 +42,26 @@ def _input(q: np.ndarray, force: float, normal: np.ndarray, force_d: float = 20.
     return ControlInput(0.0, q, np.zeros(2), force, normal, ref)
 
 
+def test_the_law_is_eq_29(paper: Robot) -> None:
+    """tau from update() equals eq. (29) written out with the matrix Q^ of eq. (32)."""
+    cfg = HybridConfig(Kp=(1000.0, 900.0), Kv=(10.0, 8.0), Ki=(990.0, 700.0), kFi=0.5)
+    ctl = HybridController(cfg, ControllerContext(paper.dynamics, 1e-3))
+    rng = np.random.default_rng(10)
+    normal = np.array([0.6, 0.8])
+    int_e1, delta_F = np.zeros(2), 0.0
+    for _ in range(20):
+        q, qd, qdot, qd_dot = (rng.uniform(-1, 1, 2) for _ in range(4))
+        force, force_d = rng.uniform(10, 50, 2)
+        ref = Reference(qd, qd_dot, np.zeros(2), np.zeros(2), force_d)
+        tau = ctl.update(ControlInput(0.0, q, qdot, force, normal, ref))
+        int_e1 = int_e1 + (q - qd) * 1e-3
+        delta_F += (force - force_d) * 1e-3
+        Jphi, Jpinv, Q = ctl.projections(q, normal)
+        Kp, Kv, Ki = (np.diag(g) for g in (cfg.Kp, cfg.Kv, cfg.Ki))
+        expected = -Kp @ (q - qd) - Kv @ (qdot - qd_dot) - Q @ Ki @ int_e1 - Jphi * force_d + Jpinv * cfg.kFi * delta_F
+        assert np.allclose(tau, expected, rtol=1e-12, atol=1e-12)
+
+
 def test_on_reference_the_law_presses_along_the_normal(paper: Robot) -> None:
     """At e1 = 0 with zero integrals: tau = -J_phi^T lambda_d, pressing into the surface."""
     ctl = HybridController(HybridConfig(), ControllerContext(paper.dynamics, 1e-3))

@@ -127,3 +127,16 @@ def test_properties_2_1_to_2_3(name: str) -> None:
         x, y = rng.normal(size=dyn.n), rng.normal(size=dyn.n)
         lhs, rhs = dyn.coriolis_matrix(q, x) @ y, dyn.coriolis_matrix(q, y) @ x
         assert relative_error(lhs, rhs) < 1e-10
+
+
+def test_acceleration_is_the_inverse_dynamics_without_friction(any_robot: Robot) -> None:
+    from mjforce.linalg import solve
+
+    dyn = any_robot.dynamics
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        q, v, tau = (rng.uniform(-2, 2, dyn.n) for _ in range(3))
+        expected = np.linalg.solve(dyn.mass_matrix(q), tau - dyn.bias(q, v))
+        assert relative_error(dyn.acceleration(q, v, tau), expected) < 1e-9
+        H = dyn.mass_matrix(q)
+        assert relative_error(solve(H, tau), np.linalg.solve(H, tau)) < 1e-12
