@@ -151,5 +151,6 @@ def build(sc: Scenario) -> Simulation:
         force_noise_N=sc["sensors.force_noise_N"],
         seed=sc["seed"],
         max_joint_velocity_rad_s=sc["simulation.max_joint_velocity_rad_s"],
+        record_every=sc["simulation.record_every"],
     )
     return Simulation(robot, surface, task, estimator, controller, cfg)

@@ -190,6 +190,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return code
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from mjforce.bench import format_table, run_bench, write_json
+
+    report = run_bench(quick=args.quick, repeats=args.repeats)
+    print(format_table(report))
+    if args.json:
+        write_json(report, Path(args.json))
+        print(f"written: {args.json}")
+    return EXIT_OK
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     from mjforce import registry
     from mjforce.scenario import built_in_names, load
@@ -248,6 +259,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress bars")
     _add_recording_flags(c)
     c.set_defaults(func=_cmd_compare)
+
+    b = sub.add_parser("bench", help="time the closed loop against raw MuJoCo stepping, side by side")
+    b.add_argument("--quick", action="store_true", help="0.5 s of simulation, one repetition (a smoke run)")
+    b.add_argument("--repeats", type=int, help="repetitions per case (default 3, quick 1)")
+    b.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    b.set_defaults(func=_cmd_bench)
 
     ls = sub.add_parser("list", help="built-in scenarios, installed estimators and controllers")
     ls.set_defaults(func=_cmd_list)

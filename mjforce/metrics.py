@@ -29,7 +29,11 @@ def _max_abs(x: np.ndarray) -> float | None:
 def compute(
     series: dict[str, np.ndarray], t_eval_s: float, control_dt_s: float, contact_task: bool = True
 ) -> dict[str, Any]:
-    """The metrics; force and contact ones are None for a free-motion task (no contact asked)."""
+    """The metrics; force and contact ones are None for a free-motion task (no contact asked).
+
+    ``control_dt_s`` is the time one recorded row stands for (the control period times
+    ``simulation.record_every``).
+    """
     t = series["t_s"]
     w = t >= t_eval_s
     if not np.any(w):  # a run that stopped before the window: use what there is

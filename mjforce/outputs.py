@@ -150,7 +150,7 @@ def run_scenario(
         "t_end_s": sim_time,
         "physics_dt_s": cfg.physics_dt_s,
         "control_dt_s": cfg.control_dt_s,
-        **compute(result.series, sc["simulation.t_eval_s"], cfg.control_dt_s, sim.task.in_contact),
+        **compute(result.series, sc["simulation.t_eval_s"], cfg.control_dt_s * cfg.record_every, sim.task.in_contact),
         "force_measured": sc["controller.force_source"] == "sensor",
         "wall_time_s": result.wall_time_s,
         "logging_s": recorder.seconds - logged_before if recorder is not None else None,

@@ -245,17 +245,17 @@ class RunLogger:
         self._scalars(f"{p}/position_error/norm", times, np.linalg.norm(err, axis=1))
 
         x = _3d(S["x_m"][sl])
-        arm = [self.dyn.joint_positions(q) for q in S["q_rad"][sl]]
+        joints = S["joints_m"][sl]
+        rows = k1 - k0
         rec.send_columns(
             f"{p}/world/arm",
             indexes=[times],
-            columns=rr.LineStrips3D.columns(strips=arm).partition([1] * len(arm)),
+            columns=rr.LineStrips3D.columns(strips=np.concatenate([joints, x[:, None]], axis=1)).partition([1] * rows),
         )
-        joints = np.concatenate([a[:-1] for a in arm])
         rec.send_columns(
             f"{p}/world/joints",
             indexes=[times],
-            columns=rr.Points3D.columns(positions=joints).partition([self.dyn.n] * len(arm)),
+            columns=rr.Points3D.columns(positions=joints.reshape(-1, 3)).partition([joints.shape[1]] * rows),
         )
         rec.send_columns(f"{p}/world/tip", indexes=[times], columns=rr.Points3D.columns(positions=x))
         self._arrow("force/true", times, x, _3d(S["normal"][sl] * S["force_N"][sl, None] * FORCE_SCALE_M_PER_N))

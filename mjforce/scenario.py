@@ -76,6 +76,7 @@ SCHEMA: dict[str, Field] = {
     "simulation.duration_s": Field("float", 10.0, _positive),
     "simulation.t_eval_s": Field("float", 1.0, _nonneg, help="start of the metrics window, s"),
     "simulation.max_joint_velocity_rad_s": Field("float", 50.0, _positive, help="divergence bound"),
+    "simulation.record_every": Field("int", 1, _positive, help="record one control step in this many"),
     "task.kind": Field("str", "surface", _one_of("surface", "free")),
     "task.start": Field("vec2", None, required=True, help="start point, m"),
     "task.end": Field("vec2", None, required=True, help="end point, m"),

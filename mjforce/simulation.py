@@ -54,6 +54,7 @@ class SimConfig:
         force_noise_N: bound of the uniform noise on the measured force.
         seed: seed of the noise generator.
         max_joint_velocity_rad_s: a faster joint means the run diverged.
+        record_every: record one control step in this many (long runs); 1 records all.
     """
 
     physics_dt_s: float = 1e-4
@@ -66,6 +67,7 @@ class SimConfig:
     force_noise_N: float = 0.0
     seed: int = 0
     max_joint_velocity_rad_s: float = 50.0
+    record_every: int = 1
 
     @property
     def substeps(self) -> int:
@@ -127,6 +129,7 @@ class Simulation:
             "qd_dot_rad_s": a(n),
             "tau_Nm": a(n),
             "x_m": a(dim),
+            "joints_m": a(n, 3),
             "xd_m": a(dim),
             "force_N": a(),
             "force_d_N": a(),
@@ -159,16 +162,19 @@ class Simulation:
         cfg, robot, m, d = self.config, self.robot, self.robot.mj, self.data
         dyn, surf, dim = robot.dynamics, self.surface, self.dim
         n, N, sub = robot.n, cfg.steps + 1, cfg.substeps
-        dt = cfg.control_dt_s
+        dt, every = cfg.control_dt_s, cfg.record_every
         rng = np.random.default_rng(cfg.seed)
-        S = self._allocate(N)
+        # one row every `every` control steps, plus one for the last step; memory grows with
+        # the rows recorded, not with the steps simulated
+        S = self._allocate((N - 1) // every + 2)
+        ks = np.zeros(len(S["t_s"]), dtype=np.int64)  # the control step of each row
         refs = self.task.table(np.arange(N) * dt)
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.q0
         self.estimator.reset()
         self.controller.reset()
         tau_prev = np.zeros(n)
-        status, reason, k_done = "ok", "", -1
+        status, reason, k_done, j = "ok", "", -1, -1
         uses_truth = type(self.estimator).uses_truth
         pos_noise, force_noise = cfg.position_noise_rad, cfg.force_noise_N
         site, g_surf, g_tip = robot.tip_site, robot.surface_geom, robot.tip_geom
@@ -180,7 +186,7 @@ class Simulation:
         r_qhat, r_tau, r_x, r_f = S["qdot_hat_rad_s"], S["tau_Nm"], S["x_m"], S["force_N"]
         r_fhat, r_fmeas, r_fused = S["force_hat_N"], S["force_meas_N"], S["force_used_N"]
         r_n, r_nhat, r_nused = S["normal"], S["normal_hat"], S["normal_used"]
-        r_pen, r_in = S["penetration_m"], S["in_contact"]
+        r_pen, r_in, r_joints = S["penetration_m"], S["in_contact"], S["joints_m"]
         wall0 = clock()
         for k in range(N):
             t = k * dt
@@ -210,46 +216,49 @@ class Simulation:
                 normal = est.normal if cfg.normal_source == "estimator" else None
             # 4. controller
             tau = np.asarray(self.controller.update(ControlInput(t, q_meas, est.qdot, force, normal, ref)))
-            # 5. record
+            # divergence and interruption: the step that ends a run is always recorded
             c3 = clock()
-            r_t[k] = t
-            r_q[k] = q
-            r_qm[k] = q_meas
-            r_qdot[k] = qdot
-            r_qhat[k] = est.qdot
-            r_tau[k] = tau
-            r_x[k] = x
-            r_f[k] = f_true
-            if est.force_N is not None:
-                r_fhat[k] = est.force_N
-            if f_meas is not None:
-                r_fmeas[k] = f_meas
-            if force is not None:
-                r_fused[k] = force
-            r_n[k] = n_true
-            if est.normal is not None:
-                r_nhat[k] = est.normal
-            if normal is not None:
-                r_nused[k] = normal
-            r_pen[k] = penetration
-            r_in[k] = active
             k_done = k
-            # divergence and interruption
             reason = self._diverged(k, q, qdot, tau, est.qdot, d)
             if reason:
                 status = "diverged"
-                break
-            if stop is not None and stop():
+            elif stop is not None and stop():
                 status, reason = "interrupted", "stopped by the user"
+            last = bool(reason) or k == N - 1
+            # 5. record
+            if k % every == 0 or last:
+                j += 1
+                ks[j] = k
+                r_t[j] = t
+                r_q[j] = q
+                r_qm[j] = q_meas
+                r_qdot[j] = qdot
+                r_qhat[j] = est.qdot
+                r_tau[j] = tau
+                r_x[j] = x
+                r_joints[j] = d.xanchor  # MuJoCo's joint positions, to draw the arm
+                r_f[j] = f_true
+                if est.force_N is not None:
+                    r_fhat[j] = est.force_N
+                if f_meas is not None:
+                    r_fmeas[j] = f_meas
+                if force is not None:
+                    r_fused[j] = force
+                r_n[j] = n_true
+                if est.normal is not None:
+                    r_nhat[j] = est.normal
+                if normal is not None:
+                    r_nused[j] = normal
+                r_pen[j] = penetration
+                r_in[j] = active
+            if last:
                 break
             if progress is not None and k % 100 == 0:
                 progress(k)
             if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
-                self._fill_references(S, refs, k + 1)
-                rows(S, k + 1)
+                self._fill_references(S, refs, ks, j + 1)
+                rows(S, j + 1)
             c4 = clock()
-            if k == N - 1:
-                break
             # 6. physics, torque held; mj_forward above already did this step's position and
             # velocity stages, so mj_step2 finishes the first physics step with the new torque
             d.ctrl[:] = tau
@@ -267,25 +276,25 @@ class Simulation:
         if progress is not None:
             progress(k_done)
         wall = clock() - wall0
-        self._fill_references(S, refs, k_done + 1)
+        rows_done = j + 1
+        self._fill_references(S, refs, ks, rows_done)
         if surf is not None:
-            S["surface_distance_m"][: k_done + 1] = (
-                np.linalg.norm(S["x_m"][: k_done + 1] - surf._c, axis=1) - surf.radius
-            )
+            S["surface_distance_m"][:rows_done] = np.linalg.norm(S["x_m"][:rows_done] - surf._c, axis=1) - surf.radius
         if rows is not None:
-            rows(S, k_done + 1)
+            rows(S, rows_done)
         if profile is not None:
             profile.update(stages)
-        series = {key: v[: k_done + 1] for key, v in S.items()}
+        series = {key: v[:rows_done] for key, v in S.items()}
         return Result(series, status, reason, k_done * dt, wall)
 
     @staticmethod
-    def _fill_references(S: dict[str, np.ndarray], refs: ReferenceTable, k1: int) -> None:
-        """The references are known in advance: copy them into the record in one go."""
-        S["qd_rad"][:k1] = refs.qd[:k1]
-        S["qd_dot_rad_s"][:k1] = refs.qd_dot[:k1]
-        S["xd_m"][:k1] = refs.xd[:k1]
-        S["force_d_N"][:k1] = refs.force_N[:k1]
+    def _fill_references(S: dict[str, np.ndarray], refs: ReferenceTable, ks: np.ndarray, rows: int) -> None:
+        """The references are known in advance: copy those of the recorded steps in one go."""
+        k = ks[:rows]
+        S["qd_rad"][:rows] = refs.qd[k]
+        S["qd_dot_rad_s"][:rows] = refs.qd_dot[k]
+        S["xd_m"][:rows] = refs.xd[k]
+        S["force_d_N"][:rows] = refs.force_N[k]
 
     def _diverged(
         self, k: int, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, qdot_hat: np.ndarray, d: mujoco.MjData

@@ -1,0 +1,51 @@
+"""Issue 6: the benchmark runs and writes valid JSON (no timing thresholds here: they live in
+the benchmark's own report, measured side by side)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+@pytest.mark.slow
+def test_bench_quick_writes_json(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    r = subprocess.run(
+        [sys.executable, "-m", "mjforce", "bench", "--quick", "--json", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    report = json.loads(out.read_text())
+    names = [c["case"] for c in report["cases"]]
+    assert names[0] == "(a) raw MuJoCo"
+    assert sum(n.startswith("(b)") for n in names) == 4 and sum(n.startswith("(c)") for n in names) == 2
+    for c in report["cases"]:
+        assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0
+    for c in report["cases"][1:]:
+        b = c["breakdown_us_per_control_step"]
+        assert {"physics", "sensors", "estimator", "controller", "model terms", "recording"} <= set(b)
+        assert c["peak_memory_MB"] > 0
+    assert set(report["targets"]) == {
+        "(b) without recording <= 2.0 x raw",
+        "(b) with recording <= 2.2 x raw",
+        "(c) <= 6 x raw",
+    }
+    assert "x raw" in r.stdout
+
+
+def test_record_every_bounds_the_rows(tmp_path: Path) -> None:
+    """Memory grows with what is recorded: one row in ten recorded gives a tenth of the rows,
+    and the last step is always kept."""
+    from mjforce.build import build
+    from mjforce.scenario import load
+
+    sim = build(load("paper-levant", ["simulation.duration_s=0.5", "simulation.record_every=10"]))
+    r = sim.run()
+    t = r.series["t_s"]
+    assert len(t) == 51 and t[-1] == pytest.approx(0.5) and t[1] == pytest.approx(0.01)
+    assert all(len(v) == 51 for v in r.series.values())
+    assert np.allclose(r.series["qd_rad"][1], sim.task.reference(0.01).qd)
