@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjforce.controller import ControlInput, Controller, ControllerContext
-from mjforce.params import per_joint, positive
+from mjforce.params import per_joint, positive, positive_number
 
 
 @dataclass(frozen=True)
@@ -41,8 +41,9 @@ class HybridConfig:
     kFi: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("Kp", "Kv", "Ki", "kFi"):
+        for name in ("Kp", "Kv", "Ki"):
             positive(name, getattr(self, name))
+        positive_number("kFi", self.kFi)
 
 
 class HybridController(Controller):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.params import positive
+from mjforce.params import positive_number
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ class DirtyDerivativeConfig:
     cutoff_hz: float = 50.0
 
     def __post_init__(self) -> None:
-        positive("cutoff_hz", self.cutoff_hz)
+        positive_number("cutoff_hz", self.cutoff_hz)
 
 
 class DirtyDerivative(Estimator):

@@ -44,7 +44,7 @@ from scipy.linalg import expm
 
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
 from mjforce.linalg import solve
-from mjforce.params import per_joint, positive
+from mjforce.params import per_joint, positive, positive_number
 
 
 def hurwitz_gains(p: int, Lambda: float) -> np.ndarray:
@@ -99,10 +99,11 @@ class GPIConfig:
             roots = np.roots(np.concatenate([[1.0], g]))
             if np.max(roots.real) >= 0:
                 raise ValueError("gains must make s^(p+2) + gains[0] s^(p+1) + ... Hurwitz")
-        if not (self.clutch_time_s >= 0 and math.isfinite(self.clutch_time_s)):
+        t_c = self.clutch_time_s
+        if isinstance(t_c, bool) or not isinstance(t_c, int | float) or not (t_c >= 0 and math.isfinite(t_c)):
             raise ValueError(f"clutch_time_s must be >= 0, got {self.clutch_time_s!r}")
-        positive("gamma", self.gamma)
-        positive("epsilon_N", self.epsilon_N)
+        positive_number("gamma", self.gamma)
+        positive_number("epsilon_N", self.epsilon_N)
         v = np.asarray(self.initial_normal, dtype=float)
         if v.ndim != 1 or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
             raise ValueError(f"initial_normal must be a non-zero vector, got {self.initial_normal!r}")

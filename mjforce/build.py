@@ -28,10 +28,6 @@ from mjforce.surface import Circle
 from mjforce.task import ForceProfile, FreeTask, SurfaceTask, Task, TwoLinkIK
 
 
-def _where(sc: Scenario, key: str) -> str:
-    return str(sc.source) if sc.source else "scenario"
-
-
 def load_model(sc: Scenario) -> Robot:
     """The model file, with the scenario's surface and friction written into it."""
     path = sc.model_path()
@@ -46,7 +42,7 @@ def load_model(sc: Scenario) -> Robot:
             if vals is None:
                 continue
             if len(vals) != len(joints):
-                raise InputError(f"{_where(sc, key)}: {key}: {len(vals)} values for {len(joints)} joints")
+                raise InputError(f"{sc.where(key)}: {key}: {len(vals)} values for {len(joints)} joints")
             for j, val in zip(joints, vals, strict=True):
                 setattr(j, attr, float(val))
         geom = spec.geom("surface")
@@ -58,7 +54,7 @@ def load_model(sc: Scenario) -> Robot:
             if sc["surface.radius"] is not None:
                 if sc["surface.radius"] <= tip_r:
                     raise InputError(
-                        f"{_where(sc, 'surface.radius')}: surface.radius: must exceed the tip radius {tip_r:g} m"
+                        f"{sc.where('surface.radius')}: surface.radius: must exceed the tip radius {tip_r:g} m"
                     )
                 geom.size = [sc["surface.radius"] - tip_r, *geom.size[1:]]
         mu = sc["surface.friction"]
@@ -69,37 +65,36 @@ def load_model(sc: Scenario) -> Robot:
     try:
         return load_mjcf(path, edit=edit)
     except InputError as e:
-        raise InputError(f"{_where(sc, 'model.file')}: model.file: {e}") from None
+        raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
 
 
 def build_task(sc: Scenario, robot: Robot, surface: Circle) -> Task:
-    where = _where(sc, "task")
     try:
         ik = TwoLinkIK(robot.dynamics, sc["task.elbow"])
     except ValueError as e:
-        raise InputError(f"{where}: task: {e}") from None
+        raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
     start, end = np.asarray(sc["task.start"]), np.asarray(sc["task.end"])
     for key, p in (("task.start", start), ("task.end", end)):
         if not ik.reachable(p):
-            raise InputError(f"{where}: {key}: {tuple(p)} is out of the arm's reach")
+            raise InputError(f"{sc.where(key)}: {key}: {tuple(p)} is out of the arm's reach")
     if sc["task.kind"] == "free":
         return FreeTask(start, end, sc["task.tf_s"], ik)
     try:
         arc = surface.arc(start, end)
     except ValueError as e:
         key = "task.start" if "start" in str(e) else "task.end"
-        raise InputError(f"{where}: {key}: {e}") from None
+        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
     prof = sc["force.profile"]
     force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
     return SurfaceTask(arc, sc["task.tf_s"], force, ik)
 
 
 def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
-    where = _where(sc, kind)
+    where = sc.where(f"{kind}.params")
     try:
         cls = registry.load(group, sc[f"{kind}.name"])
     except ValueError as e:
-        raise InputError(f"{where}: {kind}.name: {e}") from None
+        raise InputError(f"{sc.where(f'{kind}.name')}: {kind}.name: {e}") from None
     params = dict(sc[f"{kind}.params"])
     for k, v in params.items():
         if isinstance(v, list):
@@ -121,24 +116,27 @@ def build(sc: Scenario) -> Simulation:
     """Everything a run needs, checked."""
     robot = load_model(sc)
     if robot.surface is None:
-        raise InputError(f"{_where(sc, 'model.file')}: model.file: the model has no surface")
+        raise InputError(f"{sc.where('model.file')}: model.file: the model has no surface")
     surface = robot.surface
     task = build_task(sc, robot, surface)
     dt = sc["simulation.control_dt_s"]
     estimator = _plugin(sc, "estimator", registry.ESTIMATORS, EstimatorContext(robot.dynamics, dt, surface.dim))
     controller = _plugin(sc, "controller", registry.CONTROLLERS, ControllerContext(robot.dynamics, dt, surface.dim))
-    where = _where(sc, "controller")
+    where = sc.where("controller.force_source")
     if sc["controller.force_source"] == "estimator" and not type(estimator).estimates_force:
         raise InputError(
             f"{where}: controller.force_source: the estimator {sc['estimator.name']!r} does not estimate the force"
         )
     if sc["controller.normal_source"] == "estimator" and not type(estimator).estimates_normal:
+        where = sc.where("controller.normal_source")
         raise InputError(
             f"{where}: controller.normal_source: the estimator {sc['estimator.name']!r} does not estimate the normal"
         )
     if type(controller).needs_force and sc["controller.force_source"] == "none":
+        where = sc.where("controller.force_source")
         raise InputError(f"{where}: controller.force_source: {sc['controller.name']!r} needs a force")
     if type(controller).needs_normal and sc["controller.normal_source"] == "none":
+        where = sc.where("controller.normal_source")
         raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
     cfg = SimConfig(
         physics_dt_s=sc["simulation.physics_dt_s"],
@@ -152,5 +150,7 @@ def build(sc: Scenario) -> Simulation:
         seed=sc["seed"],
         max_joint_velocity_rad_s=sc["simulation.max_joint_velocity_rad_s"],
         record_every=sc["simulation.record_every"],
+        contact_loss_limit_s=sc["simulation.contact_loss_limit_s"],
+        contact_loss_fails=sc["simulation.contact_loss_fails"],
     )
     return Simulation(robot, surface, task, estimator, controller, cfg)

@@ -112,6 +112,11 @@ def _add_recording_flags(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _warn(o) -> None:
+    for w in o.result.warnings:
+        print(f"mjforce: warning: {o.scenario.name}: {w}", file=sys.stderr)
+
+
 def _status_code(status: str) -> int:
     return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
 
@@ -148,6 +153,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         if recorder is not None:
             recorder.close()
+    _warn(o)
     print(_summary(o))
     return _status_code(o.metrics["status"])
 
@@ -176,10 +182,20 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             for sc, sim in zip(scenarios, sims, strict=True):
                 if interrupt():
                     break
-                o = _run_one(sc, sim, out / sc.name, True, args.quiet, interrupt, recorder)
+                try:
+                    o = _run_one(sc, sim, out / sc.name, True, args.quiet, interrupt, recorder)
+                except Exception as e:  # one failing scheme does not stop the others
+                    if args.debug:
+                        raise
+                    print(f"mjforce: error: {sc.name}: {type(e).__name__}: {e}", file=sys.stderr)
+                    outcomes[sc.name] = {"status": "failed", "reason": f"{type(e).__name__}: {e}"}
+                    code = max(code, EXIT_FAILED) if code != EXIT_INTERRUPTED else code
+                    continue
                 outcomes[sc.name] = o
+                _warn(o)
                 print(_summary(o))
-                code = EXIT_INTERRUPTED if code == EXIT_INTERRUPTED else max(code, _status_code(o.metrics["status"]))
+                status_code = _status_code(o.metrics["status"])
+                code = EXIT_INTERRUPTED if EXIT_INTERRUPTED in (code, status_code) else max(code, status_code)
     finally:
         if recorder is not None:
             recorder.close()
@@ -280,6 +296,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"mjforce: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # outside a run (a run catches Ctrl-C itself and writes its outputs)
+        print("mjforce: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as e:
+        if args.debug:
+            raise
+        print(f"mjforce: error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-CONTACT_GRACE_S = 0.1  #: contact_lost_s counts the time out of contact after this
+from mjforce.simulation import CONTACT_GRACE_S  # contact_lost_s counts the time out of contact after it
 
 
 def _rms(x: np.ndarray) -> float | None:

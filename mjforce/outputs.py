@@ -142,6 +142,8 @@ def run_scenario(
     metrics = {
         "status": result.status,
         "reason": result.reason or None,
+        "stopped_at_s": result.t_end_s if result.status != "ok" else None,
+        "warnings": result.warnings,
         "scenario": sc.name,
         "estimator": sc["estimator.name"],
         "controller": sc["controller.name"],

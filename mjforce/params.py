@@ -6,6 +6,7 @@ Each raises ``ValueError`` with a message that starts with the parameter's name.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,10 @@ def build_config(config_cls: type, params: dict[str, Any]) -> Any:
 
 def per_joint(name: str, value: float | list[float] | np.ndarray, n: int) -> np.ndarray:
     """A per-joint parameter given as one number or as n numbers."""
-    a = np.atleast_1d(np.asarray(value, dtype=float))
+    try:
+        a = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be one number or {n} numbers (one per joint), got {value!r}") from None
     if a.size == 1:
         return np.full(n, float(a[0]))
     if a.shape != (n,):
@@ -31,7 +35,17 @@ def per_joint(name: str, value: float | list[float] | np.ndarray, n: int) -> np.
 
 
 def positive(name: str, value: Any) -> None:
-    """Raise ValueError naming the parameter unless every entry is finite and > 0."""
+    """Raise ValueError naming the parameter unless every entry is a finite number > 0."""
+    if isinstance(value, bool | str) or (
+        isinstance(value, list | tuple) and any(isinstance(v, bool | str) for v in value)
+    ):
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
     a = np.atleast_1d(np.asarray(value, dtype=float))
     if a.size == 0 or not np.all(np.isfinite(a)) or not np.all(a > 0):
         raise ValueError(f"{name} must be positive and finite, got {value!r}")
+
+
+def positive_number(name: str, value: Any) -> None:
+    """Raise ValueError naming the parameter unless it is one finite number > 0."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be one positive number, got {value!r}")

@@ -21,7 +21,7 @@ import itertools
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -77,6 +77,10 @@ SCHEMA: dict[str, Field] = {
     "simulation.t_eval_s": Field("float", 1.0, _nonneg, help="start of the metrics window, s"),
     "simulation.max_joint_velocity_rad_s": Field("float", 50.0, _positive, help="divergence bound"),
     "simulation.record_every": Field("int", 1, _positive, help="record one control step in this many"),
+    "simulation.contact_loss_limit_s": Field(
+        "float", 0.2, _positive, help="this long out of contact in all is reported"
+    ),
+    "simulation.contact_loss_fails": Field("bool", False, help="and ends the run (status contact_lost)"),
     "task.kind": Field("str", "surface", _one_of("surface", "free")),
     "task.start": Field("vec2", None, required=True, help="start point, m"),
     "task.end": Field("vec2", None, required=True, help="end point, m"),
@@ -182,9 +186,14 @@ class Scenario:
     name: str
     source: Path | None
     values: dict[str, Any]
+    origins: dict[str, str] = field(default_factory=dict)  #: key -> the file or "--set key"
 
     def __getitem__(self, key: str) -> Any:
         return self.values[key]
+
+    def where(self, key: str) -> str:
+        """Where the key's value came from, for error messages: the file or the override."""
+        return self.origins.get(key, str(self.source) if self.source else "scenario")
 
     def model_path(self) -> Path:
         from mjforce.model import MODELS_DIR
@@ -254,12 +263,12 @@ def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
             continue
         values[key] = value
     where_file = str(path) if path else "scenario"
-    for key, field in SCHEMA.items():
-        if key in values or field.kind == "table":
+    for key, spec in SCHEMA.items():
+        if key in values or spec.kind == "table":
             continue
-        if field.required:
+        if spec.required:
             raise InputError(f"{where_file}: {key}: missing (required)")
-        values[key] = field.default
+        values[key] = spec.default
     for table, entries in params.items():
         for name, (v, where) in entries.items():
             if isinstance(v, float) and not math.isfinite(v):
@@ -268,7 +277,8 @@ def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
         values[table + ".where"] = {name: w for name, (_, w) in entries.items()}
     _cross_checks(values, where_file, flat)
     values["name"] = values["name"] or (path.stem if path else "scenario")
-    return Scenario(name=values["name"], source=path, values=values)
+    origins = {key: where for key, (_, where) in flat.items()}
+    return Scenario(name=values["name"], source=path, values=values, origins=origins)
 
 
 def _where(flat: dict[str, tuple[Any, str]], key: str, default: str) -> str:

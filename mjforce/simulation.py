@@ -36,6 +36,7 @@ from mjforce.surface import Surface
 from mjforce.task import ReferenceTable, Task
 
 FORCE_SOURCES = ("sensor", "estimator", "none")
+CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s
 NORMAL_SOURCES = ("surface", "estimator", "none")
 
 
@@ -55,6 +56,9 @@ class SimConfig:
         seed: seed of the noise generator.
         max_joint_velocity_rad_s: a faster joint means the run diverged.
         record_every: record one control step in this many (long runs); 1 records all.
+        contact_loss_limit_s: in a contact task, this much time out of contact in all (after the
+            first 0.1 s) is reported: a warning, or the end of the run if contact_loss_fails.
+        contact_loss_fails: losing contact that long ends the run with status "contact_lost".
     """
 
     physics_dt_s: float = 1e-4
@@ -68,6 +72,8 @@ class SimConfig:
     seed: int = 0
     max_joint_velocity_rad_s: float = 50.0
     record_every: int = 1
+    contact_loss_limit_s: float = 0.2
+    contact_loss_fails: bool = False
 
     @property
     def substeps(self) -> int:
@@ -84,11 +90,11 @@ class Result:
     """A finished (or stopped) run: its time series and how it ended."""
 
     series: dict[str, np.ndarray]
-    status: str = "ok"  #: "ok", "diverged" or "interrupted"
+    status: str = "ok"  #: "ok", "diverged", "contact_lost", "failed" or "interrupted"
     reason: str = ""
     t_end_s: float = 0.0
     wall_time_s: float = 0.0
-    info: dict[str, object] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
 
 class Simulation:
@@ -175,6 +181,8 @@ class Simulation:
         self.controller.reset()
         tau_prev = np.zeros(n)
         status, reason, k_done, j = "ok", "", -1, -1
+        warnings: list[str] = []
+        contact_task, out_of_contact, warned = self.task.in_contact, 0.0, False
         uses_truth = type(self.estimator).uses_truth
         pos_noise, force_noise = cfg.position_noise_rad, cfg.force_noise_N
         site, g_surf, g_tip = robot.tip_site, robot.surface_geom, robot.tip_geom
@@ -189,90 +197,105 @@ class Simulation:
         r_pen, r_in, r_joints = S["penetration_m"], S["in_contact"], S["joints_m"]
         wall0 = clock()
         for k in range(N):
-            t = k * dt
-            # 1. sensors (the torque of the last period still held)
-            c0 = clock()
-            mujoco.mj_forward(m, d)
-            q = d.qpos.copy()
-            qdot = d.qvel.copy()
-            q_meas = q + pos_noise * rng.uniform(-1, 1, n) if pos_noise else q
-            active, f_true, penetration = contact_force(m, d, g_surf, g_tip)
-            x = d.site_xpos[site][:dim].copy()
-            f_meas = None
-            if cfg.force_sensor:
-                f_meas = f_true + force_noise * rng.uniform(-1, 1) if force_noise else f_true
-            n_true = surf.normal(x) if surf is not None else nan_normal
-            truth = GroundTruth(qdot, f_true, n_true, active) if uses_truth else None
-            # 2. estimator
-            c1 = clock()
-            est = self.estimator.update(Measurement(t, q_meas, tau_prev, f_meas, truth))
-            # 3. references and sources
-            c2 = clock()
-            ref = refs.at(k)
-            force = f_meas if cfg.force_source == "sensor" else est.force_N if cfg.force_source == "estimator" else None
-            if cfg.normal_source == "surface":
-                normal = surf.normal(dyn.tip_position(q_meas)[:dim])
-            else:
-                normal = est.normal if cfg.normal_source == "estimator" else None
-            # 4. controller
-            tau = np.asarray(self.controller.update(ControlInput(t, q_meas, est.qdot, force, normal, ref)))
-            # divergence and interruption: the step that ends a run is always recorded
-            c3 = clock()
-            k_done = k
-            reason = self._diverged(k, q, qdot, tau, est.qdot, d)
-            if reason:
-                status = "diverged"
-            elif stop is not None and stop():
-                status, reason = "interrupted", "stopped by the user"
-            last = bool(reason) or k == N - 1
-            # 5. record
-            if k % every == 0 or last:
-                j += 1
-                ks[j] = k
-                r_t[j] = t
-                r_q[j] = q
-                r_qm[j] = q_meas
-                r_qdot[j] = qdot
-                r_qhat[j] = est.qdot
-                r_tau[j] = tau
-                r_x[j] = x
-                r_joints[j] = d.xanchor  # MuJoCo's joint positions, to draw the arm
-                r_f[j] = f_true
-                if est.force_N is not None:
-                    r_fhat[j] = est.force_N
-                if f_meas is not None:
-                    r_fmeas[j] = f_meas
-                if force is not None:
-                    r_fused[j] = force
-                r_n[j] = n_true
-                if est.normal is not None:
-                    r_nhat[j] = est.normal
-                if normal is not None:
-                    r_nused[j] = normal
-                r_pen[j] = penetration
-                r_in[j] = active
-            if last:
+            try:
+                t = k * dt
+                # 1. sensors (the torque of the last period still held)
+                c0 = clock()
+                mujoco.mj_forward(m, d)
+                q = d.qpos.copy()
+                qdot = d.qvel.copy()
+                q_meas = q + pos_noise * rng.uniform(-1, 1, n) if pos_noise else q
+                active, f_true, penetration = contact_force(m, d, g_surf, g_tip)
+                x = d.site_xpos[site][:dim].copy()
+                f_meas = None
+                if cfg.force_sensor:
+                    f_meas = f_true + force_noise * rng.uniform(-1, 1) if force_noise else f_true
+                n_true = surf.normal(x) if surf is not None else nan_normal
+                truth = GroundTruth(qdot, f_true, n_true, active) if uses_truth else None
+                # 2. estimator
+                c1 = clock()
+                est = self.estimator.update(Measurement(t, q_meas, tau_prev, f_meas, truth))
+                # 3. references and sources
+                c2 = clock()
+                ref = refs.at(k)
+                force = (
+                    f_meas if cfg.force_source == "sensor" else est.force_N if cfg.force_source == "estimator" else None
+                )
+                if cfg.normal_source == "surface":
+                    normal = surf.normal(dyn.tip_position(q_meas)[:dim])
+                else:
+                    normal = est.normal if cfg.normal_source == "estimator" else None
+                # 4. controller
+                tau = np.asarray(self.controller.update(ControlInput(t, q_meas, est.qdot, force, normal, ref)))
+                # divergence and interruption: the step that ends a run is always recorded
+                c3 = clock()
+                k_done = k
+                reason = self._diverged(k, q, qdot, tau, est.qdot, d)
+                if reason:
+                    status = "diverged"
+                elif stop is not None and stop():
+                    status, reason = "interrupted", "stopped by the user"
+                elif contact_task and t >= CONTACT_GRACE_S and not active:
+                    out_of_contact += dt  # counted like the metric contact_lost_s
+                    if out_of_contact >= cfg.contact_loss_limit_s - 1e-12 and not warned:
+                        lost = f"out of contact for {out_of_contact:.3g} s in all by t = {t:.3f} s"
+                        if cfg.contact_loss_fails:
+                            status, reason = "contact_lost", lost
+                        else:
+                            warnings.append(lost)
+                            warned = True
+                last = bool(reason) or k == N - 1
+                # 5. record
+                if k % every == 0 or last:
+                    j += 1
+                    ks[j] = k
+                    r_t[j] = t
+                    r_q[j] = q
+                    r_qm[j] = q_meas
+                    r_qdot[j] = qdot
+                    r_qhat[j] = est.qdot
+                    r_tau[j] = tau
+                    r_x[j] = x
+                    r_joints[j] = d.xanchor  # MuJoCo's joint positions, to draw the arm
+                    r_f[j] = f_true
+                    if est.force_N is not None:
+                        r_fhat[j] = est.force_N
+                    if f_meas is not None:
+                        r_fmeas[j] = f_meas
+                    if force is not None:
+                        r_fused[j] = force
+                    r_n[j] = n_true
+                    if est.normal is not None:
+                        r_nhat[j] = est.normal
+                    if normal is not None:
+                        r_nused[j] = normal
+                    r_pen[j] = penetration
+                    r_in[j] = active
+                if last:
+                    break
+                if progress is not None and k % 100 == 0:
+                    progress(k)
+                if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
+                    self._fill_references(S, refs, ks, j + 1)
+                    rows(S, j + 1)
+                c4 = clock()
+                # 6. physics, torque held; mj_forward above already did this step's position and
+                # velocity stages, so mj_step2 finishes the first physics step with the new torque
+                d.ctrl[:] = tau
+                mujoco.mj_step2(m, d)
+                if sub > 1:
+                    mujoco.mj_step(m, d, sub - 1)
+                tau_prev = tau
+                if profile is not None:
+                    c5 = clock()
+                    stages["sensors"] += c1 - c0
+                    stages["estimator"] += c2 - c1
+                    stages["controller"] += c3 - c2
+                    stages["record"] += c4 - c3
+                    stages["physics"] += c5 - c4
+            except Exception as e:  # a plugin (or the physics) failed: keep what is recorded
+                status, reason = "failed", f"{type(e).__name__} at t = {k * dt:.4f} s: {e}"
                 break
-            if progress is not None and k % 100 == 0:
-                progress(k)
-            if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
-                self._fill_references(S, refs, ks, j + 1)
-                rows(S, j + 1)
-            c4 = clock()
-            # 6. physics, torque held; mj_forward above already did this step's position and
-            # velocity stages, so mj_step2 finishes the first physics step with the new torque
-            d.ctrl[:] = tau
-            mujoco.mj_step2(m, d)
-            if sub > 1:
-                mujoco.mj_step(m, d, sub - 1)
-            tau_prev = tau
-            if profile is not None:
-                c5 = clock()
-                stages["sensors"] += c1 - c0
-                stages["estimator"] += c2 - c1
-                stages["controller"] += c3 - c2
-                stages["record"] += c4 - c3
-                stages["physics"] += c5 - c4
         if progress is not None:
             progress(k_done)
         wall = clock() - wall0
@@ -285,7 +308,7 @@ class Simulation:
         if profile is not None:
             profile.update(stages)
         series = {key: v[:rows_done] for key, v in S.items()}
-        return Result(series, status, reason, k_done * dt, wall)
+        return Result(series, status, reason, k_done * dt, wall, warnings)
 
     @staticmethod
     def _fill_references(S: dict[str, np.ndarray], refs: ReferenceTable, ks: np.ndarray, rows: int) -> None:
