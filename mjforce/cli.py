@@ -146,13 +146,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sim = build(sc)
     out = Path(args.out) if args.out else _default_out(sc.name)
     prepare_folder(out, args.force)
-    recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name)
-    try:
-        with _Interrupt() as interrupt:
+    # from the moment the folder exists, Ctrl-C ends the run cleanly: it writes what it has
+    with _Interrupt() as interrupt:
+        recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name)
+        try:
             o = _run_one(sc, sim, out, True, args.quiet, interrupt, recorder)
-    finally:
-        if recorder is not None:
-            recorder.close()
+        finally:
+            if recorder is not None:
+                recorder.close()
     _warn(o)
     print(_summary(o))
     return _status_code(o.metrics["status"])
@@ -174,11 +175,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     sims = [build(sc) for sc in scenarios]  # every scenario checked before any run
     out = Path(args.out) if args.out else _default_out("compare")
     prepare_folder(out, args.force)
-    recorder = _recorder(args, out, labels, max(s.robot.n for s in sims), "compare " + " ".join(labels))
     outcomes: dict = {}
     code = EXIT_OK
-    try:
-        with _Interrupt() as interrupt:
+    with _Interrupt() as interrupt:
+        recorder = _recorder(args, out, labels, max(s.robot.n for s in sims), "compare " + " ".join(labels))
+        try:
             for sc, sim in zip(scenarios, sims, strict=True):
                 if interrupt():
                     break
@@ -196,9 +197,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 print(_summary(o))
                 status_code = _status_code(o.metrics["status"])
                 code = EXIT_INTERRUPTED if EXIT_INTERRUPTED in (code, status_code) else max(code, status_code)
-    finally:
-        if recorder is not None:
-            recorder.close()
+        finally:
+            if recorder is not None:
+                recorder.close()
     md = write_comparison(outcomes, out, scenarios[0]["simulation.t_eval_s"])
     print()
     print(md, end="")

@@ -10,7 +10,7 @@ schemes of a ``compare`` sit side by side in one recording):
 
     world/surface                 the circle (static)
     world/tip_path/desired        the planned path (static)
-    world/tip_path/actual         the path the tip took (static, grows per chunk)
+    world/tip_path/actual         the path the tip took (static, at most 5000 points)
     world/arm, world/joints       the links and joints at each step
     world/tip                     the tip point
     world/force/true|estimated    the contact force as an arrow (1 mm per N)
@@ -39,6 +39,8 @@ from mjforce.dynamics import Dynamics
 from mjforce.surface import Circle
 
 TIMELINE = "sim_time"
+SEND_BLOCK = 20_000  #: rows sent to Rerun at a time
+PATH_POINTS = 5_000  #: points at most in the drawn path of the tip
 FORCE_SCALE_M_PER_N = 1e-3
 NORMAL_LENGTH_M = 0.03
 TRUTH, ESTIMATE, DESIRED, MEASURED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189)
@@ -219,10 +221,22 @@ class RunLogger:
         self.rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=values))
 
     def send(self, S: dict[str, np.ndarray], k1: int) -> None:
-        """Send rows [sent, k1) of the run's arrays."""
-        k0 = self.sent
-        if k1 <= k0:
+        """Send rows [sent, k1) of the run's arrays, in blocks that bound the memory it takes."""
+        if k1 <= self.sent:
             return
+        while self.sent < k1:
+            self._send_block(S, min(k1, self.sent + SEND_BLOCK))
+        t0 = time.perf_counter()
+        # the path so far, as one static strip of at most PATH_POINTS points (drawing only)
+        every = max(1, k1 // PATH_POINTS)
+        path = np.concatenate([S["x_m"][:k1:every], S["x_m"][k1 - 1 : k1]])
+        self.rec.log(
+            f"{self.p}/world/tip_path/actual", rr.LineStrips3D([_3d(path)], colors=[TRUTH], radii=0.001), static=True
+        )
+        self.recorder.seconds += time.perf_counter() - t0
+
+    def _send_block(self, S: dict[str, np.ndarray], k1: int) -> None:
+        k0 = self.sent
         t0 = time.perf_counter()
         rec, p = self.rec, self.p
         sl = slice(k0, k1)
@@ -262,11 +276,6 @@ class RunLogger:
         f_hat = S["force_hat_N"][sl, None] * FORCE_SCALE_M_PER_N
         self._arrow("force/estimated", times, x, _3d(S["normal_hat"][sl] * f_hat))
         self._arrow("normal/estimated", times, x, _3d(S["normal_hat"][sl] * NORMAL_LENGTH_M))
-        rec.log(
-            f"{p}/world/tip_path/actual",
-            rr.LineStrips3D([_3d(S["x_m"][:k1])], colors=[TRUTH], radii=0.001),
-            static=True,
-        )
         self.sent = k1
         self.recorder.seconds += time.perf_counter() - t0
 

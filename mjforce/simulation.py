@@ -33,10 +33,11 @@ from mjforce.estimator import Estimator, GroundTruth, Measurement
 from mjforce.model import Robot
 from mjforce.sensors import contact_force
 from mjforce.surface import Surface
-from mjforce.task import ReferenceTable, Task
+from mjforce.task import Task
 
 FORCE_SOURCES = ("sensor", "estimator", "none")
 CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s
+REFERENCE_BLOCK = 10_000  #: control steps of references computed at a time
 NORMAL_SOURCES = ("surface", "estimator", "none")
 
 
@@ -174,7 +175,8 @@ class Simulation:
         # the rows recorded, not with the steps simulated
         S = self._allocate((N - 1) // every + 2)
         ks = np.zeros(len(S["t_s"]), dtype=np.int64)  # the control step of each row
-        refs = self.task.table(np.arange(N) * dt)
+        # references are computed ahead in blocks (vectorised), so a long run never holds them all
+        refs, refs_from = None, 0
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.q0
         self.estimator.reset()
@@ -217,7 +219,10 @@ class Simulation:
                 est = self.estimator.update(Measurement(t, q_meas, tau_prev, f_meas, truth))
                 # 3. references and sources
                 c2 = clock()
-                ref = refs.at(k)
+                if refs is None or k - refs_from >= REFERENCE_BLOCK:
+                    refs_from = k
+                    refs = self.task.table(np.arange(k, min(k + REFERENCE_BLOCK, N)) * dt)
+                ref = refs.at(k - refs_from)
                 force = (
                     f_meas if cfg.force_source == "sensor" else est.force_N if cfg.force_source == "estimator" else None
                 )
@@ -276,7 +281,7 @@ class Simulation:
                 if progress is not None and k % 100 == 0:
                     progress(k)
                 if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
-                    self._fill_references(S, refs, ks, j + 1)
+                    self._fill_references(S, ks, j + 1, dt)
                     rows(S, j + 1)
                 c4 = clock()
                 # 6. physics, torque held; mj_forward above already did this step's position and
@@ -300,7 +305,7 @@ class Simulation:
             progress(k_done)
         wall = clock() - wall0
         rows_done = j + 1
-        self._fill_references(S, refs, ks, rows_done)
+        self._fill_references(S, ks, rows_done, dt)
         if surf is not None:
             S["surface_distance_m"][:rows_done] = np.linalg.norm(S["x_m"][:rows_done] - surf._c, axis=1) - surf.radius
         if rows is not None:
@@ -310,14 +315,14 @@ class Simulation:
         series = {key: v[:rows_done] for key, v in S.items()}
         return Result(series, status, reason, k_done * dt, wall, warnings)
 
-    @staticmethod
-    def _fill_references(S: dict[str, np.ndarray], refs: ReferenceTable, ks: np.ndarray, rows: int) -> None:
-        """The references are known in advance: copy those of the recorded steps in one go."""
-        k = ks[:rows]
-        S["qd_rad"][:rows] = refs.qd[k]
-        S["qd_dot_rad_s"][:rows] = refs.qd_dot[k]
-        S["xd_m"][:rows] = refs.xd[k]
-        S["force_d_N"][:rows] = refs.force_N[k]
+    def _fill_references(self, S: dict[str, np.ndarray], ks: np.ndarray, rows: int, dt: float) -> None:
+        """The references of the recorded steps, in one vectorised go (the same function the
+        loop used, at the same instants, so the same numbers)."""
+        refs = self.task.table(ks[:rows] * dt)
+        S["qd_rad"][:rows] = refs.qd
+        S["qd_dot_rad_s"][:rows] = refs.qd_dot
+        S["xd_m"][:rows] = refs.xd
+        S["force_d_N"][:rows] = refs.force_N
 
     def _diverged(
         self, k: int, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, qdot_hat: np.ndarray, d: mujoco.MjData
