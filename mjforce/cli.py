@@ -98,7 +98,12 @@ def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, 
     return Recorder(opts, prefixes, n, name) if opts.enabled else None
 
 
-def _add_recording_flags(p: argparse.ArgumentParser) -> None:
+def _add_run_flags(p: argparse.ArgumentParser, default_out: str) -> None:
+    """The options run and compare share: output, overrides, progress and the recording."""
+    p.add_argument("--out", help=f"output folder (default {default_out})")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key (repeatable)")
+    p.add_argument("--force", action="store_true", help="write into an existing output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("Rerun recording")
     g.add_argument("--no-rrd", action="store_true", help="do not write recording.rrd")
     g.add_argument("--rrd", metavar="PATH", help="write the recording here instead of <out>/recording.rrd")
@@ -255,26 +260,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run one scenario headless and write its outputs")
     r.add_argument("scenario", help="a built-in scenario name or a .toml file")
-    r.add_argument("--out", help="output folder (default runs/<scenario>-<timestamp>)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one key")
-    r.add_argument("--force", action="store_true", help="write into an existing output folder")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_recording_flags(r)
+    _add_run_flags(r, "runs/<scenario>-<timestamp>")
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser("compare", help="run several scenarios and tabulate them ('paper': the two schemes)")
     c.add_argument("scenarios", nargs="+", help="scenario names or files, or 'paper'")
-    c.add_argument("--out", help="output folder (default runs/compare-<timestamp>)")
-    c.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a key in every scenario",
-    )
-    c.add_argument("--force", action="store_true", help="write into an existing output folder")
-    c.add_argument("--quiet", action="store_true", help="no progress bars")
-    _add_recording_flags(c)
+    _add_run_flags(c, "runs/compare-<timestamp>")
     c.set_defaults(func=_cmd_compare)
 
     b = sub.add_parser("bench", help="time the closed loop against raw MuJoCo stepping, side by side")

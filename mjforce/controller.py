@@ -11,13 +11,13 @@ Controllers are found by name in the entry-point group ``mjforce.controllers``.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
-from mjforce.dynamics import Dynamics
+from mjforce.plugin import Plugin, PluginContext
 
 
 @dataclass(frozen=True)
@@ -59,38 +59,16 @@ class ControlInput:
     ref: Reference
 
 
-@dataclass(frozen=True)
-class ControllerContext:
-    """What a controller may know at construction: the analytic model and the period (s)."""
-
-    dynamics: Dynamics
-    dt: float
-    task_dim: int = 2
-
-    @property
-    def n(self) -> int:
-        return self.dynamics.n
+#: what a controller may know at construction
+ControllerContext = PluginContext
 
 
-class Controller(ABC):
+class Controller(Plugin):
     """Base class of every controller plugin."""
 
-    Config: ClassVar[type]
     #: True if the controller needs a contact force / a surface normal
     needs_force: ClassVar[bool] = False
     needs_normal: ClassVar[bool] = False
-
-    def __init__(self, config: Any, context: ControllerContext) -> None:
-        if not isinstance(config, self.Config):
-            raise TypeError(f"{type(self).__name__} needs a {self.Config.__name__}")
-        if not context.dt > 0:
-            raise ValueError(f"dt must be positive, got {context.dt}")
-        self.config = config
-        self.context = context
-
-    @abstractmethod
-    def reset(self) -> None:
-        """Forget all state (integrators)."""
 
     @abstractmethod
     def update(self, u: ControlInput) -> np.ndarray:

@@ -12,13 +12,13 @@ Estimators are found by name in the entry-point group ``mjforce.estimators``
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
-from mjforce.dynamics import Dynamics
+from mjforce.plugin import Plugin, PluginContext
 
 
 @dataclass(frozen=True)
@@ -69,47 +69,18 @@ class Estimate:
     disturbance: np.ndarray | None = None
 
 
-@dataclass(frozen=True)
-class EstimatorContext:
-    """What an estimator may know at construction.
-
-    Attributes:
-        dynamics: the analytic model (Pinocchio).
-        dt: control period, s.
-        task_dim: dimension of task space (2 for the planar arm).
-    """
-
-    dynamics: Dynamics
-    dt: float
-    task_dim: int = 2
-
-    @property
-    def n(self) -> int:
-        return self.dynamics.n
+#: what an estimator may know at construction
+EstimatorContext = PluginContext
 
 
-class Estimator(ABC):
+class Estimator(Plugin):
     """Base class of every estimator plugin."""
 
-    #: the frozen dataclass of this estimator's parameters
-    Config: ClassVar[type]
     #: True if the estimator reads ``Measurement.truth`` (reference runs only)
     uses_truth: ClassVar[bool] = False
     #: True if it estimates the contact force / the surface normal
     estimates_force: ClassVar[bool] = False
     estimates_normal: ClassVar[bool] = False
-
-    def __init__(self, config: Any, context: EstimatorContext) -> None:
-        if not isinstance(config, self.Config):
-            raise TypeError(f"{type(self).__name__} needs a {self.Config.__name__}")
-        if not context.dt > 0:
-            raise ValueError(f"dt must be positive, got {context.dt}")
-        self.config = config
-        self.context = context
-
-    @abstractmethod
-    def reset(self) -> None:
-        """Forget all state; the next update is treated as the first sample."""
 
     @abstractmethod
     def update(self, m: Measurement) -> Estimate:

@@ -27,6 +27,18 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
+def _time_plot(path: Path, title: str, ylabel: str, lines: list[tuple[np.ndarray, np.ndarray, dict]]) -> Path:
+    """One panel of signals against time."""
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for t, y, style in lines:
+        ax.plot(t, y, **style)
+    ax.set_title(title)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.legend(loc="best")
+    return _save(fig, path)
+
+
 def _surface(ax: plt.Axes, surface: Circle | None) -> None:
     if surface is None:
         return
@@ -68,23 +80,18 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Circle | None, ou
     axes[-1, 0].set_xlabel("time [s]")
     paths.append(_save(fig, out / "joint_velocity.png"))
 
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    for j in range(n):
-        ax.plot(t, s["qdot_hat_rad_s"][:, j] - s["qdot_rad_s"][:, j], label=f"joint {j + 1}")
-    ax.set_title(f"Velocity estimation error (estimate - true), {title}")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("[rad/s]")
-    ax.legend(loc="best")
-    paths.append(_save(fig, out / "velocity_error.png"))
-
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    for i, c in enumerate("xy"):
-        ax.plot(t, 1e3 * (s["x_m"][:, i] - s["xd_m"][:, i]), label=f"e_{c}")
-    ax.set_title(f"Position tracking error (actual - desired), {title}")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("[mm]")
-    ax.legend(loc="best")
-    paths.append(_save(fig, out / "position_error.png"))
+    err = s["qdot_hat_rad_s"] - s["qdot_rad_s"]
+    lines = [(t, err[:, j], {"label": f"joint {j + 1}"}) for j in range(n)]
+    paths.append(
+        _time_plot(
+            out / "velocity_error.png", f"Velocity estimation error (estimate - true), {title}", "[rad/s]", lines
+        )
+    )
+    e = 1e3 * (s["x_m"] - s["xd_m"])
+    lines = [(t, e[:, i], {"label": f"e_{c}"}) for i, c in enumerate("xy")]
+    paths.append(
+        _time_plot(out / "position_error.png", f"Position tracking error (actual - desired), {title}", "[mm]", lines)
+    )
 
     fig, ax = plt.subplots(figsize=(6, 5))
     _surface(ax, surface)
@@ -100,16 +107,13 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Circle | None, ou
     ax.legend(loc="best")
     paths.append(_save(fig, out / "xy_path.png"))
 
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    ax.plot(t, s["force_d_N"], "--", color=REFERENCE, label="desired lambda_d")
-    ax.plot(t, s["force_N"], color=TRUTH, label="true (MuJoCo)")
+    lines = [
+        (t, s["force_d_N"], {"ls": "--", "color": REFERENCE, "label": "desired lambda_d"}),
+        (t, s["force_N"], {"color": TRUTH, "label": "true (MuJoCo)"}),
+    ]
     if np.isfinite(s["force_hat_N"]).any():
-        ax.plot(t, s["force_hat_N"], ":", color=ESTIMATE, label="estimated")
-    ax.set_title(f"Force tracking, {title}")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("normal force [N]")
-    ax.legend(loc="best")
-    paths.append(_save(fig, out / "force.png"))
+        lines.append((t, s["force_hat_N"], {"ls": ":", "color": ESTIMATE, "label": "estimated"}))
+    paths.append(_time_plot(out / "force.png", f"Force tracking, {title}", "normal force [N]", lines))
     return paths
 
 
@@ -131,16 +135,10 @@ def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Circle |
         ax.legend(loc="best")
     paths = [_save(fig, out / "compare_errors.png")]
 
-    fig, ax = plt.subplots(figsize=(8, 3.5))
     first = next(iter(runs.values()))
-    ax.plot(first["t_s"], first["force_d_N"], "--", color="k", label="desired")
-    for name, s in runs.items():
-        ax.plot(s["t_s"], s["force_N"], label=f"{name} true")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("normal force [N]")
-    ax.set_title("Force tracking, schemes compared")
-    ax.legend(loc="best")
-    paths.append(_save(fig, out / "compare_force.png"))
+    lines = [(first["t_s"], first["force_d_N"], {"ls": "--", "color": "k", "label": "desired"})]
+    lines += [(s["t_s"], s["force_N"], {"label": f"{name} true"}) for name, s in runs.items()]
+    paths.append(_time_plot(out / "compare_force.png", "Force tracking, schemes compared", "normal force [N]", lines))
 
     fig, ax = plt.subplots(figsize=(6, 5))
     _surface(ax, surface)
