@@ -20,7 +20,7 @@ from mjforce import registry
 from mjforce.controller import ControllerContext
 from mjforce.errors import InputError
 from mjforce.estimator import EstimatorContext
-from mjforce.model import Robot, load_mjcf
+from mjforce.model import MODELS_DIR, Robot, load_mjcf
 from mjforce.params import build_config
 from mjforce.scenario import Scenario
 from mjforce.simulation import SimConfig, Simulation
@@ -31,6 +31,11 @@ from mjforce.task import ForceProfile, FreeTask, SurfaceTask, Task, TwoLinkIK
 def load_model(sc: Scenario) -> Robot:
     """The model file, with the scenario's surface and friction written into it."""
     path = sc.model_path()
+    if not path.is_file():
+        beside = f"beside {sc.source.parent} nor " if sc.source is not None else ""
+        raise InputError(
+            f"{sc.where('model.file')}: model.file: {sc['model.file']!r} not found {beside}in {MODELS_DIR}"
+        )
 
     def edit(spec: mujoco.MjSpec) -> None:
         joints = [j for j in spec.joints]
@@ -76,7 +81,8 @@ def build_task(sc: Scenario, robot: Robot, surface: Circle) -> Task:
     start, end = np.asarray(sc["task.start"]), np.asarray(sc["task.end"])
     for key, p in (("task.start", start), ("task.end", end)):
         if not ik.reachable(p):
-            raise InputError(f"{sc.where(key)}: {key}: {tuple(p)} is out of the arm's reach")
+            point = ", ".join(f"{float(c):g}" for c in p)
+            raise InputError(f"{sc.where(key)}: {key}: ({point}) m is out of the arm's reach")
     if sc["task.kind"] == "free":
         return FreeTask(start, end, sc["task.tf_s"], ik)
     try:

@@ -168,10 +168,10 @@ def _suggest(key: str) -> str:
 def parse_override(text: str) -> tuple[str, Any]:
     """'a.b=1' -> ('a.b', 1); the value as TOML, or a string if it is not TOML."""
     if "=" not in text:
-        raise InputError(f"--set {text}: must be key=value")
+        raise InputError(f"--set: {text}: must be key=value")
     key, raw = (s.strip() for s in text.split("=", 1))
     if not key:
-        raise InputError(f"--set {text}: the key is empty")
+        raise InputError(f"--set: {text}: the key is empty")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
@@ -186,7 +186,7 @@ class Scenario:
     name: str
     source: Path | None
     values: dict[str, Any]
-    origins: dict[str, str] = field(default_factory=dict)  #: key -> the file or "--set key"
+    origins: dict[str, str] = field(default_factory=dict)  #: key -> the file, or "--set"
 
     def __getitem__(self, key: str) -> Any:
         return self.values[key]
@@ -237,7 +237,7 @@ def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scen
     flat = {k: (v, str(path)) for k, v in _flatten(raw).items()}
     for text in overrides:
         key, value = parse_override(text)
-        flat[key] = (value, f"--set {key}")
+        flat[key] = (value, "--set")
     return check(flat, path)
 
 

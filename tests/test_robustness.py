@@ -85,9 +85,9 @@ CASES: list[tuple[str, str | None, list[str], list[str]]] = [
     ),
     ("sensor missing", _edit("force_sensor = true", "force_sensor = false"), [], ["controller.force_source"]),
     ("negative seed", _edit("seed = 0", "seed = -3"), [], ["seed"]),
-    ("set negative", None, ["--set", "simulation.duration_s=-1"], ["--set simulation.duration_s"]),
-    ("set unknown", None, ["--set", "simulation.speed=2"], ["--set simulation.speed", "unknown key"]),
-    ("set no equals", None, ["--set", "simulation.duration_s"], ["--set simulation.duration_s", "key=value"]),
+    ("set negative", None, ["--set", "simulation.duration_s=-1"], ["--set: simulation.duration_s"]),
+    ("set unknown", None, ["--set", "simulation.speed=2"], ["--set: simulation.speed", "unknown key"]),
+    ("set no equals", None, ["--set", "simulation.duration_s"], ["--set: simulation.duration_s", "key=value"]),
     (
         "set wrong length",
         None,
@@ -95,7 +95,7 @@ CASES: list[tuple[str, str | None, list[str], list[str]]] = [
         ["controller.params.Kp", "2 numbers"],
     ),
     ("set unknown param", None, ["--set", "estimator.params.Lambda=20"], ["estimator.params.Lambda"]),
-    ("set bad name", None, ["--set", 'estimator.name="kalman"'], ["--set estimator.name", "installed"]),
+    ("set bad name", None, ["--set", 'estimator.name="kalman"'], ["--set: estimator.name", "installed"]),
 ]
 
 
