@@ -178,6 +178,12 @@ def _urdf_without_meshes(path: Path) -> str:
         for tag in ("visual", "collision"):
             for e in link.findall(tag):
                 link.remove(e)
+    for joint in root.findall("joint"):
+        limit = joint.find("limit")
+        # lower == upper means "no limit" in some URDFs; MuJoCo would warn and ignore it
+        if limit is not None and limit.get("lower") is not None and limit.get("lower") == limit.get("upper"):
+            for attr in ("lower", "upper"):
+                del limit.attrib[attr]
     # keep every link a body, so that the tip link exists in MuJoCo as in Pinocchio
     ext = ET.SubElement(root, "mujoco")
     ET.SubElement(ext, "compiler", fusestatic="false", discardvisual="true")
