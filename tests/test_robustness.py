@@ -187,7 +187,7 @@ def mutation(draw: st.DrawFn) -> tuple[str, str, object]:
         f = SCHEMA[key]
         candidates = list(BAD_BY_KIND[f.kind])
         if f.kind == "float" and f.check is not None:
-            candidates.append(-draw(st.floats(0.0, 1e6)))  # every checked float key needs >= 0 or > 0
+            candidates.append(-draw(st.floats(1e-6, 1e6)))  # every checked float key needs >= 0 or > 0
         if f.kind == "str" and f.check is not None:
             candidates.append(draw(st.text("abcxyz", min_size=1, max_size=8)))
         return how, key, draw(st.sampled_from(candidates))
