@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from mjforce.errors import InputError
+from mjforce.simulation import FORCE_SOURCES, NORMAL_SOURCES
 
 _BUILT_IN = "mjforce.scenarios"
 
@@ -96,8 +97,8 @@ SCHEMA: dict[str, Field] = {
     "estimator.params": Field("table", {}, help="the estimator's Config fields"),
     "controller.name": Field("str", None, required=True, help="an installed controller"),
     "controller.params": Field("table", {}, help="the controller's Config fields"),
-    "controller.force_source": Field("str", "sensor", _one_of("sensor", "estimator", "none")),
-    "controller.normal_source": Field("str", "surface", _one_of("surface", "estimator", "none")),
+    "controller.force_source": Field("str", "sensor", _one_of(*FORCE_SOURCES)),
+    "controller.normal_source": Field("str", "surface", _one_of(*NORMAL_SOURCES)),
     "outputs.figures": Field("bool", True),
     "outputs.csv": Field("bool", True),
 }

@@ -38,49 +38,35 @@ class Contact:
 _FORCE = np.zeros(6)
 
 
-def read_contact(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> Contact:
-    """The contact between two geoms (summed over contact points), from the last mj_forward/step.
-
-    The normal force comes from mj_contactForce, as MuJoCo's touch sensor does (NOTES.md).
-    """
-    out = Contact()
+def _pair_contacts(d: mujoco.MjData, geom_a: int, geom_b: int) -> list[int]:
+    """Indices of the active contacts between the two geoms (in either order)."""
     if d.ncon == 0 or geom_a < 0 or geom_b < 0:
-        return out
-    pairs = d.contact.geom[: d.ncon]
-    hits = np.nonzero(
-        ((pairs[:, 0] == geom_a) & (pairs[:, 1] == geom_b)) | ((pairs[:, 0] == geom_b) & (pairs[:, 1] == geom_a))
-    )[0]
-    if hits.size == 0:
-        return out
-    force, deepest = 0.0, hits[0]
-    for i in hits:
-        mujoco.mj_contactForce(m, d, int(i), _FORCE)
-        force += _FORCE[0]
-        if d.contact.dist[i] < d.contact.dist[deepest]:
-            deepest = i
-    c = d.contact[int(deepest)]
-    # MuJoCo's frame normal points from geom1 to geom2; make it point surface -> tip
-    sign = 1.0 if c.geom1 == geom_a else -1.0
-    out.active = True
-    out.normal_force_N = float(force)
-    out.point_m = c.pos.copy()
-    out.normal = sign * c.frame[:3].copy()
-    out.penetration_m = float(-c.dist)
-    return out
+        return []
+    pairs = d.contact.geom[: d.ncon].tolist()
+    return [i for i, (a, b) in enumerate(pairs) if (a == geom_a and b == geom_b) or (a == geom_b and b == geom_a)]
 
 
 def contact_force(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> tuple[bool, float, float]:
-    """(in contact, normal force N, penetration m) of the two geoms: the per-step fast path
-    of ``read_contact`` (the same numbers, without the point and the frame)."""
-    ncon = d.ncon
-    if ncon == 0 or geom_a < 0 or geom_b < 0:
+    """(in contact, normal force N, penetration m) of the two geoms, summed over their contact
+    points, from the last mj_forward/step. The normal force comes from mj_contactForce, as
+    MuJoCo's touch sensor's does (NOTES.md). The per-step fast path of ``read_contact``."""
+    hits = _pair_contacts(d, geom_a, geom_b)
+    if not hits:
         return False, 0.0, 0.0
-    con = d.contact
-    force, depth, found = 0.0, -np.inf, False
-    for i, (a, b) in enumerate(con.geom[:ncon].tolist()):
-        if (a == geom_a and b == geom_b) or (a == geom_b and b == geom_a):
-            mujoco.mj_contactForce(m, d, i, _FORCE)
-            force += _FORCE[0]
-            depth = max(depth, -con.dist[i])
-            found = True
-    return (True, float(force), float(depth)) if found else (False, 0.0, 0.0)
+    force = 0.0
+    for i in hits:
+        mujoco.mj_contactForce(m, d, i, _FORCE)
+        force += _FORCE[0]
+    return True, float(force), float(-d.contact.dist[hits].min())
+
+
+def read_contact(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> Contact:
+    """The contact between two geoms with its point and normal (the deepest contact point's)."""
+    active, force, penetration = contact_force(m, d, geom_a, geom_b)
+    if not active:
+        return Contact()
+    hits = _pair_contacts(d, geom_a, geom_b)
+    c = d.contact[min(hits, key=lambda i: d.contact.dist[i])]
+    # MuJoCo's frame normal points from geom1 to geom2; make it point surface -> tip
+    sign = 1.0 if c.geom1 == geom_a else -1.0
+    return Contact(True, force, c.pos.copy(), sign * c.frame[:3].copy(), penetration)

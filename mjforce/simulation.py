@@ -359,7 +359,3 @@ _BAD_STATE_NAMES = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
 )
 _BAD_STATE = np.array([int(w) for w in _BAD_STATE_NAMES])
-
-
-def is_finite_number(x: object) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
