@@ -253,7 +253,7 @@ def test_an_unstable_scenario_diverges_and_keeps_its_outputs(tmp_path: Path) -> 
 def test_ctrl_c_stops_the_run_and_keeps_its_outputs(tmp_path: Path) -> None:
     out = tmp_path / "stopped"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mjforce", "run", "paper-gpi", "--out", str(out), "--quiet",
+        [sys.executable, "-m", "mjforce", "run", "paper-levant", "--out", str(out), "--quiet",
          "--set", "simulation.duration_s=300", "--set", "task.tf_s=300", "--set", "outputs.figures=false"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
