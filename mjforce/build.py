@@ -113,7 +113,7 @@ def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
         first = msg.split()[0] if msg else ""
         fields = {f.name for f in dataclasses.fields(cls.Config)}
         name = unknown.group(1) if unknown else first if first in fields else ""
-        w = sc[f"{kind}.params.where"].get(name, where)
+        w = sc.where(f"{kind}.params.{name}") if name else where
         key = f"{kind}.params.{name}" if name else f"{kind}.params"
         raise InputError(f"{w}: {key}: {msg}") from None
 

@@ -131,8 +131,7 @@ def run_scenario(
     if recorder is not None:
         recorder.flush()  # the file holds this run before anything else is written
     write_series(result.series, out)
-    public = {k: v for k, v in sc.values.items() if not k.endswith(".where")}
-    write_json({"name": sc.name, "source": str(sc.source), **public}, out / "scenario.json")
+    write_json({"name": sc.name, "source": str(sc.source), **sc.values}, out / "scenario.json")
     if sc["outputs.figures"]:
         run_figures(result.series, sc.name, sim.surface, out / "figures")
     if not sc["outputs.csv"]:

@@ -275,10 +275,10 @@ def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
             if isinstance(v, float) and not math.isfinite(v):
                 raise InputError(f"{where}: {table}.{name}: must be finite, got {v!r}")
         values[table] = {name: v for name, (v, _) in entries.items()}
-        values[table + ".where"] = {name: w for name, (_, w) in entries.items()}
     _cross_checks(values, where_file, flat)
     values["name"] = values["name"] or (path.stem if path else "scenario")
     origins = {key: where for key, (_, where) in flat.items()}
+    origins.update({f"{table}.{name}": w for table, entries in params.items() for name, (_, w) in entries.items()})
     return Scenario(name=values["name"], source=path, values=values, origins=origins)
 
 
