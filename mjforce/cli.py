@@ -129,16 +129,16 @@ def _status_code(status: str) -> int:
 def _summary(o) -> str:
     m = o.metrics
 
-    def f(key: str, scale: float, fmt: str) -> str:
-        return "n/a" if m.get(key) is None else fmt.format(m[key] * scale)
+    def f(key: str, scale: float, fmt: str, unit: str) -> str:
+        return "n/a" if m.get(key) is None else fmt.format(m[key] * scale) + " " + unit
 
     return (
         f"{o.scenario.name}: {m['status']}"
         + (f" ({m['reason']})" if m.get("reason") else "")
-        + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}')} mm"
-        + f", force RMS {f('rms_force_error_N', 1, '{:.3f}')} N"
-        + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.4f}')} rad/s"
-        + f", out of contact {f('contact_lost_s', 1, '{:.3f}')} s -> {o.folder}"
+        + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}', 'mm')}"
+        + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
+        + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.4f}', 'rad/s')}"
+        + f", out of contact {f('contact_lost_s', 1, '{:.3f}', 's')} -> {o.folder}"
     )
 
 
