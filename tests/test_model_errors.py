@@ -68,3 +68,21 @@ def test_cli_validate_model_passes() -> None:
     )
     assert r.returncode == 0, r.stderr
     assert "largest disagreement" in r.stdout and "ok" in r.stdout
+
+
+def test_validation_catches_a_disagreement(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """A MuJoCo model whose link 2 is 1 % heavier than Pinocchio's: the check fails, the CLI exits 1."""
+    from mjforce import model
+    from mjforce.cli import main
+    from mjforce.validate import compare
+
+    def heavier(name: str | None = None) -> model.Robot:
+        robot = model.load_mjcf(PAPER_MODEL)
+        robot.mj.body_mass[2] *= 1.01
+        return robot
+
+    a = compare(heavier(), states=20)
+    assert not a.ok() and a.H > 1e-4 and a.jacobian <= 1e-9  # the kinematics still agree
+    monkeypatch.setattr(model, "load_robot", heavier)
+    assert main(["validate-model", "paper", "--states", "20"]) == 1
+    assert "FAIL" in capsys.readouterr().out
