@@ -89,6 +89,16 @@ def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt
         close()
 
 
+def _check_viewer(args: argparse.Namespace) -> None:
+    """--spawn needs the viewer, --connect one listening: find out before anything is written."""
+    from mjforce.recording import viewer_executable, viewer_reachable
+
+    if args.spawn and viewer_executable() is None:
+        raise InputError("--spawn: the Rerun viewer (`rerun`, from rerun-sdk) is not installed")
+    if args.connect is not None and not viewer_reachable(args.connect):
+        raise InputError(f"--connect: no Rerun viewer is listening at {args.connect} (start one with `rerun`)")
+
+
 def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, name: str):
     """The Rerun recording the options ask for, or None."""
     from mjforce.recording import Recorder, RecordingOptions
@@ -149,6 +159,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     sc = load(args.scenario, args.set)
     sim = build(sc)
+    _check_viewer(args)
     out = Path(args.out) if args.out else _default_out(sc.name)
     prepare_folder(out, args.force)
     # from the moment the folder exists, Ctrl-C ends the run cleanly: it writes what it has
@@ -157,8 +168,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         try:
             o = _run_one(sc, sim, out, True, args.quiet, interrupt, recorder)
         finally:
-            if recorder is not None:
-                recorder.close()
+            if recorder is not None and (problem := recorder.close()):
+                print(f"mjforce: warning: {problem}", file=sys.stderr)
     _warn(o)
     print(_summary(o))
     return _status_code(o.metrics["status"])
@@ -178,6 +189,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if len(set(labels)) != len(labels):
         raise InputError(f"compare: two scenarios share a name: {labels}")
     sims = [build(sc) for sc in scenarios]  # every scenario checked before any run
+    _check_viewer(args)
     out = Path(args.out) if args.out else _default_out("compare")
     prepare_folder(out, args.force)
     outcomes: dict = {}
@@ -203,8 +215,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 status_code = _status_code(o.metrics["status"])
                 code = EXIT_INTERRUPTED if EXIT_INTERRUPTED in (code, status_code) else max(code, status_code)
         finally:
-            if recorder is not None:
-                recorder.close()
+            if recorder is not None and (problem := recorder.close()):
+                print(f"mjforce: warning: {problem}", file=sys.stderr)
     md = write_comparison(outcomes, out, scenarios[0]["simulation.t_eval_s"])
     print()
     print(md, end="")

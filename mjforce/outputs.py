@@ -129,7 +129,9 @@ def run_scenario(
         rows_every=every,
     )
     if recorder is not None:
-        recorder.flush()  # the file holds this run before anything else is written
+        problem = recorder.flush()  # the file holds this run before anything else is written
+        if problem:
+            result.warnings.append(problem)
     write_series(result.series, out)
     write_json({"name": sc.name, "source": str(sc.source), **sc.values}, out / "scenario.json")
     if sc["outputs.figures"]:

@@ -26,10 +26,14 @@ time-series panels, truth and estimate in the same panel with fixed colours.
 
 from __future__ import annotations
 
+import shutil
+import socket
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import numpy as np
 import rerun as rr
@@ -41,6 +45,7 @@ from mjforce.surface import Circle
 TIMELINE = "sim_time"
 SEND_BLOCK = 20_000  #: rows sent to Rerun at a time
 PATH_POINTS = 5_000  #: points at most in the drawn path of the tip
+LIVE_FLUSH_S = 10.0  #: the longest wait for a live viewer to take the data
 FORCE_SCALE_M_PER_N = 1e-3
 NORMAL_LENGTH_M = 0.03
 TRUTH, ESTIMATE, DESIRED, MEASURED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189)
@@ -137,6 +142,22 @@ def _3d(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([xy[..., :2], np.zeros((*xy.shape[:-1], 1))], axis=-1)
 
 
+def viewer_executable() -> str | None:
+    """The ``rerun`` viewer that rerun-sdk installed beside this Python, else the one on PATH."""
+    beside = Path(sys.executable).parent / "rerun"
+    return str(beside) if beside.is_file() else shutil.which("rerun")
+
+
+def viewer_reachable(url: str, timeout_s: float = 2.0) -> bool:
+    """True if something listens at the host and port of a rerun+http://host:port/... address."""
+    parts = urlsplit(url.replace("rerun+", "", 1))
+    try:
+        with socket.create_connection((parts.hostname or "127.0.0.1", parts.port or 9876), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
 class Recorder:
     """One Rerun recording stream with its sinks and blueprint; ``close()`` when done."""
 
@@ -150,7 +171,8 @@ class Recorder:
             options.path.parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(options.path)))
         if options.spawn:
-            rr.spawn(connect=False)
+            # a viewer listening on the default port, the one rerun-sdk installed beside Python
+            rr.spawn(connect=False, recording=self.rec, executable_path=viewer_executable())
             sinks.append(rr.GrpcSink())
         if options.connect is not None:
             sinks.append(rr.GrpcSink(options.connect))
@@ -160,14 +182,22 @@ class Recorder:
     def run_logger(self, prefix: str, dyn: Dynamics, surface: Circle | None, desired_path: np.ndarray) -> RunLogger:
         return RunLogger(self, prefix, dyn, surface, desired_path)
 
-    def flush(self) -> None:
+    def flush(self) -> str:
+        """Wait for the sinks to take what was logged; "" or what went wrong (a live viewer
+        that went away must neither hang the run nor cost its other outputs)."""
         t0 = time.perf_counter()
-        self.rec.flush()
+        problem = ""
+        try:
+            self.rec.flush(timeout_sec=LIVE_FLUSH_S if self.options.live else 1e38)
+        except RuntimeError as e:
+            problem = f"the Rerun viewer did not take all the data ({e})"
         self.seconds += time.perf_counter() - t0
+        return problem
 
-    def close(self) -> None:
-        self.flush()
+    def close(self) -> str:
+        problem = self.flush()
         self.rec.disconnect()
+        return problem
 
 
 class RunLogger:

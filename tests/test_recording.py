@@ -135,3 +135,16 @@ def test_cli_recording_flags(tmp_path: Path, flag: str) -> None:
     assert not (out / "recording.rrd").exists()
     if flag == "--rrd":
         assert rc.RrdReader(tmp_path / "elsewhere.rrd").recordings()
+
+
+def test_connect_without_a_viewer_is_refused_before_anything_is_written(tmp_path: Path) -> None:
+    import socket
+
+    from mjforce.cli import main
+
+    with socket.socket() as s:  # a free loopback port, with nothing listening once closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "o"
+    code = main(["run", "paper-levant", "--out", str(out), "--connect", f"rerun+http://127.0.0.1:{port}/proxy"])
+    assert code == 2 and not out.exists()
