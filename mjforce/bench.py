@@ -111,47 +111,43 @@ class _TimedDynamics:
             delattr(self.dyn, name)
 
 
-def _one_run(sc: Scenario, record: bool) -> tuple[Result, float, Simulation]:
-    """(result, wall s including the recording, simulation) of one fresh run."""
-    sim = build(sc)
+def _one_run(
+    sc: Scenario, record: bool, sim: Simulation | None = None, profile: dict[str, float] | None = None
+) -> tuple[Result, float, Simulation, float]:
+    """(result, wall s including the recording, simulation, recording s) of one run of ``sim``
+    (built fresh if not given)."""
+    sim = build(sc) if sim is None else sim
     with tempfile.TemporaryDirectory() as tmp:
         recorder = (
             Recorder(RecordingOptions(path=Path(tmp) / "r.rrd"), [sc.name], sim.robot.n, "bench") if record else None
         )
         t0 = time.perf_counter()
         logger = recorder.run_logger(sc.name, sim.robot.dynamics, sim.surface, sim.task.path()) if recorder else None
-        result = sim.run(rows=logger.send if logger else None)
+        result = sim.run(rows=logger.send if logger else None, profile=profile)
         if recorder is not None:
             recorder.close()
         wall = time.perf_counter() - t0
     if result.status != "ok":
         raise RuntimeError(f"{sc.name}: the run {result.status}: {result.reason}")
-    return result, wall, sim
+    return result, wall, sim, recorder.seconds if recorder else 0.0
 
 
 def _closed_loop(scenario: str, overrides: list[str], record: bool, repeats: int) -> Case:
     case = Case(f"{scenario}{' +rrd' if record else ''}")
     sc = load(scenario, overrides)
     for _ in range(repeats):
-        result, wall, sim = _one_run(sc, record)
+        result, wall, sim, _ = _one_run(sc, record)
         case.seconds.append(wall)
     case.control_steps, case.sim_time_s = sim.config.steps, result.t_end_s
     # the breakdown: one more run with the stage clocks on and the model terms wrapped
     prof: dict[str, float] = {}
     sim = build(sc)
-    with tempfile.TemporaryDirectory() as tmp:
-        recorder = (
-            Recorder(RecordingOptions(path=Path(tmp) / "r.rrd"), [sc.name], sim.robot.n, "bench") if record else None
-        )
-        logger = recorder.run_logger(sc.name, sim.robot.dynamics, sim.surface, sim.task.path()) if recorder else None
-        with _TimedDynamics(sim.robot.dynamics) as td:
-            sim.run(rows=logger.send if logger else None, profile=prof)
-        if recorder is not None:
-            recorder.close()
+    with _TimedDynamics(sim.robot.dynamics) as td:
+        _, _, _, logging_s = _one_run(sc, record, sim, prof)
     steps = sim.config.steps
     case.breakdown_us = {k: 1e6 * v / steps for k, v in prof.items()}
     case.breakdown_us["model terms"] = 1e6 * td.seconds / steps
-    case.breakdown_us["recording"] = 1e6 * (recorder.seconds if recorder else 0.0) / steps
+    case.breakdown_us["recording"] = 1e6 * logging_s / steps
     # peak memory: one more run under tracemalloc (which slows it, so it is not timed)
     tracemalloc.start()
     _one_run(sc, record)
