@@ -50,19 +50,16 @@ def _pair_contacts(d: mujoco.MjData, geom_a: int, geom_b: int) -> list[int]:
 def contact_force(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> tuple[bool, float, float]:
     """(in contact, normal force N, penetration m) of the two geoms, summed over their contact
     points, from the last mj_forward/step. The normal force comes from mj_contactForce, as
-    MuJoCo's touch sensor's does (NOTES.md). The per-step fast path of ``read_contact``:
-    one pass, plain ints and floats."""
-    if d.ncon == 0 or geom_a < 0 or geom_b < 0:
+    MuJoCo's touch sensor's does (NOTES.md). The per-step fast path of ``read_contact``."""
+    hits = _pair_contacts(d, geom_a, geom_b)
+    if not hits:
         return False, 0.0, 0.0
-    con = d.contact
-    force, depth, found = 0.0, -math.inf, False
-    for i, (a, b) in enumerate(con.geom[: d.ncon].tolist()):
-        if (a == geom_a and b == geom_b) or (a == geom_b and b == geom_a):
-            mujoco.mj_contactForce(m, d, i, _FORCE)
-            force += float(_FORCE[0])
-            depth = max(depth, -float(con.dist[i]))
-            found = True
-    return (True, force, depth) if found else (False, 0.0, 0.0)
+    force, depth = 0.0, -math.inf
+    for i in hits:
+        mujoco.mj_contactForce(m, d, i, _FORCE)
+        force += float(_FORCE[0])
+        depth = max(depth, -float(d.contact.dist[i]))
+    return True, force, depth
 
 
 def read_contact(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> Contact:
