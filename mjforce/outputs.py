@@ -56,7 +56,7 @@ def _atomic(path: Path, write: Callable[[Path], None]) -> None:
     os.replace(tmp, path)
 
 
-def write_series(series: dict[str, np.ndarray], out: Path) -> None:
+def write_series(series: dict[str, np.ndarray], out: Path, csv_too: bool = True) -> None:
     def npz(p: Path) -> None:
         with open(p, "wb") as f:
             np.savez(f, **series)
@@ -81,7 +81,10 @@ def write_series(series: dict[str, np.ndarray], out: Path) -> None:
                 )
             )
 
-    _atomic(out / "timeseries.csv", write_csv)
+    if csv_too:
+        _atomic(out / "timeseries.csv", write_csv)
+    else:
+        (out / "timeseries.csv").unlink(missing_ok=True)  # no stale one from an earlier --force run
 
 
 def write_json(obj: Any, path: Path) -> None:
@@ -132,12 +135,10 @@ def run_scenario(
         problem = recorder.flush()  # the file holds this run before anything else is written
         if problem:
             result.warnings.append(problem)
-    write_series(result.series, out)
+    write_series(result.series, out, csv_too=sc["outputs.csv"])
     write_json({"name": sc.name, "source": str(sc.source), **sc.values}, out / "scenario.json")
     if sc["outputs.figures"]:
         run_figures(result.series, sc.name, sim.surface, out / "figures")
-    if not sc["outputs.csv"]:
-        (out / "timeseries.csv").unlink(missing_ok=True)
     cfg = sim.config
     sim_time = result.t_end_s
     metrics = {
