@@ -44,7 +44,11 @@ from scipy.linalg import expm
 
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
 from mjforce.linalg import solve
-from mjforce.params import per_joint, positive, positive_number
+from mjforce.params import flag, floats, per_joint, positive, positive_number
+
+#: the most extended states: beyond it (s + Lambda)^(p+2) has coefficients that span so many
+#: decades that the observer's discretisation loses its precision
+MAX_P = 8
 
 
 def hurwitz_gains(p: int, Lambda: float) -> np.ndarray:
@@ -88,11 +92,11 @@ class GPIConfig:
     estimate_normal: bool = True
 
     def __post_init__(self) -> None:
-        if isinstance(self.p, bool) or not isinstance(self.p, int) or self.p < 1:
-            raise ValueError(f"p must be a whole number >= 1, got {self.p!r}")
+        if isinstance(self.p, bool) or not isinstance(self.p, int) or not 1 <= self.p <= MAX_P:
+            raise ValueError(f"p must be a whole number from 1 to {MAX_P}, got {self.p!r}")
         positive("Lambda", self.Lambda)
         if self.gains is not None:
-            g = np.asarray(self.gains, dtype=float)
+            g = floats("gains", self.gains)
             if g.shape != (self.p + 2,):
                 raise ValueError(f"gains must be p + 2 = {self.p + 2} numbers, got {g.size}")
             positive("gains", g)
@@ -104,7 +108,8 @@ class GPIConfig:
             raise ValueError(f"clutch_time_s must be >= 0, got {self.clutch_time_s!r}")
         positive_number("gamma", self.gamma)
         positive_number("epsilon_N", self.epsilon_N)
-        v = np.asarray(self.initial_normal, dtype=float)
+        flag("estimate_normal", self.estimate_normal)
+        v = floats("initial_normal", self.initial_normal)
         if v.ndim != 1 or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
             raise ValueError(f"initial_normal must be a non-zero vector, got {self.initial_normal!r}")
 

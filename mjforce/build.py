@@ -49,7 +49,11 @@ def load_model(sc: Scenario) -> Robot:
             if len(vals) != len(joints):
                 raise InputError(f"{sc.where(key)}: {key}: {len(vals)} values for {len(joints)} joints")
             for j, val in zip(joints, vals, strict=True):
-                setattr(j, attr, float(val))
+                current = getattr(j, attr)
+                if np.ndim(current):  # MuJoCo 4: damping is (linear, higher-order terms); set the linear one
+                    setattr(j, attr, [float(val), *np.asarray(current)[1:]])
+                else:
+                    setattr(j, attr, float(val))
         geom = spec.geom("surface")
         tip = spec.geom("tip")
         tip_r = float(tip.size[0]) if tip is not None else 0.0
@@ -106,11 +110,11 @@ def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
         if isinstance(v, list):
             params[k] = tuple(v)
     try:
-        return cls(build_config(cls.Config, params), context)
+        return cls(build_config(cls.Config, params, repr(sc[f"{kind}.name"])), context)
     except (ValueError, TypeError) as e:
         msg = str(e)
         unknown = re.match(r"unknown parameter '([^']+)'", msg)
-        first = msg.split()[0] if msg else ""
+        first = msg.split()[0].rstrip(":") if msg else ""
         fields = {f.name for f in dataclasses.fields(cls.Config)}
         name = unknown.group(1) if unknown else first if first in fields else ""
         w = sc.where(f"{kind}.params.{name}") if name else where

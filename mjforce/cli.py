@@ -8,9 +8,11 @@ Errors are one line on stderr; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -89,22 +91,46 @@ def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt
         close()
 
 
+def _check_rrd(args: argparse.Namespace) -> None:
+    """--rrd must name a file in a folder that exists and can be written."""
+    if not args.rrd or args.no_rrd:
+        return
+    path = Path(args.rrd)
+    if path.is_dir():
+        raise InputError(f"--rrd: {path}: is a folder; give a file name such as {path / 'recording.rrd'}")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise InputError(f"--rrd: {path}: {path.parent} is not a folder")
+    if not path.parent.is_dir():
+        raise InputError(f"--rrd: {path}: the folder {path.parent} does not exist")
+    probe = path.parent / f".mjforce-write-test-{os.getpid()}"
+    try:
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise InputError(f"--rrd: {path}: the folder {path.parent} cannot be written: {e.strerror or e}") from None
+
+
 def _check_viewer(args: argparse.Namespace) -> None:
     """--spawn needs the viewer, --connect one listening: find out before anything is written."""
     from mjforce.recording import viewer_executable, viewer_reachable
 
+    _check_rrd(args)
     if args.spawn and viewer_executable() is None:
         raise InputError("--spawn: the Rerun viewer (`rerun`, from rerun-sdk) is not installed")
     if args.connect is not None and not viewer_reachable(args.connect):
         raise InputError(f"--connect: no Rerun viewer is listening at {args.connect} (start one with `rerun`)")
 
 
+def _rrd_path(args: argparse.Namespace, out: Path) -> Path | None:
+    """Where the recording file goes, or None (--no-rrd)."""
+    return None if args.no_rrd else Path(args.rrd) if args.rrd else out / "recording.rrd"
+
+
 def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, name: str):
     """The Rerun recording the options ask for, or None."""
     from mjforce.recording import Recorder, RecordingOptions
 
-    path = None if args.no_rrd else Path(args.rrd) if args.rrd else out / "recording.rrd"
-    opts = RecordingOptions(path=path, spawn=args.spawn, connect=args.connect)
+    opts = RecordingOptions(path=_rrd_path(args, out), spawn=args.spawn, connect=args.connect)
     return Recorder(opts, prefixes, n, name) if opts.enabled else None
 
 
@@ -125,6 +151,15 @@ def _add_run_flags(p: argparse.ArgumentParser, default_out: str) -> None:
         metavar="ADDR",
         help="stream to a running Rerun viewer (default rerun+http://127.0.0.1:9876/proxy)",
     )
+
+
+def _say_before_run(sc, sim) -> None:
+    """The scenario's warnings (dropped parameters, ...) and a very long run's, once each."""
+    from mjforce.budget import long_run
+
+    for w in [*sc.warnings, long_run(sc, sim)]:
+        if w:
+            print(f"mjforce: warning: {w}", file=sys.stderr)
 
 
 def _warn(o) -> None:
@@ -153,6 +188,7 @@ def _summary(o) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from mjforce import budget
     from mjforce.build import build
     from mjforce.outputs import prepare_folder
     from mjforce.scenario import load
@@ -161,6 +197,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sim = build(sc)
     _check_viewer(args)
     out = Path(args.out) if args.out else _default_out(sc.name)
+    budget.check([(sc, sim)], out, _rrd_path(args, out))
+    _say_before_run(sc, sim)
     prepare_folder(out, args.force)
     # from the moment the folder exists, Ctrl-C ends the run cleanly: it writes what it has
     with _Interrupt() as interrupt:
@@ -179,6 +217,7 @@ PAPER = ("paper-gpi", "paper-levant")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    from mjforce import budget
     from mjforce.build import build
     from mjforce.outputs import prepare_folder, write_comparison
     from mjforce.scenario import load
@@ -191,6 +230,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     sims = [build(sc) for sc in scenarios]  # every scenario checked before any run
     _check_viewer(args)
     out = Path(args.out) if args.out else _default_out("compare")
+    budget.check(list(zip(scenarios, sims, strict=True)), out, _rrd_path(args, out))
+    for sc, sim in zip(scenarios, sims, strict=True):
+        _say_before_run(sc, sim)
     prepare_folder(out, args.force)
     outcomes: dict = {}
     code = EXIT_OK
@@ -254,8 +296,31 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _count(minimum: int):
+    """An argparse type: a whole number >= minimum."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {v}")
+        return v
+
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with mjforce's one-line errors (exit 2), for the subcommands too."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"mjforce: error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mjforce", description=__doc__.splitlines()[0])
+    p = _Parser(prog="mjforce", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -266,8 +331,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="'paper', an example-robot-data name (double_pendulum, ur5, z1) or an MJCF file; "
         "default: all built-in robots",
     )
-    v.add_argument("--states", type=int, default=100)
-    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--states", type=_count(1), default=100, help="random states per model (>= 1)")
+    v.add_argument("--seed", type=_count(0), default=0)
     v.set_defaults(func=_validate_model)
 
     r = sub.add_parser("run", help="run one scenario headless and write its outputs")
@@ -282,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="time the closed loop against raw MuJoCo stepping, side by side")
     b.add_argument("--quick", action="store_true", help="0.5 s of simulation, one repetition (a smoke run)")
-    b.add_argument("--repeats", type=int, help="repetitions per case (default 3, quick 1)")
+    b.add_argument("--repeats", type=_count(1), help="repetitions per case (default 3, quick 1)")
     b.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     b.set_defaults(func=_cmd_bench)
 
@@ -291,8 +356,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line each, like the errors (MuJoCo's among them)."""
+    print(f"mjforce: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # --help (0), or a bad command line (2, said in one line by _Parser)
+        return int(e.code or 0)
+    if not args.debug:
+        warnings.showwarning = _show_warning
     try:
         return args.func(args)
     except InputError as e:

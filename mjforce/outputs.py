@@ -19,6 +19,7 @@ import json
 import os
 import platform
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +32,7 @@ from mjforce.build import build
 from mjforce.errors import InputError
 from mjforce.figures import comparison_figures, run_figures
 from mjforce.metrics import compute
+from mjforce.mujoco_warnings import MuJoCoWarning
 from mjforce.recording import Recorder
 from mjforce.scenario import Scenario
 from mjforce.simulation import Result, Simulation
@@ -125,12 +127,20 @@ def run_scenario(
         logger = recorder.run_logger(sc.name, sim.robot.dynamics, sim.surface, sim.task.path())
         if recorder.options.live:
             every = max(1, round(recorder.options.chunk_s / sim.config.control_dt_s))
-    result = sim.run(
-        progress=(lambda k: progress(k, steps)) if progress else None,
-        stop=stop,
-        rows=logger.send if logger is not None else None,
-        rows_every=every,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MuJoCoWarning)
+        result = sim.run(
+            progress=(lambda k: progress(k, steps)) if progress else None,
+            stop=stop,
+            rows=logger.send if logger is not None else None,
+            rows_every=every,
+        )
+    for w in caught:  # MuJoCo's warnings belong to the run's record; others are shown as usual
+        if issubclass(w.category, MuJoCoWarning):
+            if str(w.message) not in result.warnings:
+                result.warnings.append(str(w.message))
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     if recorder is not None:
         problem = recorder.flush()  # the file holds this run before anything else is written
         if problem:
@@ -145,7 +155,7 @@ def run_scenario(
         "status": result.status,
         "reason": result.reason or None,
         "stopped_at_s": result.t_end_s if result.status != "ok" else None,
-        "warnings": result.warnings,
+        "warnings": [*sc.warnings, *result.warnings],
         "scenario": sc.name,
         "estimator": sc["estimator.name"],
         "controller": sc["controller.name"],

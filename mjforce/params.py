@@ -12,20 +12,21 @@ from typing import Any
 import numpy as np
 
 
-def build_config(config_cls: type, params: dict[str, Any]) -> Any:
+def build_config(config_cls: type, params: dict[str, Any], plugin: str = "this plugin") -> Any:
     """Make a Config from a parameter table, with a clear error for unknown names."""
     names = {f.name for f in dataclasses.fields(config_cls)}
     unknown = sorted(set(params) - names)
     if unknown:
-        raise ValueError(f"unknown parameter {unknown[0]!r}; known: {', '.join(sorted(names))}")
+        known = f"known: {', '.join(sorted(names))}" if names else f"{plugin} takes no parameters"
+        raise ValueError(f"unknown parameter {unknown[0]!r}; {known}")
     return config_cls(**params)
 
 
 def per_joint(name: str, value: float | list[float] | np.ndarray, n: int) -> np.ndarray:
     """A per-joint parameter given as one number or as n numbers."""
     try:
-        a = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
+        a = np.atleast_1d(floats(name, value))
+    except ValueError:
         raise ValueError(f"{name} must be one number or {n} numbers (one per joint), got {value!r}") from None
     if a.size == 1:
         return np.full(n, float(a[0]))
@@ -34,13 +35,31 @@ def per_joint(name: str, value: float | list[float] | np.ndarray, n: int) -> np.
     return a.copy()
 
 
+def floats(name: str, value: Any) -> np.ndarray:
+    """value as a float array; ValueError naming the parameter if it is not numbers."""
+    if isinstance(value, bool | str | dict) or (
+        isinstance(value, list | tuple) and any(isinstance(v, bool | str | dict) for v in value)
+    ):
+        raise ValueError(f"{name} must be a number or a list of numbers, got {value!r}")
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or a list of numbers, got {value!r}") from None
+
+
+def flag(name: str, value: Any) -> None:
+    """Raise ValueError naming the parameter unless it is true or false."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+
+
 def positive(name: str, value: Any) -> None:
     """Raise ValueError naming the parameter unless every entry is a finite number > 0."""
     if isinstance(value, bool | str) or (
         isinstance(value, list | tuple) and any(isinstance(v, bool | str) for v in value)
     ):
         raise ValueError(f"{name} must be a positive number, got {value!r}")
-    a = np.atleast_1d(np.asarray(value, dtype=float))
+    a = np.atleast_1d(floats(name, value))
     if a.size == 0 or not np.all(np.isfinite(a)) or not np.all(a > 0):
         raise ValueError(f"{name} must be positive and finite, got {value!r}")
 

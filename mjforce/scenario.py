@@ -16,9 +16,12 @@ Every problem is an ``InputError`` with one line that names the file (or
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import itertools
 import math
+import os
+import re
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -62,8 +65,31 @@ def _all_nonneg(v: list[float]) -> str:
     return "" if all(x >= 0 for x in v) else "every entry must be >= 0"
 
 
+def _at_most(bound: float) -> Callable[[Any], str]:
+    def check(v: Any) -> str:
+        return "" if 0 < v <= bound else f"must be > 0 and <= {bound:g}"
+
+    return check
+
+
+#: a run's name becomes a folder and a Rerun entity path: one plain path component
+_NAME = re.compile(r"[^\W][\w.\-]{0,99}")
+
+
+def _name(v: str) -> str:
+    if _NAME.fullmatch(v) and v not in (".", ".."):
+        return ""
+    return f"must be 1 to 100 letters, digits, '-', '_' or '.', not starting with '.' or '-', got {v[:40]!r}" + (
+        "..." if len(v) > 40 else ""
+    )
+
+
+#: the largest magnitude of a number in a scenario: beyond it the squares the metrics take overflow
+MAX_MAGNITUDE = 1e12
+
+
 SCHEMA: dict[str, Field] = {
-    "name": Field("str", None, help="scenario name (default: the file name)"),
+    "name": Field("str", None, _name, help="scenario name (default: the file name)"),
     "description": Field("str", ""),
     "seed": Field("int", 0, _nonneg, help="seed of the sensor-noise generator"),
     "model.file": Field("str", "two_link_surface.xml", help="MJCF file, relative to the scenario or models/"),
@@ -72,8 +98,8 @@ SCHEMA: dict[str, Field] = {
     "surface.centre": Field("vec2", None, help="circle centre (h, k), m (default: the model's)"),
     "surface.radius": Field("float", None, _positive, help="circle radius r, m (default: the model's)"),
     "surface.friction": Field("float", 0.0, _nonneg, help="tip-surface Coulomb friction coefficient"),
-    "simulation.physics_dt_s": Field("float", 1e-4, _positive),
-    "simulation.control_dt_s": Field("float", 1e-3, _positive),
+    "simulation.physics_dt_s": Field("float", 1e-4, _at_most(1e-2), help="MuJoCo's step, s; contact needs < 10 ms"),
+    "simulation.control_dt_s": Field("float", 1e-3, _at_most(1.0), help="control period, s"),
     "simulation.duration_s": Field("float", 10.0, _positive),
     "simulation.t_eval_s": Field("float", 1.0, _nonneg, help="start of the metrics window, s"),
     "simulation.max_joint_velocity_rad_s": Field("float", 50.0, _positive, help="divergence bound"),
@@ -111,35 +137,48 @@ def _is_number(v: Any) -> bool:
 def _coerce(kind: str, v: Any) -> tuple[Any, str]:
     """(value, "") or (None, what is wrong) for a raw TOML value."""
     if kind == "str":
-        return (v, "") if isinstance(v, str) else (None, f"must be a string, got {v!r}")
+        return (v, "") if isinstance(v, str) else (None, f"must be a string, got {_short(v)}")
     if kind == "bool":
-        return (v, "") if isinstance(v, bool) else (None, f"must be true or false, got {v!r}")
+        return (v, "") if isinstance(v, bool) else (None, f"must be true or false, got {_short(v)}")
     if kind == "int":
-        return (
-            (v, "") if isinstance(v, int) and not isinstance(v, bool) else (None, f"must be a whole number, got {v!r}")
-        )
+        if isinstance(v, int) and not isinstance(v, bool):
+            return (v, "") if abs(v) < 2**63 else (None, f"must be a whole number below 2^63, got {v}")
+        return None, f"must be a whole number, got {_short(v)}"
     if kind == "float":
         if not _is_number(v):
-            return None, f"must be a number, got {v!r}"
-        return (float(v), "") if math.isfinite(v) else (None, f"must be finite, got {v!r}")
+            return None, f"must be a number, got {_short(v)}"
+        if not math.isfinite(v):
+            return None, f"must be finite, got {v!r}"
+        return (float(v), "") if abs(v) <= MAX_MAGNITUDE else (None, f"must be within +-{MAX_MAGNITUDE:g}, got {v!r}")
     if kind in ("vec2", "floats"):
         if not isinstance(v, list) or not all(_is_number(x) for x in v):
-            return None, f"must be a list of numbers, got {v!r}"
+            return None, f"must be a list of numbers, got {_short(v)}"
         if not all(math.isfinite(x) for x in v):
-            return None, f"must be finite numbers, got {v!r}"
+            return None, f"must be finite numbers, got {_short(v)}"
+        if not all(abs(x) <= MAX_MAGNITUDE for x in v):
+            return None, f"every entry must be within +-{MAX_MAGNITUDE:g}"
         if kind == "vec2" and len(v) != 2:
             return None, f"must be 2 numbers [x, y], got {len(v)}"
         return tuple(float(x) for x in v), ""
     if kind == "points":
         ok = isinstance(v, list) and all(
-            isinstance(p, list) and len(p) == 2 and all(_is_number(x) and math.isfinite(x) for x in p) for p in v
+            isinstance(p, list)
+            and len(p) == 2
+            and all(_is_number(x) and math.isfinite(x) and abs(x) <= MAX_MAGNITUDE for x in p)
+            for p in v
         )
         if not ok:
-            return None, "must be a list of [t_s, force_N] pairs of finite numbers"
+            return None, f"must be a list of [t_s, force_N] pairs of finite numbers within +-{MAX_MAGNITUDE:g}"
         return tuple((float(a), float(b)) for a, b in v), ""
     if kind == "table":
-        return (dict(v), "") if isinstance(v, dict) else (None, f"must be a table, got {v!r}")
+        return (dict(v), "") if isinstance(v, dict) else (None, f"must be a table, got {_short(v)}")
     raise AssertionError(kind)
+
+
+def _short(v: Any, limit: int = 60) -> str:
+    """repr(v), cut to keep a message on one readable line."""
+    r = repr(v)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
 
 
 def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -177,6 +216,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise InputError(f"--set: {key}: the value is nested too deeply") from None
     return key, value
 
 
@@ -188,6 +229,7 @@ class Scenario:
     source: Path | None
     values: dict[str, Any]
     origins: dict[str, str] = field(default_factory=dict)  #: key -> the file, or "--set"
+    warnings: tuple[str, ...] = ()  #: said once to the user before the run (e.g. dropped parameters)
 
     def __getitem__(self, key: str) -> Any:
         return self.values[key]
@@ -217,7 +259,13 @@ def built_in_names() -> list[str]:
 def resolve(name_or_path: str) -> Path:
     """A built-in scenario name or a .toml path -> the file."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.exists() or p.is_symlink():
+        if p.is_dir():
+            raise InputError(f"{p}: is a folder, not a scenario file")
+        if p.is_symlink() and not p.exists():
+            raise InputError(f"{p}: a symbolic link to {os.readlink(p)}, which does not resolve to a file")
+        if p.exists() and not p.is_file():
+            raise InputError(f"{p}: not a regular file")
         if not p.is_file():
             raise InputError(f"{p}: scenario file not found")
         return p
@@ -230,16 +278,47 @@ def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scen
     """Read, override and check a scenario; InputError on the first problem."""
     path = resolve(name_or_path)
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is not an error
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: TOML syntax error: {e}") from None
+    except RecursionError:
+        raise InputError(f"{path}: its tables or arrays are nested too deeply") from None
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: cannot read it: {e}") from None
     flat = {k: (v, str(path)) for k, v in _flatten(raw).items()}
+    file_values = {k: v for k, (v, _) in flat.items()}
     for text in overrides:
         key, value = parse_override(text)
         flat[key] = (value, "--set")
-    return check(flat, path)
+    notes = [_drop_params_of_replaced_plugin(flat, kind, file_values) for kind in ("estimator", "controller")]
+    sc = check(flat, path)
+    return dataclasses.replace(sc, warnings=(*(n for n in notes if n), *sc.warnings))
+
+
+def _drop_params_of_replaced_plugin(flat: dict[str, tuple[Any, str]], kind: str, file_values: dict[str, Any]) -> str:
+    """When --set names another plugin than the file did, the file's parameters belong to the
+    file's plugin: drop them (the new one runs with its defaults and whatever --set gives it)
+    and say so once. Returns the warning, or ""."""
+    name_key, table = f"{kind}.name", f"{kind}.params"
+    old, (new, where) = file_values.get(name_key), flat.get(name_key, (None, ""))
+    if where != "--set" or old is None or new == old:
+        return ""
+    dropped: list[str] = []
+    for key, (v, w) in list(flat.items()):
+        if w == "--set":
+            continue
+        if key == table and isinstance(v, dict):
+            dropped.extend(v)
+            del flat[key]
+        elif key.startswith(table + "."):
+            dropped.append(key[len(table) + 1 :])
+            del flat[key]
+    if not dropped:
+        return ""
+    return (
+        f"--set: {name_key}: {new!r} replaces the file's {old!r}; the file's {table} "
+        f"({', '.join(sorted(dropped))}) belong to {old!r} and are not used"
+    )
 
 
 def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
@@ -252,7 +331,8 @@ def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
             params[table][key[len(table) + 1 :]] = (v, where)
             continue
         if key not in SCHEMA:
-            raise InputError(f"{where}: {key}: unknown key{_suggest(key)}")
+            shown = key if len(key) <= 80 else key[:77] + "..."
+            raise InputError(f"{where}: {shown}: unknown key{_suggest(key)}")
         value, problem = _coerce(SCHEMA[key].kind, v)
         if not problem and SCHEMA[key].check is not None:
             problem = SCHEMA[key].check(value)
@@ -275,18 +355,20 @@ def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
             if isinstance(v, float) and not math.isfinite(v):
                 raise InputError(f"{where}: {table}.{name}: must be finite, got {v!r}")
         values[table] = {name: v for name, (v, _) in entries.items()}
-    _cross_checks(values, where_file, flat)
+    notes = _cross_checks(values, where_file, flat)
     values["name"] = values["name"] or (path.stem if path else "scenario")
     origins = {key: where for key, (_, where) in flat.items()}
     origins.update({f"{table}.{name}": w for table, entries in params.items() for name, (_, w) in entries.items()})
-    return Scenario(name=values["name"], source=path, values=values, origins=origins)
+    return Scenario(name=values["name"], source=path, values=values, origins=origins, warnings=tuple(notes))
 
 
 def _where(flat: dict[str, tuple[Any, str]], key: str, default: str) -> str:
     return flat[key][1] if key in flat else default
 
 
-def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]]) -> None:
+def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]]) -> list[str]:
+    """Raise InputError on keys that contradict each other; return the warnings."""
+    notes: list[str] = []
     phys, ctrl = v["simulation.physics_dt_s"], v["simulation.control_dt_s"]
     ratio = ctrl / phys
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
@@ -297,6 +379,12 @@ def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]
     if v["simulation.duration_s"] < ctrl:
         w = _where(flat, "simulation.duration_s", where)
         raise InputError(f"{w}: simulation.duration_s: shorter than one control period")
+    if v["simulation.t_eval_s"] >= v["simulation.duration_s"]:
+        w = _where(flat, "simulation.t_eval_s", where)
+        notes.append(
+            f"{w}: simulation.t_eval_s: {v['simulation.t_eval_s']:g} s is at or after the end of the run "
+            f"({v['simulation.duration_s']:g} s): the metrics cover the whole run"
+        )
     if v["force.profile"] == "table":
         pts = v["force.table"]
         w = _where(flat, "force.table", where)
@@ -312,3 +400,4 @@ def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]
     if v["task.kind"] == "free" and v["controller.normal_source"] == "surface" and v["controller.name"] == "hybrid":
         w = _where(flat, "task.kind", where)
         raise InputError(f"{w}: task.kind: a free-motion task has no contact for the hybrid controller")
+    return notes

@@ -119,36 +119,39 @@ class Simulation:
         self.q0 = task.reference(0.0).qd if q0 is None else np.asarray(q0, dtype=float)
         self.dim = surface.dim if surface is not None else 2
 
-    def _allocate(self, N: int) -> dict[str, np.ndarray]:
+    def series_spec(self) -> dict[str, tuple[tuple[int, ...], type]]:
+        """Every recorded series: (shape of one row, dtype)."""
         n, dim = self.robot.n, self.dim
-        nan = np.nan
+        joints, scalar = (n,), ()
+        spec: dict[str, tuple[tuple[int, ...], type]] = {"t_s": (scalar, float)}
+        for name in ("q_rad", "q_meas_rad", "qd_rad", "qdot_rad_s", "qdot_hat_rad_s", "qd_dot_rad_s", "tau_Nm"):
+            spec[name] = (joints, float)
+        spec["x_m"] = ((dim,), float)
+        spec["joints_m"] = ((n, 3), float)
+        spec["xd_m"] = ((dim,), float)
+        for name in ("force_N", "force_d_N", "force_hat_N", "force_meas_N", "force_used_N"):
+            spec[name] = (scalar, float)
+        for name in ("normal", "normal_hat", "normal_used"):
+            spec[name] = ((dim,), float)
+        spec["penetration_m"] = (scalar, float)
+        spec["surface_distance_m"] = (scalar, float)
+        spec["in_contact"] = (scalar, bool)
+        return spec
 
-        def a(*shape: int, fill: float = nan, dtype: type = float) -> np.ndarray:
-            return np.full((N, *shape), fill, dtype=dtype)
+    @property
+    def record_rows(self) -> int:
+        """Rows the run records: one every ``record_every`` control steps, plus the last step."""
+        return self.config.steps // self.config.record_every + 2
 
+    def row_bytes(self) -> int:
+        """Bytes of one recorded row, every series together."""
+        return sum(math.prod(shape) * np.dtype(dt).itemsize for shape, dt in self.series_spec().values())
+
+    def _allocate(self) -> dict[str, np.ndarray]:
+        N = self.record_rows
         return {
-            "t_s": a(),
-            "q_rad": a(n),
-            "q_meas_rad": a(n),
-            "qd_rad": a(n),
-            "qdot_rad_s": a(n),
-            "qdot_hat_rad_s": a(n),
-            "qd_dot_rad_s": a(n),
-            "tau_Nm": a(n),
-            "x_m": a(dim),
-            "joints_m": a(n, 3),
-            "xd_m": a(dim),
-            "force_N": a(),
-            "force_d_N": a(),
-            "force_hat_N": a(),
-            "force_meas_N": a(),
-            "force_used_N": a(),
-            "normal": a(dim),
-            "normal_hat": a(dim),
-            "normal_used": a(dim),
-            "penetration_m": a(),
-            "surface_distance_m": a(),
-            "in_contact": a(fill=0, dtype=bool),
+            name: np.full((N, *shape), False if dt is bool else np.nan, dtype=dt)
+            for name, (shape, dt) in self.series_spec().items()
         }
 
     def run(
@@ -173,7 +176,7 @@ class Simulation:
         rng = np.random.default_rng(cfg.seed)
         # one row every `every` control steps, plus one for the last step; memory grows with
         # the rows recorded, not with the steps simulated
-        S = self._allocate((N - 1) // every + 2)
+        S = self._allocate()
         ks = np.zeros(len(S["t_s"]), dtype=np.int64)  # the control step of each row
         # references are computed ahead in blocks (vectorised), so a long run never holds them all
         refs, refs_from = None, 0
@@ -354,6 +357,7 @@ class Simulation:
 
 
 _BAD_STATE_NAMES = (
+    mujoco.mjtWarning.mjWARN_BADCTRL,  # a torque MuJoCo refused (and replaced by zero)
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQPOS,

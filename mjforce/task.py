@@ -36,7 +36,7 @@ def quintic(t: np.ndarray | float, tf: float) -> tuple[np.ndarray, np.ndarray, n
     inside = (u > 0) & (u < 1)
     s = u**3 * (10 - 15 * u + 6 * u * u)
     sd = np.where(inside, 30 * u**2 * (1 - u) ** 2 / tf, 0.0)
-    sdd = np.where(inside, 60 * u * (1 - u) * (1 - 2 * u) / tf**2, 0.0)
+    sdd = np.where(inside, 60 * u * (1 - u) * (1 - 2 * u) / (tf * tf), 0.0)  # tf**2 raises past 1e154
     return s, sd, sdd
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.hybrid import HybridConfig, HybridController
-from controllers.pd import JointPD, PDConfig
 from mjforce import registry
 from mjforce.controller import ControlInput, ControllerContext, Reference
+from mjforce.controllers.hybrid import HybridConfig, HybridController
+from mjforce.controllers.pd import JointPD, PDConfig
 from mjforce.model import Robot
 
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators.baselines import DirtyDerivativeConfig
-from estimators.gpi import GPIConfig, GPIObserver
-from estimators.levant import LevantConfig, LevantDifferentiator
 from mjforce import registry
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
+from mjforce.estimators.baselines import DirtyDerivativeConfig
+from mjforce.estimators.gpi import GPIConfig, GPIObserver
+from mjforce.estimators.levant import LevantConfig, LevantDifferentiator
 from mjforce.model import Robot
 from mjforce.params import build_config
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from helpers import simulate, surface_point, two_link_ik
 
-from estimators.gpi import GPIConfig, GPIObserver, clutch, hurwitz_gains
 from mjforce.estimator import EstimatorContext, Measurement
+from mjforce.estimators.gpi import GPIConfig, GPIObserver, clutch, hurwitz_gains
 from mjforce.model import PAPER_MODEL, Robot, load_mjcf
 from mjforce.sensors import read_contact
 

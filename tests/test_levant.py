@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from estimators.levant import LevantConfig, LevantDifferentiator
 from mjforce.estimator import EstimatorContext, Measurement
+from mjforce.estimators.levant import LevantConfig, LevantDifferentiator
 
 
 @dataclass

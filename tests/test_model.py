@@ -140,3 +140,16 @@ def test_acceleration_is_the_inverse_dynamics_without_friction(any_robot: Robot)
         assert relative_error(dyn.acceleration(q, v, tau), expected) < 1e-9
         H = dyn.mass_matrix(q)
         assert relative_error(solve(H, tau), np.linalg.solve(H, tau)) < 1e-12
+
+
+def test_scenario_joint_friction_reaches_both_engines() -> None:
+    """model.joint_damping / joint_coulomb edit the MJCF before it is compiled (MuJoCo 4 keeps
+    damping as a 3-vector whose first entry is the viscous coefficient)."""
+    from mjforce.build import build
+    from mjforce.scenario import load
+
+    sim = build(load("paper-levant", ["model.joint_damping=[0.7, 0.3]", "model.joint_coulomb=[0.05, 0.06]"]))
+    np.testing.assert_array_equal(sim.robot.mj.dof_damping, [0.7, 0.3])
+    np.testing.assert_array_equal(sim.robot.mj.dof_frictionloss, [0.05, 0.06])
+    np.testing.assert_array_equal(np.diag(sim.robot.dynamics.D), [0.7, 0.3])
+    np.testing.assert_array_equal(sim.robot.dynamics.coulomb, [0.05, 0.06])

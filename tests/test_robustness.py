@@ -96,6 +96,78 @@ CASES: list[tuple[str, str | None, list[str], list[str]]] = [
     ),
     ("set unknown param", None, ["--set", "estimator.params.Lambda=20"], ["estimator.params.Lambda"]),
     ("set bad name", None, ["--set", 'estimator.name="kalman"'], ["--set: estimator.name", "installed"]),
+    # issue 10's adversarial pass: names, sizes, extremes, nesting, wrong shapes inside parameters
+    ("name with a slash", None, ["--set", 'name="a/b"'], ["--set: name", "letters, digits"]),
+    ("name dot dot", None, ["--set", 'name=".."'], ["--set: name", "not starting with '.'"]),
+    ("name empty", _edit("seed = 0", 'seed = 0\nname = ""'), [], ["name", "1 to 100"]),
+    ("name with nul", None, ["--set", 'name="a\\u0000b"'], ["--set: name"]),
+    ("name too long", None, ["--set", f'name="{"x" * 101}"'], ["--set: name", "1 to 100"]),
+    ("huge float", None, ["--set", "simulation.duration_s=1e300"], ["simulation.duration_s", "within"]),
+    ("huge tf", None, ["--set", "task.tf_s=1e300"], ["--set: task.tf_s", "within"]),
+    ("huge list entry", None, ["--set", "model.joint_damping=[1e300, 1.0]"], ["model.joint_damping", "within"]),
+    ("long list", None, ["--set", f"model.joint_coulomb=[{', '.join(['0.1'] * 5000)}]"], ["5000 values for 2"]),
+    (
+        "physics step too long",
+        None,
+        ["--set", "simulation.physics_dt_s=0.5", "--set", "simulation.control_dt_s=0.5"],
+        ["--set: simulation.physics_dt_s", "<= 0.01"],
+    ),
+    ("control period too long", None, ["--set", "simulation.control_dt_s=2"], ["simulation.control_dt_s", "<= 1"]),
+    ("int beyond 64 bits", None, ["--set", "seed=99999999999999999999"], ["--set: seed", "2^63"]),
+    (
+        "deeply nested value",
+        None,
+        ["--set", "controller.params.Kp=" + "[" * 3000 + "]" * 3000],
+        ["--set: controller.params.Kp", "nested too deeply"],
+    ),
+    ("deep key", None, ["--set", "a." * 500 + "b=1"], ["--set", "unknown key"]),
+    ("unicode key", None, ["--set", "simulatión.duration_s=1"], ["simulatión.duration_s", "did you mean"]),
+    ("param table", None, ["--set", "estimator.params.lipschitz={a=1}"], ["estimator.params.lipschitz"]),
+    ("param nested list", None, ["--set", "controller.params.Kp=[[1,2],[3,4]]"], ["controller.params.Kp"]),
+    ("param empty list", None, ["--set", "controller.params.Kp=[]"], ["controller.params.Kp"]),
+    ("levant order huge", _edit("order = 3", "order = 1000000"), [], ["estimator.params.gains", "order 1000000"]),
+    (
+        "gpi normal string",
+        None,
+        ["--set", "estimator.name=gpi", "--set", 'estimator.params.initial_normal="ab"'],
+        ["--set: estimator.params.initial_normal"],
+    ),
+    (
+        "gpi gains string",
+        None,
+        ["--set", "estimator.name=gpi", "--set", 'estimator.params.gains="abc"'],
+        ["--set: estimator.params.gains"],
+    ),
+    (
+        "gpi p huge",
+        None,
+        ["--set", "estimator.name=gpi", "--set", "estimator.params.p=100000"],
+        ["--set: estimator.params.p", "from 1 to 8"],
+    ),
+    (
+        "gpi flag not bool",
+        None,
+        ["--set", "estimator.name=gpi", "--set", "estimator.params.estimate_normal=3"],
+        ["--set: estimator.params.estimate_normal", "true or false"],
+    ),
+    (
+        "no parameters",
+        None,
+        ["--set", "estimator.name=truth", "--set", "estimator.params.L=1"],
+        ["estimator.params.L", "'truth' takes no parameters"],
+    ),
+    (
+        "record beyond memory",
+        None,
+        ["--set", "simulation.duration_s=1e6"],
+        ["simulation.record_every", "of memory", "is available"],
+    ),
+    (
+        "record beyond memory, tiny step",
+        None,
+        ["--set", "simulation.physics_dt_s=1e-300", "--set", "simulation.control_dt_s=1e-300"],
+        ["simulation.record_every", "of memory"],
+    ),
 ]
 
 
@@ -113,6 +185,88 @@ def test_malformed_scenarios_are_refused(
     for w in words:
         assert w in err, (w, err)
     assert not out.exists()  # checked before anything was written
+
+
+def _path_case(tmp: Path, case: str) -> Path:
+    """A scenario path that is not a readable scenario file, made for the case."""
+    p = tmp / "case.toml"
+    if case == "a folder":
+        p.mkdir()
+    elif case == "a dangling link":
+        p.symlink_to(tmp / "nowhere.toml")
+    elif case == "a link loop":
+        (tmp / "other.toml").symlink_to(p)
+        p.symlink_to(tmp / "other.toml")
+    elif case == "not a regular file":
+        p = Path("/dev/null")
+    elif case == "not utf-8":
+        p.write_bytes(b"\xff\xfe name = 1")
+    elif case == "nested tables":
+        p.write_text("\n".join("[" + ".".join(["t"] * i) + "]" for i in range(1, 300)))
+    elif case == "nested arrays":
+        p.write_text("x = " + "[" * 3000 + "]" * 3000)
+    return p
+
+
+PATH_CASES = {
+    "a folder": "is a folder",
+    "a dangling link": "does not resolve",
+    "a link loop": "does not resolve",
+    "not a regular file": "not a regular file",
+    "not utf-8": "cannot read it",
+    "nested tables": "task.start: missing",
+    "nested arrays": "nested too deeply",
+}
+
+
+@pytest.mark.parametrize("case", list(PATH_CASES))
+def test_scenario_paths_that_are_not_scenario_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+) -> None:
+    path = _path_case(tmp_path, case)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert str(path) in err and PATH_CASES[case] in err, err
+    assert not out.exists()
+
+
+def test_a_bom_and_a_symlinked_scenario_are_read(tmp_path: Path) -> None:
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + BASE.encode())
+    link = tmp_path / "link.toml"
+    link.symlink_to(resolve("paper-levant"))
+    for p in (bom, link):
+        assert main(["run", str(p), "--out", str(tmp_path / p.stem), *SHORT]) == 0
+
+
+CLI_CASES = {
+    "rrd is a folder": (["run", "paper-levant", "--rrd", "{tmp}"], ["--rrd", "is a folder"]),
+    "rrd in no folder": (["run", "paper-levant", "--rrd", "{tmp}/no/r.rrd"], ["--rrd", "does not exist"]),
+    "rrd under a file": (["run", "paper-levant", "--rrd", "{tmp}/file/r.rrd"], ["--rrd", "is not a folder"]),
+    "bench repeats 0": (["bench", "--quick", "--repeats", "0"], ["--repeats", "must be >= 1"]),
+    "validate states 0": (["validate-model", "paper", "--states", "0"], ["--states", "must be >= 1"]),
+    "validate seed negative": (["validate-model", "paper", "--seed", "-1"], ["--seed", "must be >= 0"]),
+    "validate not a number": (["validate-model", "paper", "--states", "many"], ["--states", "whole number"]),
+    "no command": ([], ["required"]),
+}
+
+
+@pytest.mark.parametrize("case", list(CLI_CASES))
+def test_bad_command_lines_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    args, words = CLI_CASES[case]
+    (tmp_path / "file").write_text("")
+    out = tmp_path / "out"
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    if args and args[0] == "run":
+        args += ["--out", str(out), *SHORT[:-2]]  # with the recording, not --no-rrd
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w in err, (w, err)
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("what", ["tip", "surface"])
@@ -188,8 +342,8 @@ def mutation(draw: st.DrawFn) -> tuple[str, str, object]:
         candidates = list(BAD_BY_KIND[f.kind])
         if f.kind == "float" and f.check is not None:
             candidates.append(-draw(st.floats(1e-6, 1e6)))  # every checked float key needs >= 0 or > 0
-        if f.kind == "str" and f.check is not None:
-            candidates.append(draw(st.text("abcxyz", min_size=1, max_size=8)))
+        if f.kind == "str" and f.check is not None:  # a string the key's own check rejects
+            candidates.append(draw(st.text("abcxyz/. ", min_size=1, max_size=8).filter(f.check)))
         return how, key, draw(st.sampled_from(candidates))
     if how == "unknown key":
         section = draw(st.sampled_from(["simulation", "task", "surface", "sensors", "zzz"]))
