@@ -23,7 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce import signals as S
 from mjforce.controller import ControlInput, Controller, ControllerContext
+from mjforce.kernel import Kernel, jit, part
+from mjforce.linalg import dot, matvec
 from mjforce.params import per_joint, positive, positive_number
 
 
@@ -68,8 +71,8 @@ class HybridController(Controller):
 
     def constraint_row(self, q: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J^_phi = J^_phix J(q) (eq. 30) and J^_phi^+ = J^_phi^T (J^_phi J^_phi^T)^-1 (eq. 31)."""
-        Jphi = normal @ self.context.dynamics.tip_jacobian(q)[: self.context.task_dim]
-        return Jphi, Jphi / (Jphi @ Jphi)
+        Jphi = matvec(self.context.dynamics.tip_jacobian(q)[: self.context.task_dim].T, normal)
+        return Jphi, Jphi / dot(Jphi, Jphi)
 
     def projections(self, q: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, ...]:
         """J^_phi, J^_phi^+ and the matrix Q^ = I - J^_phi^+ J^_phi of eq. (32)."""
@@ -85,11 +88,49 @@ class HybridController(Controller):
         self.delta_F += (u.force_N - ref.force_N) * dt  # eqs. (33)-(34)
         Jphi, Jphi_pinv = self.constraint_row(u.q, u.normal)
         integral = self.Ki * self.int_e1
-        projected = integral - Jphi_pinv * (Jphi @ integral)  # Q^ v = v - J^+ (J_phi v), eq. (32)
+        projected = integral - Jphi_pinv * dot(Jphi, integral)  # Q^ v = v - J^+ (J_phi v), eq. (32)
         return (
             -self.Kp * e1
             - self.Kv * (u.qdot - ref.qd_dot)
             - projected
             - Jphi * ref.force_N
             + Jphi_pinv * (self.config.kFi * self.delta_F)
+        )
+
+    def kernel(self) -> Kernel:
+        """params: [dt, kFi, Kp (n), Kv (n), Ki (n)]; state: [delta_F, int_e1 (n)]."""
+        params = np.concatenate([[self.context.dt, self.config.kFi], self.Kp, self.Kv, self.Ki])
+        return Kernel(_hybrid_step, params, np.zeros(1 + self.context.n), frozenset({"J"}))
+
+
+@jit
+def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    """``HybridController.update``: eq. (29) with eqs. (30)-(34)."""
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    dt, kFi = params[0], params[1]
+    Kp, Kv, Ki = params[2 : 2 + n], params[2 + n : 2 + 2 * n], params[2 + 2 * n : 2 + 3 * n]
+    int_e1 = state[1 : 1 + n]
+    q, qdot, tau = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n), part(bus, L, S.TAU, n)
+    qd, qd_dot = part(bus, L, S.QD, n), part(bus, L, S.QD_DOT, n)
+    normal, Jx = part(bus, L, S.NORMAL_USED, d), part(bus, L, S.J, d * n).reshape(d, n)
+    f_d = bus[L[S.F_D]]
+    state[0] += (bus[L[S.F_USED]] - f_d) * dt  # eqs. (33)-(34)
+    # J^_phi = J^_phix J (eq. 30), into tau for now; |J^_phi|^2 for J^_phi^+ (eq. 31)
+    norm2 = 0.0
+    for j in range(n):
+        acc = 0.0
+        for a in range(d):
+            acc += normal[a] * Jx[a, j]
+        tau[j] = acc
+        norm2 += acc * acc
+    along = 0.0  # J^_phi (Ki int e1), for Q^ = I - J^_phi^+ J^_phi (eq. 32)
+    for j in range(n):
+        int_e1[j] += (q[j] - qd[j]) * dt
+        along += tau[j] * (Ki[j] * int_e1[j])
+    for j in range(n):
+        Jphi = tau[j]
+        pinv = Jphi / norm2
+        projected = Ki[j] * int_e1[j] - pinv * along
+        tau[j] = (
+            -Kp[j] * (q[j] - qd[j]) - Kv[j] * (qdot[j] - qd_dot[j]) - projected - Jphi * f_d + pinv * (kFi * state[0])
         )

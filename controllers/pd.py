@@ -9,7 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce import signals as S
 from mjforce.controller import ControlInput, Controller, ControllerContext
+from mjforce.kernel import Kernel, jit, part
 from mjforce.params import per_joint, positive
 
 
@@ -41,3 +43,21 @@ class JointPD(Controller):
     def update(self, u: ControlInput) -> np.ndarray:
         g = self.context.dynamics.gravity(u.q)
         return g - self.Kp * (u.q - u.ref.qd) - self.Kv * (u.qdot - u.ref.qd_dot)
+
+    def kernel(self) -> Kernel:
+        """params: [Kp (n), Kv (n)]; no state."""
+        return Kernel(_pd_step, np.concatenate([self.Kp, self.Kv]), np.zeros(0), frozenset({"g"}))
+
+
+@jit
+def _pd_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    n = L[S.N_JOINTS]
+    q, qdot, g, tau = (
+        part(bus, L, S.Q_MEAS, n),
+        part(bus, L, S.QDOT_HAT, n),
+        part(bus, L, S.G, n),
+        part(bus, L, S.TAU, n),
+    )
+    qd, qd_dot = part(bus, L, S.QD, n), part(bus, L, S.QD_DOT, n)
+    for j in range(n):
+        tau[j] = g[j] - params[j] * (q[j] - qd[j]) - params[n + j] * (qdot[j] - qd_dot[j])

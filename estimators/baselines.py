@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce import signals as S
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.kernel import Kernel, jit, part
 from mjforce.params import positive_number
 
 
@@ -38,6 +40,23 @@ class FiniteDifference(Estimator):
         v = np.zeros_like(q) if self._q_prev is None else (q - self._q_prev) / self.context.dt
         self._q_prev = q.copy()
         return Estimate(qdot=v)
+
+    def kernel(self) -> Kernel:
+        # state: [started, q_prev (n)]; params: [dt]
+        return Kernel(_finite_difference_step, np.array([self.context.dt]), np.zeros(1 + self.context.n))
+
+
+@jit
+def _finite_difference_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    n = L[S.N_JOINTS]
+    q, v = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n)
+    q_prev = state[1 : 1 + n]
+    for i in range(n):
+        v[i] = (q[i] - q_prev[i]) / params[0] if state[0] else 0.0
+        q_prev[i] = q[i]
+    state[0] = 1.0
+    bus[L[S.F_HAT]] = np.nan
+    part(bus, L, S.NORMAL_HAT, L[S.DIM])[:] = np.nan
 
 
 @dataclass(frozen=True)
@@ -79,6 +98,25 @@ class DirtyDerivative(Estimator):
         self._q_prev = q.copy()
         return Estimate(qdot=self._v.copy())
 
+    def kernel(self) -> Kernel:
+        # state: [started, q_prev (n), v (n)]; params: [a, b]
+        return Kernel(_dirty_derivative_step, np.array([self._a, self._b]), np.zeros(1 + 2 * self.context.n))
+
+
+@jit
+def _dirty_derivative_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    n = L[S.N_JOINTS]
+    q, out = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n)
+    q_prev, v = state[1 : 1 + n], state[1 + n : 1 + 2 * n]
+    for i in range(n):
+        if state[0]:
+            v[i] = params[0] * v[i] + params[1] * (q[i] - q_prev[i])
+        q_prev[i] = q[i]
+        out[i] = v[i]
+    state[0] = 1.0
+    bus[L[S.F_HAT]] = np.nan
+    part(bus, L, S.NORMAL_HAT, L[S.DIM])[:] = np.nan
+
 
 @dataclass(frozen=True)
 class TruthConfig:
@@ -103,3 +141,14 @@ class Truth(Estimator):
         if m.truth is None:
             raise RuntimeError("the truth estimator was given no ground truth")
         return Estimate(qdot=m.truth.qdot.copy(), force_N=m.truth.force_N, normal=m.truth.normal.copy())
+
+    def kernel(self) -> Kernel:
+        return Kernel(_truth_step, np.zeros(0), np.zeros(0))
+
+
+@jit
+def _truth_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    part(bus, L, S.QDOT_HAT, n)[:] = part(bus, L, S.QDOT, n)
+    bus[L[S.F_HAT]] = bus[L[S.F]]
+    part(bus, L, S.NORMAL_HAT, d)[:] = part(bus, L, S.NORMAL, d)

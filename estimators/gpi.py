@@ -42,8 +42,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from mjforce import signals as S
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.linalg import solve
+from mjforce.kernel import Kernel, jit, part, solve_into
+from mjforce.linalg import dot, matvec, solve
 from mjforce.params import flag, floats, per_joint, positive, positive_number
 
 #: the most extended states: beyond it (s + Lambda)^(p+2) has coefficients that span so many
@@ -63,7 +65,9 @@ def clutch(t: float, clutch_time_s: float) -> float:
         return 1.0
     if t <= 0:
         return 0.0
-    return math.sin(math.pi * t / (2 * clutch_time_s)) ** 8
+    s = math.sin(math.pi * t / (2 * clutch_time_s))
+    s2 = s * s
+    return (s2 * s2) * (s2 * s2)  # products, not pow(): the same bits in compiled code
 
 
 @dataclass(frozen=True)
@@ -165,9 +169,9 @@ class GPIObserver(Estimator):
         self._normal = v / np.linalg.norm(v)
 
     def _model_term(self, q: np.ndarray, qdot_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13), by the ABA."""
+        """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13)."""
         dyn = self.context.dynamics
-        return dyn.acceleration(q, qdot_hat, tau - dyn.D @ qdot_hat)
+        return solve(dyn.mass_matrix(q), (tau - dyn.bias(q, qdot_hat)) - matvec(dyn.D, qdot_hat))
 
     def update(self, m: Measurement) -> Estimate:
         q = np.asarray(m.q, dtype=float)
@@ -181,7 +185,7 @@ class GPIObserver(Estimator):
             w[:n] = self._model_term(self._q_prev, self._x[1::mm], np.asarray(m.tau, dtype=float))
             w[n : 2 * n] = self._q_prev
             w[2 * n :] = q
-            self._x = self._Phi @ self._x + self._G @ w
+            self._x = matvec(self._Phi, self._x) + matvec(self._G, w)
         self._q_prev = q.copy()
 
         s = clutch(m.t, self.config.clutch_time_s)
@@ -190,12 +194,142 @@ class GPIObserver(Estimator):
         # eqs. (18)-(19): J^-T H z1 = J_phix^T lambda
         dyn, dim = self.context.dynamics, self.context.task_dim
         J = dyn.tip_jacobian(q)[:dim]
-        Hz = dyn.mass_matrix(q) @ z_hat[0]
-        w_x = solve(J.T, Hz) if dim == n else np.linalg.lstsq(J.T, Hz, rcond=None)[0]
-        force = float(np.sqrt(w_x @ w_x))
+        Hz = matvec(dyn.mass_matrix(q), z_hat[0])
+        # J^T w = Hz: square, or in the least-squares sense, (J J^T) w = J Hz
+        w_x = solve(J.T, Hz) if dim == n else solve(J @ J.T, J @ Hz)
+        force = float(np.sqrt(dot(w_x, w_x)))
         if self.config.estimate_normal and not first:
             jn = self._normal
-            step = self.config.gamma / (force + self.config.epsilon_N) * (w_x - jn * (jn @ w_x))
+            step = self.config.gamma / (force + self.config.epsilon_N) * (w_x - jn * dot(jn, w_x))
             jn = jn + self.context.dt * step  # eq. (20), explicit Euler
-            self._normal = jn / np.sqrt(jn @ jn)
+            self._normal = jn / np.sqrt(dot(jn, jn))
         return Estimate(qdot=qdot_hat, force_N=force, normal=self._normal.copy(), disturbance=z_hat)
+
+    def kernel(self) -> Kernel:
+        """The same update, compiled. params: [p, dt, gamma, epsilon, estimate_normal, clutch time,
+        D (n x n), then per joint its block of Phi (m x m) and the input columns of u, q_prev and q
+        (m each)]; state: [started, x (n m), q_prev (n), normal (d), H at q_prev (n n), scratch]."""
+        n, m, d = self.context.n, self._m, self.context.task_dim
+        c = self.config
+        blocks = []
+        for j in range(n):
+            rows = slice(j * m, (j + 1) * m)
+            blocks += [self._Phi[rows, rows].ravel(), self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j]]
+        head = [c.p, self.context.dt, c.gamma, c.epsilon_N, float(c.estimate_normal), c.clutch_time_s]
+        params = np.concatenate([head, self.context.dynamics.D.ravel(), *blocks])
+        state = np.zeros(1 + n * m + n + d + n * n + _scratch(n, d))
+        state[1 + n * m + n : 1 + n * m + n + d] = self._normal
+        return Kernel(_gpi_step, params, state, frozenset({"H", "J", "bias"}))
+
+
+def _scratch(n: int, d: int) -> int:
+    """Floats of working space the kernel needs: u, Hz (n); rhs, w_x (e = max(n, d)); a square
+    e x e matrix; the solver's e (e + 1)."""
+    e = max(n, d)
+    return 2 * n + 2 * e + e * e + e * (e + 1)
+
+
+_clutch = jit(clutch)
+
+
+@jit
+def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    """``GPIObserver.update`` (eqs. 12-22): one exact step of the observer, then force and normal."""
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    m = int(params[0]) + 2
+    dt, gamma, eps, estimate_normal, t_c = params[1], params[2], params[3], params[4], params[5]
+    D = params[6 : 6 + n * n].reshape(n, n)
+    blocks = params[6 + n * n :]
+    x = state[1 : 1 + n * m].reshape(n, m)
+    q_prev = state[1 + n * m : 1 + n * m + n]
+    normal = state[1 + n * m + n : 1 + n * m + n + d]
+    H_prev = state[1 + n * m + n + d : 1 + n * m + n + d + n * n].reshape(n, n)
+    w = state[1 + n * m + n + d + n * n :]
+    e = max(n, d)
+    u, Hz, rhs, wx = w[:n], w[n : 2 * n], w[2 * n : 2 * n + e], w[2 * n + e : 2 * n + 2 * e]
+    sq = w[2 * n + 2 * e : 2 * n + 2 * e + e * e].reshape(e, e)
+    work = w[2 * n + 2 * e + e * e :]
+    q = part(bus, L, S.Q_MEAS, n)
+    first = state[0] == 0.0
+    if first:
+        for j in range(n):
+            x[j, :] = 0.0
+            x[j, 0] = q[j]
+    else:
+        # eq. (13)'s model term over the period, at its start: u = H^-1 (tau - C q^2 - D q^2 - g)
+        tau, bias = part(bus, L, S.TAU_PREV, n), part(bus, L, S.BIAS, n)
+        for i in range(n):
+            dx = 0.0
+            for j in range(n):
+                dx += D[i, j] * x[j, 1]
+            rhs[i] = (tau[i] - bias[i]) - dx
+        solve_into(H_prev, rhs[:n], u, work)
+        size = m * m + 3 * m
+        for j in range(n):
+            b = blocks[j * size : (j + 1) * size]
+            Phi, gu, gp, gq = (
+                b[: m * m].reshape(m, m),
+                b[m * m : m * m + m],
+                b[m * m + m : m * m + 2 * m],
+                b[m * m + 2 * m :],
+            )
+            for i in range(m):  # (Phi x)_i + G_i w, into the scratch first: x is read throughout
+                s = 0.0
+                for c in range(m):
+                    s += Phi[i, c] * x[j, c]
+                work[i] = s + (gu[i] * u[j] + gp[i] * q_prev[j] + gq[i] * q[j])
+            x[j, :] = work[:m]
+    q_prev[:] = q
+    # for the next step's model term: C(q, q^2) q^2 + g(q) at this sample, computed by the loop
+    v_model = part(bus, L, S.V_MODEL, n)
+    for j in range(n):
+        v_model[j] = x[j, 1]
+    H = part(bus, L, S.H, n * n).reshape(n, n)
+    H_prev[:, :] = H
+    s = _clutch(bus[L[S.T]], t_c)
+    qdot_hat = part(bus, L, S.QDOT_HAT, n)
+    for j in range(n):
+        qdot_hat[j] = s * x[j, 1]
+    # eqs. (18)-(19): J^-T H z1 = J_phix^T lambda, with z1 clutched like every output
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += H[i, j] * (s * x[j, 2])
+        Hz[i] = acc
+    Jt = part(bus, L, S.J, d * n).reshape(d, n)
+    if d == n:
+        for i in range(n):
+            for j in range(n):
+                sq[i, j] = Jt[j, i]
+        solve_into(sq, Hz, wx[:d], work)
+    else:  # least squares: (J J^T) w = J Hz
+        JJ = sq[:d, :d]
+        for a in range(d):
+            acc = 0.0
+            for j in range(n):
+                acc += Jt[a, j] * Hz[j]
+            rhs[a] = acc
+            for b2 in range(d):
+                acc = 0.0
+                for j in range(n):
+                    acc += Jt[a, j] * Jt[b2, j]
+                JJ[a, b2] = acc
+        solve_into(JJ, rhs[:d], wx[:d], work)
+    force = 0.0
+    for a in range(d):
+        force += wx[a] * wx[a]
+    force = math.sqrt(force)
+    if estimate_normal != 0.0 and not first:
+        dot = 0.0
+        for a in range(d):
+            dot += normal[a] * wx[a]
+        gain = gamma / (force + eps)
+        norm2 = 0.0
+        for a in range(d):
+            normal[a] = normal[a] + dt * (gain * (wx[a] - normal[a] * dot))  # eq. (20), explicit Euler
+            norm2 += normal[a] * normal[a]
+        for a in range(d):
+            normal[a] /= math.sqrt(norm2)
+    state[0] = 1.0
+    bus[L[S.F_HAT]] = force
+    part(bus, L, S.NORMAL_HAT, d)[:] = normal

@@ -29,7 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce import signals as S
 from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.kernel import Kernel, jit, part
 from mjforce.params import per_joint, positive
 
 #: Levant (2003)'s recommended lambda_0 .. lambda_5
@@ -132,3 +134,50 @@ class LevantDifferentiator(Estimator):
         self._f_prev = q.tolist()
         derivatives = np.array(self._z).T
         return Estimate(qdot=derivatives[1].copy(), derivatives=derivatives)
+
+    def kernel(self) -> Kernel:
+        """params: [k, tau, c (n x (k+1)), a (k+1), taylor (k+1) x (k+1): tau^s / s! at [i, i+s] for
+        the proper discretisation's terms]; state: [started, f_prev (n), z (n x (k+1)), scratch (2 (k+1))]."""
+        k, n = self.k, self.context.n
+        taylor = np.zeros((k + 1, k + 1))
+        for i, row in enumerate(self._T_rows):
+            for col, coef in row:
+                taylor[i, col] = coef
+        params = np.concatenate([[k, self.context.dt], np.ravel(self._cj), self._a, taylor.ravel()])
+        return Kernel(_levant_step, params, np.zeros(1 + n + (n + 2) * (k + 1)))
+
+
+@jit
+def _levant_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    """``LevantDifferentiator.update`` (eqs. 23-27): advance z with the previous sample, output z_1."""
+    n, k = L[S.N_JOINTS], int(params[0])
+    tau, m = params[1], k + 1
+    c = params[2 : 2 + n * m].reshape(n, m)
+    a = params[2 + n * m : 2 + n * m + m]
+    taylor = params[2 + n * m + m : 2 + n * m + m + m * m].reshape(m, m)
+    q, out = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n)
+    f_prev, z = state[1 : 1 + n], state[1 + n : 1 + n + n * m].reshape(n, m)
+    zdot, znew = state[1 + n + n * m : 1 + n + (n + 1) * m], state[1 + n + (n + 1) * m : 1 + n + (n + 2) * m]
+    for j in range(n):
+        if state[0]:
+            prev = f_prev[j]
+            for i in range(k):
+                e = z[j, i] - prev
+                zdot[i] = z[j, i + 1] - c[j, i] * math.copysign(abs(e) ** a[i], e)
+                prev = zdot[i]
+            e = z[j, k] - prev
+            zdot[k] = -c[j, k] * ((e > 0) - (e < 0))
+            for i in range(m):
+                s = 0.0
+                for col in range(i + 2, m):
+                    s += taylor[i, col] * z[j, col]
+                znew[i] = z[j, i] + tau * zdot[i] + s
+            z[j, :] = znew
+        else:
+            z[j, 0] = q[j]
+            z[j, 1:] = 0.0
+        f_prev[j] = q[j]
+        out[j] = z[j, 1]
+    state[0] = 1.0
+    bus[L[S.F_HAT]] = np.nan
+    part(bus, L, S.NORMAL_HAT, L[S.DIM])[:] = np.nan

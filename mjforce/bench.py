@@ -1,19 +1,25 @@
 """``mjforce bench``: the closed loop timed side by side with raw MuJoCo stepping.
 
-In one process, one after the other, each case repeated and its median taken:
+In one process, the repetitions interleaved (a, b, c, a, b, c, ...) so that the
+machine's noise falls on every case alike, and the median of each case taken:
 
 (a) raw MuJoCo: the scenario's model, pressed on the surface by a held torque,
     stepped for the same number of physics steps, setting the torque once per
     control period and doing nothing else;
-(b) the full closed loop of paper-gpi and paper-levant at their rates
-    (control 1 ms, physics 0.1 ms), without and with the Rerun recording;
-(c) the same closed loops with the control period equal to the physics step.
+(b) the full closed loops of the GPI and Levant schemes at 1 kHz control and
+    10 kHz physics (paper-gpi-1khz, paper-levant-1khz), without and with the
+    Rerun recording, on the compiled fast path; and the Levant one on the
+    Python path, for comparison;
+(c) the paper-rate built-ins paper-gpi and paper-levant, control = physics =
+    0.1 ms, on the fast path.
 
-For each: the median wall time, its ratio to (a), the real-time factor, the
+Before any timing, one short run of each scheme compiles its kernels (or loads
+them from numba's cache): that time is reported apart, as ``compile_s``. For
+each case: the median wall time, its ratio to (a), the real-time factor, the
 peak memory the run allocated (tracemalloc; numpy's arrays included, MuJoCo's
-and Pinocchio's own C buffers not), and a breakdown in microseconds per
-control step (physics, sensors, estimator, controller, model terms inside
-those two, recording).
+and Pinocchio's own C buffers not), whether it ran the fast path, and a
+breakdown in microseconds per control step (each stage of ``mjforce.stages``,
+and the recording).
 """
 
 from __future__ import annotations
@@ -33,22 +39,11 @@ from typing import Any
 import mujoco
 
 from mjforce.build import build
-from mjforce.dynamics import Dynamics
 from mjforce.recording import Recorder, RecordingOptions
 from mjforce.scenario import Scenario, load
-from mjforce.simulation import Result, Simulation
+from mjforce.simulation import STAGES, Result, Simulation
 
 SCHEMES = ("paper-gpi", "paper-levant")
-MODEL_TERMS = (
-    "mass_matrix",
-    "coriolis_matrix",
-    "gravity",
-    "bias",
-    "acceleration",
-    "tip_position",
-    "tip_jacobian",
-    "tip_jdot_qdot",
-)
 
 
 @dataclass
@@ -59,6 +54,7 @@ class Case:
     sim_time_s: float = 0.0
     peak_memory_MB: float | None = None
     breakdown_us: dict[str, float] = field(default_factory=dict)
+    fast_path: bool | None = None
 
     @property
     def median_s(self) -> float:
@@ -87,36 +83,11 @@ def _raw(scenario: str, overrides: list[str]) -> tuple[Callable[[], None], int, 
     return run, steps, cfg.duration_s
 
 
-class _TimedDynamics:
-    """Wraps a Dynamics' methods to add up the time spent in them (model terms)."""
-
-    def __init__(self, dyn: Dynamics) -> None:
-        self.dyn, self.seconds = dyn, 0.0
-
-    def __enter__(self) -> _TimedDynamics:
-        for name in MODEL_TERMS:
-            method = getattr(self.dyn, name)
-
-            def timed(*args: Any, _m: Callable[..., Any] = method) -> Any:
-                t0 = time.perf_counter()
-                out = _m(*args)
-                self.seconds += time.perf_counter() - t0
-                return out
-
-            setattr(self.dyn, name, timed)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for name in MODEL_TERMS:
-            delattr(self.dyn, name)
-
-
 def _one_run(
-    sc: Scenario, record: bool, sim: Simulation | None = None, profile: dict[str, float] | None = None
+    sc: Scenario, record: bool, profile: dict[str, float] | None = None
 ) -> tuple[Result, float, Simulation, float]:
-    """(result, wall s including the recording, simulation, recording s) of one run of ``sim``
-    (built fresh if not given)."""
-    sim = build(sc) if sim is None else sim
+    """(result, wall s including the recording, simulation, recording s) of one fresh run."""
+    sim = build(sc)
     with tempfile.TemporaryDirectory() as tmp:
         recorder = (
             Recorder(RecordingOptions(path=Path(tmp) / "r.rrd"), [sc.name], sim.robot.n, "bench") if record else None
@@ -132,28 +103,32 @@ def _one_run(
     return result, wall, sim, recorder.seconds if recorder else 0.0
 
 
-def _closed_loop(scenario: str, overrides: list[str], record: bool, repeats: int) -> Case:
-    case = Case(f"{scenario}{' +rrd' if record else ''}")
+def _closed_loop(name: str, scenario: str, overrides: list[str], record: bool) -> tuple[Case, Callable[[], None]]:
+    """The case and one timed repetition of it (appended to case.seconds)."""
+    case = Case(name)
     sc = load(scenario, overrides)
-    for _ in range(repeats):
+
+    def once() -> None:
         result, wall, sim, _ = _one_run(sc, record)
         case.seconds.append(wall)
-    case.control_steps, case.sim_time_s = sim.config.steps, result.t_end_s
-    # the breakdown: one more run with the stage clocks on and the model terms wrapped
+        case.control_steps, case.sim_time_s, case.fast_path = sim.config.steps, result.t_end_s, result.fast_path
+
+    return case, once
+
+
+def _details(case: Case, scenario: str, overrides: list[str], record: bool) -> None:
+    """The breakdown (one more run with the stage clocks on) and the peak memory (one more,
+    under tracemalloc, which slows it, so neither is timed)."""
+    sc = load(scenario, overrides)
     prof: dict[str, float] = {}
-    sim = build(sc)
-    with _TimedDynamics(sim.robot.dynamics) as td:
-        _, _, _, logging_s = _one_run(sc, record, sim, prof)
+    _, _, sim, logging_s = _one_run(sc, record, profile=prof)
     steps = sim.config.steps
     case.breakdown_us = {k: 1e6 * v / steps for k, v in prof.items()}
-    case.breakdown_us["model terms"] = 1e6 * td.seconds / steps
     case.breakdown_us["recording"] = 1e6 * logging_s / steps
-    # peak memory: one more run under tracemalloc (which slows it, so it is not timed)
     tracemalloc.start()
     _one_run(sc, record)
     case.peak_memory_MB = tracemalloc.get_traced_memory()[1] / 1e6
     tracemalloc.stop()
-    return case
 
 
 def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]:
@@ -161,27 +136,38 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
     duration = 0.5 if quick else 10.0
     repeats = repeats if repeats is not None else (1 if quick else 3)
     base = [f"simulation.duration_s={duration}"]
-    fine = [*base, "simulation.control_dt_s=1e-4"]
-    raw_run, raw_steps, raw_sim = _raw(SCHEMES[0], base)
+    compile_s = {}
+    for scheme in SCHEMES:  # compile (or load from the cache) before anything is timed
+        t0 = time.perf_counter()
+        _one_run(load(scheme, ["simulation.duration_s=0.01"]), False)
+        compile_s[scheme] = time.perf_counter() - t0
+    raw_run, raw_steps, raw_sim = _raw(f"{SCHEMES[0]}-1khz", base)
     raw = Case("(a) raw MuJoCo", control_steps=raw_steps, sim_time_s=raw_sim)
-    cases = []
-    for _ in range(repeats):
+
+    def raw_once() -> None:
         t0 = time.perf_counter()
         raw_run()
         raw.seconds.append(time.perf_counter() - t0)
+
+    plan: list[tuple[Case, Callable[[], None], str, list[str], bool]] = []
     for scheme in SCHEMES:
         for record in (False, True):
-            c = _closed_loop(scheme, base, record, repeats)
-            c.name = f"(b) {c.name}"
-            cases.append(c)
+            name = f"(b) {scheme}-1khz{' +rrd' if record else ''}"
+            plan.append((*_closed_loop(name, f"{scheme}-1khz", base, record), f"{scheme}-1khz", base, record))
+    python = [*base, 'simulation.loop="python"']
+    plan.append((*_closed_loop("(b) paper-levant-1khz, Python path", "paper-levant-1khz", python, False),
+                 "paper-levant-1khz", python, False))  # fmt: skip
     for scheme in SCHEMES:
-        c = _closed_loop(scheme, fine, False, repeats)
-        c.name = f"(c) {c.name}, control = physics step"
-        cases.append(c)
-    # raw stepping once more, after the others, so that drift in the machine's speed shows
-    t0 = time.perf_counter()
-    raw_run()
-    raw.seconds.append(time.perf_counter() - t0)
+        name = f"(c) {scheme}, control = physics step"
+        plan.append((*_closed_loop(name, scheme, base, False), scheme, base, False))
+    for _ in range(repeats):  # interleaved: a, b, c, a, b, c, ...
+        raw_once()
+        for _, once, *_ in plan:
+            once()
+    raw_once()  # once more after the others, so that drift in the machine's speed shows
+    for case, _, scenario, overrides, record in plan:
+        _details(case, scenario, overrides, record)
+    cases = [c for c, *_ in plan]
     physics_steps = round(raw_sim / build(load(SCHEMES[0], base)).config.physics_dt_s)
     rows = []
     for c in [raw, *cases]:
@@ -194,15 +180,15 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
                 "realtime_factor": c.sim_time_s / c.median_s,
                 "us_per_physics_step": 1e6 * c.median_s / physics_steps,
                 "peak_memory_MB": c.peak_memory_MB,
+                "fast_path": c.fast_path,
                 "breakdown_us_per_control_step": c.breakdown_us,
             }
         )
+    fast_b = [r for r in rows if r["case"].startswith("(b)") and r["fast_path"]]
     targets = {
-        "(b) without recording <= 2.0 x raw": all(
-            r["ratio_to_raw"] <= 2.0 for r in rows if r["case"].startswith("(b)") and "+rrd" not in r["case"]
-        ),
-        "(b) with recording <= 2.2 x raw": all(r["ratio_to_raw"] <= 2.2 for r in rows if "+rrd" in r["case"]),
-        "(c) <= 6 x raw": all(r["ratio_to_raw"] <= 6.0 for r in rows if r["case"].startswith("(c)")),
+        "(b) without recording <= 1.5 x raw": all(r["ratio_to_raw"] <= 1.5 for r in fast_b if "+rrd" not in r["case"]),
+        "(b) with recording <= 1.6 x raw": all(r["ratio_to_raw"] <= 1.6 for r in fast_b if "+rrd" in r["case"]),
+        "(c) <= 5 x raw": all(r["ratio_to_raw"] <= 5.0 for r in rows if r["case"].startswith("(c)")),
     }
     return {
         "quick": quick,
@@ -212,28 +198,32 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
             f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
             f"MuJoCo {mujoco.__version__}"
         ),
+        "compile_s": compile_s,
         "cases": rows,
         "targets": targets,
     }
 
 
 def format_table(report: dict[str, Any]) -> str:
-    parts = ["physics", "sensors", "estimator", "controller", "model terms", "record", "recording"]
+    parts = [*STAGES, "physics", "recording"]
     head = (
-        f"{'case':<44} {'median s':>9} {'x raw':>6} {'RTF':>6} {'us/phys':>8} {'peak MB':>8}"
+        f"{'case':<44} {'median s':>9} {'x raw':>6} {'RTF':>6} {'us/phys':>8} {'peak MB':>8} {'fast':>5}"
         f"  breakdown us/control step ({', '.join(parts)})"
     )
+    compiled = ", ".join(f"{k} {v:.2f} s" for k, v in report["compile_s"].items())
     lines = [
         f"{report['simulated_s']:g} s simulated, {report['physics_steps']} physics steps; {report['machine']}",
+        f"first run of each scheme (numba compiles its kernels, or loads them from the cache): {compiled}",
         head,
     ]
     for r in report["cases"]:
         b = r["breakdown_us_per_control_step"]
         bd = " ".join(f"{b[p]:.1f}" if p in b else "-" for p in parts) if b else ""
         mem = f"{r['peak_memory_MB']:.1f}" if r["peak_memory_MB"] is not None else "-"
+        fast = {None: "-", True: "yes", False: "no"}[r["fast_path"]]
         lines.append(
             f"{r['case']:<44} {r['median_s']:9.3f} {r['ratio_to_raw']:6.2f} {r['realtime_factor']:6.2f} "
-            f"{r['us_per_physics_step']:8.2f} {mem:>8}  {bd}"
+            f"{r['us_per_physics_step']:8.2f} {mem:>8} {fast:>5}  {bd}"
         )
     lines.append("targets: " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in report["targets"].items()))
     return "\n".join(lines)

@@ -162,5 +162,7 @@ def build(sc: Scenario) -> Simulation:
         record_every=sc["simulation.record_every"],
         contact_loss_limit_s=sc["simulation.contact_loss_limit_s"],
         contact_loss_fails=sc["simulation.contact_loss_fails"],
+        t_eval_s=sc["simulation.t_eval_s"],
+        loop=sc["simulation.loop"],
     )
     return Simulation(robot, surface, task, estimator, controller, cfg)

@@ -182,7 +182,7 @@ def _summary(o) -> str:
         + (f" ({m['reason']})" if m.get("reason") else "")
         + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}', 'mm')}"
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
-        + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.4f}', 'rad/s')}"
+        + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"
         + f", out of contact {f('contact_lost_s', 1, '{:.3f}', 's')} -> {o.folder}"
     )
 

@@ -1,20 +1,46 @@
-"""Small dense solves for the per-step hot paths.
+"""Small dense algebra shared by the plugins' readable references and their compiled kernels.
 
-numpy.linalg.solve costs ~6 microseconds for a 2 x 2 system, almost all of it
-dispatch; the planar arm solves several per control step. Cramer's rule does
-the 2 x 2 case in well under one; other sizes go to numpy.
+numpy's reductions (``@``, ``dot``) sum in an order of their own (BLAS, SIMD);
+these sum one term after the other, the order the kernels use, so that a
+plugin's ``update()`` and its kernel agree to the last bit. Without that, the
+stiff contact turns a last-bit difference in a torque into a visible one in
+the contact force within a few hundred steps. The solve is the kernels' own
+compiled Gaussian elimination (``mjforce.kernel.solve_into``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from mjforce.kernel import jit, solve_into
+
+
+@jit
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum_i a_i b_i, term after term."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+@jit
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x, each entry summed term after term."""
+    out = np.empty(A.shape[0])
+    for i in range(A.shape[0]):
+        s = 0.0
+        for j in range(A.shape[1]):
+            s += A[i, j] * x[j]
+        out[i] = s
+    return out
+
 
 def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with A x = b, for a square, non-singular A."""
-    if A.shape == (2, 2):
-        a, c = A[0]
-        d, e = A[1]
-        det = a * e - c * d
-        return np.array([(e * b[0] - c * b[1]) / det, (a * b[1] - d * b[0]) / det])
-    return np.linalg.solve(A, b)
+    """x with A x = b, for a small square, non-singular A."""
+    A = np.ascontiguousarray(A, dtype=float)
+    b = np.ascontiguousarray(b, dtype=float)
+    n = b.shape[0]
+    x = np.empty(n)
+    solve_into(A, b, x, np.empty(n * (n + 1)))
+    return x

@@ -9,11 +9,15 @@ the same instant.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
-from mjforce.simulation import CONTACT_GRACE_S  # contact_lost_s counts the time out of contact after it
+from mjforce import signals as S
+from mjforce.kernel import jit, part
+
+CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s; contact_lost_s counts after it
 
 
 def _rms(x: np.ndarray) -> float | None:
@@ -60,6 +64,99 @@ def compute(
         "rms_normal_estimate_error_deg": _rms(normal_deg[w]),
         "contact_lost_s": float(np.count_nonzero(out_of_contact) * control_dt_s),
         "max_penetration_m": _max_abs(np.maximum(series["penetration_m"], 0.0)),
+    }
+    if not contact_task:
+        for key in ("rms_force_error_N", "max_force_error_N", "contact_lost_s"):
+            m[key] = None
+    return m
+
+
+# -- the same metrics from every control step, accumulated by the loop ---------------------------
+# per window (0: t >= t_eval, 1: the whole run) a block of sums, counts and maxima:
+(_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2) = range(12)
+_BLOCK = 12  # then n per-joint sums of squared velocity errors
+_OUT, _PEN = 0, 1  # after both windows: steps out of contact after the grace time, max penetration
+
+
+def accumulator(n: int) -> np.ndarray:
+    """The zeroed sums for ``accumulate``: two windows of (12 + n), then 2."""
+    return np.zeros(2 * (_BLOCK + n) + 2)
+
+
+@jit
+def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float) -> None:
+    """Add one control step (every step, recorded or not) to the metrics' sums."""
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    t = bus[L[S.T]]
+    x, xd = part(bus, L, S.X, d), part(bus, L, S.XD, d)
+    qdot, qhat = part(bus, L, S.QDOT, n), part(bus, L, S.QDOT_HAT, n)
+    nrm, nhat = part(bus, L, S.NORMAL, d), part(bus, L, S.NORMAL_HAT, d)
+    pos2 = 0.0
+    for a in range(d):
+        pos2 += (x[a] - xd[a]) ** 2
+    f_err = bus[L[S.F]] - bus[L[S.F_D]]
+    fh_err = bus[L[S.F_HAT]] - bus[L[S.F]]
+    v2 = 0.0
+    for j in range(n):
+        v2 += (qhat[j] - qdot[j]) ** 2
+    cos = 0.0
+    for a in range(d):
+        cos += nhat[a] * nrm[a]
+    deg = math.degrees(math.acos(min(1.0, max(-1.0, cos)))) if math.isfinite(cos) else np.nan
+    for w in range(2):
+        if w == 0 and t < t_eval_s:
+            continue
+        b = acc[w * (_BLOCK + n) : (w + 1) * (_BLOCK + n)]
+        b[_N] += 1.0
+        if math.isfinite(pos2):
+            b[_POS2] += pos2
+            b[_POS_MAX] = max(b[_POS_MAX], math.sqrt(pos2))
+        if math.isfinite(f_err):
+            b[_F2] += f_err * f_err
+            b[_F_MAX] = max(b[_F_MAX], abs(f_err))
+        if math.isfinite(fh_err):
+            b[_FH_N] += 1.0
+            b[_FH2] += fh_err * fh_err
+            b[_FH_MAX] = max(b[_FH_MAX], abs(fh_err))
+        if math.isfinite(v2):
+            b[_V2] += v2
+            b[_V_MAX] = max(b[_V_MAX], math.sqrt(v2))
+            for j in range(n):
+                b[_BLOCK + j] += (qhat[j] - qdot[j]) ** 2
+        if math.isfinite(deg):
+            b[_NH_N] += 1.0
+            b[_NH2] += deg * deg
+    tail = acc[2 * (_BLOCK + n) :]
+    if t >= CONTACT_GRACE_S and bus[L[S.IN_CONTACT]] == 0.0:
+        tail[_OUT] += 1.0
+    tail[_PEN] = max(tail[_PEN], bus[L[S.PENETRATION]])
+
+
+def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contact_task: bool = True) -> dict[str, Any]:
+    """The metrics of ``compute``, from the sums of every step (the window falls back to the
+    whole run if the run ended before t_eval_s)."""
+    win = acc[: _BLOCK + n] if acc[_N] > 0 else acc[_BLOCK + n : 2 * (_BLOCK + n)]
+    tail = acc[2 * (_BLOCK + n) :]
+
+    def rms(total: float, count: float) -> float | None:
+        return math.sqrt(total / count) if count > 0 else None
+
+    steps = win[_N]
+    m = {
+        "t_eval_s": t_eval_s,
+        "rms_position_error_m": rms(win[_POS2], steps),
+        "max_position_error_m": float(win[_POS_MAX]) if steps else None,
+        "rms_force_error_N": rms(win[_F2], steps),
+        "max_force_error_N": float(win[_F_MAX]) if steps else None,
+        "rms_force_estimate_error_N": rms(win[_FH2], win[_FH_N]),
+        "max_force_estimate_error_N": float(win[_FH_MAX]) if win[_FH_N] else None,
+        "rms_velocity_error_rad_s": rms(win[_V2], steps),
+        "max_velocity_error_rad_s": float(win[_V_MAX]) if steps else None,
+        "rms_velocity_error_per_joint_rad_s": [rms(win[_BLOCK + j], steps) for j in range(n)],
+        "rms_normal_estimate_error_deg": rms(win[_NH2], win[_NH_N]),
+        "contact_lost_s": float(tail[_OUT] * control_dt_s),
+        "max_penetration_m": float(max(tail[_PEN], 0.0)),
+        "metrics_steps": int(steps),
     }
     if not contact_task:
         for key in ("rms_force_error_N", "max_force_error_N", "contact_lost_s"):

@@ -31,7 +31,6 @@ from mjforce import __version__
 from mjforce.build import build
 from mjforce.errors import InputError
 from mjforce.figures import comparison_figures, run_figures
-from mjforce.metrics import compute
 from mjforce.mujoco_warnings import MuJoCoWarning
 from mjforce.recording import Recorder
 from mjforce.scenario import Scenario
@@ -164,7 +163,8 @@ def run_scenario(
         "t_end_s": sim_time,
         "physics_dt_s": cfg.physics_dt_s,
         "control_dt_s": cfg.control_dt_s,
-        **compute(result.series, sc["simulation.t_eval_s"], cfg.control_dt_s * cfg.record_every, sim.task.in_contact),
+        **result.metrics,  # from every control step, recorded or not
+        "loop": "fast" if result.fast_path else "python",
         "force_measured": sc["controller.force_source"] == "sensor",
         "wall_time_s": result.wall_time_s,
         "logging_s": recorder.seconds - logged_before if recorder is not None else None,
@@ -187,8 +187,8 @@ TABLE_ROWS = [
     ("max_position_error_m", "max position error [mm]", 1e3, "{:.3f}"),
     ("rms_force_error_N", "RMS force error [N]", 1.0, "{:.3f}"),
     ("max_force_error_N", "max force error [N]", 1.0, "{:.3f}"),
-    ("rms_velocity_error_rad_s", "RMS velocity estimate error [rad/s]", 1.0, "{:.4f}"),
-    ("max_velocity_error_rad_s", "max velocity estimate error [rad/s]", 1.0, "{:.4f}"),
+    ("rms_velocity_error_rad_s", "RMS velocity estimate error [rad/s]", 1.0, "{:.2e}"),
+    ("max_velocity_error_rad_s", "max velocity estimate error [rad/s]", 1.0, "{:.2e}"),
     ("rms_force_estimate_error_N", "RMS force estimate error [N]", 1.0, "{:.3f}"),
     ("rms_normal_estimate_error_deg", "RMS normal estimate error [deg]", 1.0, "{:.3f}"),
     ("contact_lost_s", "time out of contact after 0.1 s [s]", 1.0, "{:.3f}"),

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from mjforce.dynamics import Dynamics
+from mjforce.kernel import Kernel
 
 
 @dataclass(frozen=True)
@@ -49,3 +50,20 @@ class Plugin(ABC):
     @abstractmethod
     def reset(self) -> None:
         """Forget all state; the next update is treated as the first."""
+
+    def kernel(self) -> Kernel | None:
+        """The compiled form of ``update()`` for the loop's fast path (``mjforce.kernel``), with a
+        fresh state, or None (the default: the loop calls ``update()``)."""
+        return None
+
+    def compiled(self) -> Kernel | None:
+        """``kernel()``, unless ``update`` was replaced after the kernel was written: by a subclass
+        that overrides update() but not kernel(), or on the instance. Then None, so the loop runs
+        the update() that was meant."""
+        cls = type(self)
+        if "update" in vars(self):
+            return None
+        owner = {name: next(c for c in cls.__mro__ if name in vars(c)) for name in ("update", "kernel")}
+        if owner["update"] is not owner["kernel"]:
+            return None
+        return self.kernel()

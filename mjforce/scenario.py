@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from mjforce.errors import InputError
-from mjforce.simulation import FORCE_SOURCES, NORMAL_SOURCES
+from mjforce.simulation import FORCE_SOURCES, LOOPS, NORMAL_SOURCES
 
 _BUILT_IN = "mjforce.scenarios"
 
@@ -108,6 +108,7 @@ SCHEMA: dict[str, Field] = {
         "float", 0.2, _positive, help="this long out of contact in all is reported"
     ),
     "simulation.contact_loss_fails": Field("bool", False, help="and ends the run (status contact_lost)"),
+    "simulation.loop": Field("str", "auto", _one_of(*LOOPS), help="auto: compiled kernels when both plugins have one"),
     "task.kind": Field("str", "surface", _one_of("surface", "free")),
     "task.start": Field("vec2", None, required=True, help="start point, m"),
     "task.end": Field("vec2", None, required=True, help="end point, m"),

@@ -50,16 +50,22 @@ def _pair_contacts(d: mujoco.MjData, geom_a: int, geom_b: int) -> list[int]:
 def contact_force(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> tuple[bool, float, float]:
     """(in contact, normal force N, penetration m) of the two geoms, summed over their contact
     points, from the last mj_forward/step. The normal force comes from mj_contactForce, as
-    MuJoCo's touch sensor's does (NOTES.md). The per-step fast path of ``read_contact``."""
-    hits = _pair_contacts(d, geom_a, geom_b)
-    if not hits:
+    MuJoCo's touch sensor's does (NOTES.md). The per-step fast path of ``read_contact``: the
+    contact list is read once (each access to ``d.contact`` builds a new view)."""
+    ncon = d.ncon
+    if ncon == 0 or geom_a < 0 or geom_b < 0:
         return False, 0.0, 0.0
-    force, depth = 0.0, -math.inf
-    for i in hits:
-        mujoco.mj_contactForce(m, d, i, _FORCE)
-        force += float(_FORCE[0])
-        depth = max(depth, -float(d.contact.dist[i]))
-    return True, force, depth
+    c = d.contact
+    geoms, dist = c.geom, c.dist
+    force, depth, hit = 0.0, -math.inf, False
+    for i in range(ncon):
+        a, b = geoms[i]
+        if (a == geom_a and b == geom_b) or (a == geom_b and b == geom_a):
+            mujoco.mj_contactForce(m, d, i, _FORCE)
+            force += float(_FORCE[0])
+            depth = max(depth, -float(dist[i]))
+            hit = True
+    return (True, force, depth) if hit else (False, 0.0, 0.0)
 
 
 def read_contact(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> Contact:

@@ -1,44 +1,55 @@
 """The simulation loop: MuJoCo physics, with estimator and controller plugins per control step.
 
-Each control step k, at t_k = k * control_dt, in this order:
+Each control step k, at t_k = k * control_dt, runs the stages of
+``mjforce.stages`` in this order:
 
 1. sensors: MuJoCo is brought to t_k (``mj_forward`` with the torque still
-   held), the measured joint positions (plus optional noise) and contact
-   force (if the scenario has a force sensor) are read, and the ground truth
-   beside them;
-2. the estimator updates;
-3. the task gives its references, and the force and normal the controller
+   held), the truth is read (joint positions and velocities, the contact),
+   and the measurements made from it (positions plus optional noise, the
+   contact force if the scenario has a force sensor);
+2. model terms: H, J, the tip and g at the measured positions (Pinocchio),
+   once, for every stage that reads them;
+3. the estimator updates;
+4. the task gives its references, and the force and normal the controller
    uses are taken from their sources (sensor or estimator; the known surface
    or an estimator);
-4. the controller computes the torque;
-5. the step is recorded, truth beside every estimate;
-6. MuJoCo steps control_dt / physics_dt physics steps with the torque held.
+5. the controller computes the torque;
+6. the run is checked (divergence, Ctrl-C, contact loss);
+7. the step is added to the metrics' sums and, one step in
+   ``record_every``, recorded, truth beside every estimate;
+8. MuJoCo steps control_dt / physics_dt physics steps with the torque held.
 
-Only this module and ``mjforce.sensors`` touch MuJoCo. Everything is
-recorded into arrays allocated before the run.
+Every stage reads and writes one vector of the step's signals
+(``mjforce.signals``). The estimator and controller run either their
+``update()`` (the Python path) or their compiled kernels (the fast path,
+``mjforce.kernel``): the fast path is taken when both plugins offer a kernel,
+unless ``SimConfig.loop`` says otherwise. The other stages are the same on
+both paths.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from mjforce.controller import ControlInput, Controller
-from mjforce.estimator import Estimator, GroundTruth, Measurement
+from mjforce.controller import Controller
+from mjforce.estimator import Estimator
+from mjforce.metrics import CONTACT_GRACE_S, finish
 from mjforce.model import Robot
-from mjforce.sensors import contact_force
+from mjforce.signals import Layout
+from mjforce.stages import FORCE_SOURCES, NORMAL_SOURCES, Stages
 from mjforce.surface import Surface
 from mjforce.task import Task
 
-FORCE_SOURCES = ("sensor", "estimator", "none")
-CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s
-REFERENCE_BLOCK = 10_000  #: control steps of references computed at a time
-NORMAL_SOURCES = ("surface", "estimator", "none")
+__all__ = ["CONTACT_GRACE_S", "FORCE_SOURCES", "LOOPS", "NORMAL_SOURCES", "Result", "SimConfig", "Simulation"]
+
+LOOPS = ("auto", "fast", "python")
+STAGES = ("sensors", "model terms", "estimator", "references", "sources", "controller", "check", "record")
 
 
 @dataclass(frozen=True)
@@ -60,6 +71,8 @@ class SimConfig:
         contact_loss_limit_s: in a contact task, this much time out of contact in all (after the
             first 0.1 s) is reported: a warning, or the end of the run if contact_loss_fails.
         contact_loss_fails: losing contact that long ends the run with status "contact_lost".
+        t_eval_s: the metrics' window starts here, s.
+        loop: "auto" (the fast path when both plugins have a kernel), "fast" or "python".
     """
 
     physics_dt_s: float = 1e-4
@@ -75,6 +88,8 @@ class SimConfig:
     record_every: int = 1
     contact_loss_limit_s: float = 0.2
     contact_loss_fails: bool = False
+    t_eval_s: float = 1.0
+    loop: str = "auto"
 
     @property
     def substeps(self) -> int:
@@ -96,6 +111,8 @@ class Result:
     t_end_s: float = 0.0
     wall_time_s: float = 0.0
     warnings: list[str] = field(default_factory=list)
+    metrics: dict[str, Any] = field(default_factory=dict)  #: from every control step (mjforce.metrics)
+    fast_path: bool = False  #: the plugins ran as compiled kernels
 
 
 class Simulation:
@@ -118,25 +135,11 @@ class Simulation:
         self.data = mujoco.MjData(m)
         self.q0 = task.reference(0.0).qd if q0 is None else np.asarray(q0, dtype=float)
         self.dim = surface.dim if surface is not None else 2
+        self.layout = Layout(robot.n, self.dim)
 
     def series_spec(self) -> dict[str, tuple[tuple[int, ...], type]]:
         """Every recorded series: (shape of one row, dtype)."""
-        n, dim = self.robot.n, self.dim
-        joints, scalar = (n,), ()
-        spec: dict[str, tuple[tuple[int, ...], type]] = {"t_s": (scalar, float)}
-        for name in ("q_rad", "q_meas_rad", "qd_rad", "qdot_rad_s", "qdot_hat_rad_s", "qd_dot_rad_s", "tau_Nm"):
-            spec[name] = (joints, float)
-        spec["x_m"] = ((dim,), float)
-        spec["joints_m"] = ((n, 3), float)
-        spec["xd_m"] = ((dim,), float)
-        for name in ("force_N", "force_d_N", "force_hat_N", "force_meas_N", "force_used_N"):
-            spec[name] = (scalar, float)
-        for name in ("normal", "normal_hat", "normal_used"):
-            spec[name] = ((dim,), float)
-        spec["penetration_m"] = (scalar, float)
-        spec["surface_distance_m"] = (scalar, float)
-        spec["in_contact"] = (scalar, bool)
-        return spec
+        return self.layout.series_spec()
 
     @property
     def record_rows(self) -> int:
@@ -144,15 +147,13 @@ class Simulation:
         return self.config.steps // self.config.record_every + 2
 
     def row_bytes(self) -> int:
-        """Bytes of one recorded row, every series together."""
-        return sum(math.prod(shape) * np.dtype(dt).itemsize for shape, dt in self.series_spec().values())
+        """Bytes of one recorded row, every series together (the step vector's recorded part)."""
+        return 8 * self.layout.recorded
 
-    def _allocate(self) -> dict[str, np.ndarray]:
-        N = self.record_rows
-        return {
-            name: np.full((N, *shape), False if dt is bool else np.nan, dtype=dt)
-            for name, (shape, dt) in self.series_spec().items()
-        }
+    def kernels(self) -> tuple[Any, Any]:
+        """The plugins' compiled kernels (fresh state), or (None, None) if either has none."""
+        e, c = self.estimator.compiled(), self.controller.compiled()
+        return (e, c) if e is not None and c is not None else (None, None)
 
     def run(
         self,
@@ -165,201 +166,74 @@ class Simulation:
         """Run to the end, or until it diverges or ``stop()`` returns True.
 
         ``progress(k)`` is called every 100 control steps with the step reached.
-        ``rows(arrays, k)`` is handed the recording arrays, filled up to row k (exclusive),
-        every ``rows_every`` steps (if > 0) and once at the end: a live recording reads them.
+        ``rows(series, j)`` is handed the record's first j rows as series, every ``rows_every``
+        control steps (if > 0) and once at the end: a live recording reads them.
         ``profile``, if given, receives the seconds spent in each stage (for the benchmark).
         """
-        cfg, robot, m, d = self.config, self.robot, self.robot.mj, self.data
-        dyn, surf, dim = robot.dynamics, self.surface, self.dim
-        n, N, sub = robot.n, cfg.steps + 1, cfg.substeps
-        dt, every = cfg.control_dt_s, cfg.record_every
-        rng = np.random.default_rng(cfg.seed)
-        # one row every `every` control steps, plus one for the last step; memory grows with
-        # the rows recorded, not with the steps simulated
-        S = self._allocate()
-        ks = np.zeros(len(S["t_s"]), dtype=np.int64)  # the control step of each row
-        # references are computed ahead in blocks (vectorised), so a long run never holds them all
-        refs, refs_from = None, 0
+        cfg, m, d = self.config, self.robot.mj, self.data
+        est_k, ctrl_k = self.kernels() if cfg.loop != "python" else (None, None)
+        if cfg.loop == "fast" and est_k is None:
+            raise ValueError("simulation.loop = 'fast', but a plugin has no compiled kernel")
+        fast = est_k is not None
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.q0
         self.estimator.reset()
         self.controller.reset()
-        tau_prev = np.zeros(n)
-        status, reason, k_done, j = "ok", "", -1, -1
-        warnings: list[str] = []
-        contact_task, out_of_contact, warned = self.task.in_contact, 0.0, False
-        uses_truth = type(self.estimator).uses_truth
-        pos_noise, force_noise = cfg.position_noise_rad, cfg.force_noise_N
-        site, g_surf, g_tip = robot.tip_site, robot.surface_geom, robot.tip_geom
+        st = Stages(self, fast, est_k, ctrl_k)
+        st.stop = stop
+        stages = [st.sense, st.model_terms, st.estimate, st.references, st.sources, st.control, st.check, st.record]
+        physics = st.physics
         clock = time.perf_counter
-        stages = dict.fromkeys(("physics", "sensors", "estimator", "controller", "record"), 0.0)
-        nan_normal = np.full(dim, np.nan)
-        # the record's arrays as locals: the loop writes one row of each per step
-        r_t, r_q, r_qm, r_qdot = S["t_s"], S["q_rad"], S["q_meas_rad"], S["qdot_rad_s"]
-        r_qhat, r_tau, r_x, r_f = S["qdot_hat_rad_s"], S["tau_Nm"], S["x_m"], S["force_N"]
-        r_fhat, r_fmeas, r_fused = S["force_hat_N"], S["force_meas_N"], S["force_used_N"]
-        r_n, r_nhat, r_nused = S["normal"], S["normal_hat"], S["normal_used"]
-        r_pen, r_in, r_joints = S["penetration_m"], S["in_contact"], S["joints_m"]
+        spent = dict.fromkeys((*STAGES, "physics"), 0.0)
+        if profile is not None:
+            stages = [_timed(f, spent, name) for f, name in zip(stages, STAGES, strict=True)]
+            physics = _timed(physics, spent, "physics")
+        N, k_done = st.N, -1
         wall0 = clock()
         for k in range(N):
             try:
-                t = k * dt
-                # 1. sensors (the torque of the last period still held)
-                c0 = clock()
-                mujoco.mj_forward(m, d)
-                q = d.qpos.copy()
-                qdot = d.qvel.copy()
-                q_meas = q + pos_noise * rng.uniform(-1, 1, n) if pos_noise else q
-                active, f_true, penetration = contact_force(m, d, g_surf, g_tip)
-                x = d.site_xpos[site][:dim].copy()
-                f_meas = None
-                if cfg.force_sensor:
-                    f_meas = f_true + force_noise * rng.uniform(-1, 1) if force_noise else f_true
-                n_true = surf.normal(x) if surf is not None else nan_normal
-                truth = GroundTruth(qdot, f_true, n_true, active) if uses_truth else None
-                # 2. estimator
-                c1 = clock()
-                est = self.estimator.update(Measurement(t, q_meas, tau_prev, f_meas, truth))
-                # 3. references and sources
-                c2 = clock()
-                if refs is None or k - refs_from >= REFERENCE_BLOCK:
-                    refs_from = k
-                    refs = self.task.table(np.arange(k, min(k + REFERENCE_BLOCK, N)) * dt)
-                ref = refs.at(k - refs_from)
-                force = (
-                    f_meas if cfg.force_source == "sensor" else est.force_N if cfg.force_source == "estimator" else None
-                )
-                if cfg.normal_source == "surface":
-                    normal = surf.normal(dyn.tip_position(q_meas)[:dim])
-                else:
-                    normal = est.normal if cfg.normal_source == "estimator" else None
-                # 4. controller
-                tau = np.asarray(self.controller.update(ControlInput(t, q_meas, est.qdot, force, normal, ref)))
-                # divergence and interruption: the step that ends a run is always recorded
-                c3 = clock()
+                for stage in stages:
+                    stage(k)
                 k_done = k
-                reason = self._diverged(k, q, qdot, tau, est.qdot, d)
-                if reason:
-                    status = "diverged"
-                elif stop is not None and stop():
-                    status, reason = "interrupted", "stopped by the user"
-                elif contact_task and t >= CONTACT_GRACE_S and not active:
-                    out_of_contact += dt  # counted like the metric contact_lost_s
-                    if out_of_contact >= cfg.contact_loss_limit_s - 1e-12 and not warned:
-                        lost = f"out of contact for {out_of_contact:.3g} s in all by t = {t:.3f} s"
-                        if cfg.contact_loss_fails:
-                            status, reason = "contact_lost", lost
-                        else:
-                            warnings.append(lost)
-                            warned = True
-                last = bool(reason) or k == N - 1
-                # 5. record
-                if k % every == 0 or last:
-                    j += 1
-                    ks[j] = k
-                    r_t[j] = t
-                    r_q[j] = q
-                    r_qm[j] = q_meas
-                    r_qdot[j] = qdot
-                    r_qhat[j] = est.qdot
-                    r_tau[j] = tau
-                    r_x[j] = x
-                    r_joints[j] = d.xanchor  # MuJoCo's joint positions, to draw the arm
-                    r_f[j] = f_true
-                    if est.force_N is not None:
-                        r_fhat[j] = est.force_N
-                    if f_meas is not None:
-                        r_fmeas[j] = f_meas
-                    if force is not None:
-                        r_fused[j] = force
-                    r_n[j] = n_true
-                    if est.normal is not None:
-                        r_nhat[j] = est.normal
-                    if normal is not None:
-                        r_nused[j] = normal
-                    r_pen[j] = penetration
-                    r_in[j] = active
-                if last:
+                if st.last:
                     break
                 if progress is not None and k % 100 == 0:
                     progress(k)
                 if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
-                    self._fill_references(S, ks, j + 1, dt)
-                    rows(S, j + 1)
-                c4 = clock()
-                # 6. physics, torque held; mj_forward above already did this step's position and
-                # velocity stages, so mj_step2 finishes the first physics step with the new torque
-                d.ctrl[:] = tau
-                mujoco.mj_step2(m, d)
-                if sub > 1:
-                    mujoco.mj_step(m, d, sub - 1)
-                tau_prev = tau
-                if profile is not None:
-                    c5 = clock()
-                    stages["sensors"] += c1 - c0
-                    stages["estimator"] += c2 - c1
-                    stages["controller"] += c3 - c2
-                    stages["record"] += c4 - c3
-                    stages["physics"] += c5 - c4
+                    rows(self._series(st, st.rows), st.rows)
+                physics(k)
             except Exception as e:  # a plugin (or the physics) failed: keep what is recorded
-                status, reason = "failed", f"{type(e).__name__} at t = {k * dt:.4f} s: {e}"
+                st.status, st.reason = "failed", f"{type(e).__name__} at t = {k * cfg.control_dt_s:.4f} s: {e}"
                 break
+        wall = clock() - wall0
         if progress is not None:
             progress(k_done)
-        wall = clock() - wall0
-        rows_done = j + 1
-        self._fill_references(S, ks, rows_done, dt)
-        if surf is not None:
-            S["surface_distance_m"][:rows_done] = np.linalg.norm(S["x_m"][:rows_done] - surf._c, axis=1) - surf.radius
+        series = self._series(st, st.rows)
         if rows is not None:
-            rows(S, rows_done)
+            rows(series, st.rows)
         if profile is not None:
-            profile.update(stages)
-        series = {key: v[:rows_done] for key, v in S.items()}
-        return Result(series, status, reason, k_done * dt, wall, warnings)
+            profile.update(spent)
+        metrics = finish(st.acc, self.robot.n, cfg.t_eval_s, cfg.control_dt_s, self.task.in_contact)
+        return Result(series, st.status, st.reason, k_done * cfg.control_dt_s, wall, st.warnings, metrics, fast)
 
-    def _fill_references(self, S: dict[str, np.ndarray], ks: np.ndarray, rows: int, dt: float) -> None:
-        """The references of the recorded steps, in one vectorised go (the same function the
-        loop used, at the same instants, so the same numbers)."""
-        refs = self.task.table(ks[:rows] * dt)
-        S["qd_rad"][:rows] = refs.qd
-        S["qd_dot_rad_s"][:rows] = refs.qd_dot
-        S["xd_m"][:rows] = refs.xd
-        S["force_d_N"][:rows] = refs.force_N
-
-    def _diverged(
-        self, k: int, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, qdot_hat: np.ndarray, d: mujoco.MjData
-    ) -> str:
-        """Why the run must stop now, or "". Cheap checks each step, the detail only on failure."""
-        v2 = qdot @ qdot
-        if not math.isfinite(q @ q + v2 + tau @ tau + qdot_hat @ qdot_hat):
-            for name, v in (
-                ("joint position", q),
-                ("joint velocity", qdot),
-                ("torque", tau),
-                ("velocity estimate", qdot_hat),
-            ):
-                if not np.all(np.isfinite(v)):
-                    return f"{name} is not finite"
-        vmax = self.config.max_joint_velocity_rad_s
-        if v2 > vmax * vmax:
-            fastest = float(np.max(np.abs(qdot)))
-            if fastest > vmax:
-                return f"joint velocity {fastest:.3g} rad/s exceeds the bound {vmax:g} rad/s"
-        # on a bad state MuJoCo warns and resets the data, which sets its clock back to 0
-        if abs(d.time - k * self.config.control_dt_s) > 0.5 * self.config.physics_dt_s or (
-            k % 50 == 0 and d.warning.number[_BAD_STATE].any()
-        ):
-            w = next((w for w in _BAD_STATE_NAMES if d.warning.number[int(w)] > 0), None)
-            what = w.name if w is not None else "a reset of the simulation"
-            return f"MuJoCo warning {what} (the physics became unstable)"
-        return ""
+    def _series(self, st: Stages, rows: int) -> dict[str, np.ndarray]:
+        """The first ``rows`` recorded rows as named series (views), with the surface distance."""
+        series = self.layout.series(st.rec[:rows])
+        x = series["x_m"]
+        surf = self.surface
+        series["surface_distance_m"] = (
+            np.linalg.norm(x - surf._c, axis=1) - surf.radius if surf is not None else np.full(rows, np.nan)
+        )
+        return series
 
 
-_BAD_STATE_NAMES = (
-    mujoco.mjtWarning.mjWARN_BADCTRL,  # a torque MuJoCo refused (and replaced by zero)
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-)
-_BAD_STATE = np.array([int(w) for w in _BAD_STATE_NAMES])
+def _timed(f: Callable[[int], None], spent: dict[str, float], name: str) -> Callable[[int], None]:
+    """f, adding the seconds it takes to spent[name] (the benchmark's breakdown)."""
+    clock = time.perf_counter
+
+    def timed(k: int) -> None:
+        t0 = clock()
+        f(k)
+        spent[name] += clock() - t0
+
+    return timed

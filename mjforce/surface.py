@@ -13,6 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce.kernel import jit
+
+#: the kinds of surface the compiled loop knows (``Surface.kernel_params()[0]``)
+CIRCLE = 0
+
 
 class Surface(ABC):
     """A smooth curve phi(x) = 0 in the task plane."""
@@ -43,6 +48,10 @@ class Surface(ABC):
     def constraint_jacobian(self, x: np.ndarray, J: np.ndarray) -> np.ndarray:
         """J_phi(q) = J_phix J(q) (eq. 4), a 1 x n row, with J the task-space Jacobian."""
         return self.normal(x) @ J[: self.dim]
+
+    @abstractmethod
+    def kernel_params(self) -> np.ndarray:
+        """[kind, parameters...] for ``unit_normal`` in compiled code."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +85,9 @@ class Circle(Surface):
         d = x[:2] - self._c  # the gradient 2 (x - c), normalised
         return d / math.sqrt(d @ d)
 
+    def kernel_params(self) -> np.ndarray:
+        return np.array([CIRCLE, *self.centre, self.radius], dtype=float)
+
     def closest_point(self, x: np.ndarray) -> np.ndarray:
         d = np.asarray(x[:2], dtype=float) - self._c
         nd = np.linalg.norm(d)
@@ -98,6 +110,17 @@ class Circle(Surface):
         a0, a1 = self.angle(start), self.angle(end)
         sweep = (a1 - a0 + math.pi) % (2 * math.pi) - math.pi  # shorter way round
         return Arc(self, a0, sweep)
+
+
+@jit
+def unit_normal(surface: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """J_phix at x into out, for a surface given by its ``kernel_params()`` (compiled loop)."""
+    if surface[0] == CIRCLE:  # the gradient 2 (x - c), normalised
+        d0, d1 = x[0] - surface[1], x[1] - surface[2]
+        r = math.sqrt(d0 * d0 + d1 * d1)
+        out[0], out[1] = d0 / r, d1 / r
+    else:
+        out[:] = np.nan
 
 
 @dataclass(frozen=True)

@@ -22,17 +22,19 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     report = json.loads(out.read_text())
     names = [c["case"] for c in report["cases"]]
     assert names[0] == "(a) raw MuJoCo"
-    assert sum(n.startswith("(b)") for n in names) == 4 and sum(n.startswith("(c)") for n in names) == 2
+    assert sum(n.startswith("(b)") for n in names) == 5 and sum(n.startswith("(c)") for n in names) == 2
     for c in report["cases"]:
         assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0
     for c in report["cases"][1:]:
         b = c["breakdown_us_per_control_step"]
-        assert {"physics", "sensors", "estimator", "controller", "model terms", "recording"} <= set(b)
+        assert {"physics", "sensors", "estimator", "controller", "model terms", "record", "recording"} <= set(b)
         assert c["peak_memory_MB"] > 0
+        assert c["fast_path"] is ("Python path" not in c["case"])
+    assert set(report["compile_s"]) == {"paper-gpi", "paper-levant"}
     assert set(report["targets"]) == {
-        "(b) without recording <= 2.0 x raw",
-        "(b) with recording <= 2.2 x raw",
-        "(c) <= 6 x raw",
+        "(b) without recording <= 1.5 x raw",
+        "(b) with recording <= 1.6 x raw",
+        "(c) <= 5 x raw",
     }
     assert "x raw" in r.stdout
 
@@ -43,7 +45,7 @@ def test_record_every_bounds_the_rows(tmp_path: Path) -> None:
     from mjforce.build import build
     from mjforce.scenario import load
 
-    sim = build(load("paper-levant", ["simulation.duration_s=0.5", "simulation.record_every=10"]))
+    sim = build(load("paper-levant-1khz", ["simulation.duration_s=0.5", "simulation.record_every=10"]))
     r = sim.run()
     t = r.series["t_s"]
     assert len(t) == 51 and t[-1] == pytest.approx(0.5) and t[1] == pytest.approx(0.01)

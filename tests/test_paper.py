@@ -1,9 +1,11 @@
 """Issue 4: the paper's two schemes, run to the end on MuJoCo ground truth, against the targets.
 
 Targets over [1 s, 10 s]: contact kept after 0.1 s, RMS force error <= 2 N, RMS position
-error <= 1 mm. The paper's GPI gains (Lambda = 20) do not meet them in our stiff contact;
-that gap is asserted as a strict expected failure (it turns into a test failure the day it
-is closed) and explained in README.md. gpi-lambda50, the same scheme with Lambda = 50,
+error <= 1 mm. Each scheme at both rates: control = physics = 0.1 ms (the built-ins
+standing in for the paper's continuous time) and 1 kHz control (the -1khz built-ins).
+The paper's GPI gains (Lambda = 20) do not meet them in our stiff contact; that gap is
+asserted as a strict expected failure (it turns into a test failure the day it is
+closed) and explained in README.md. gpi-lambda50, the same scheme with Lambda = 50,
 meets them.
 """
 
@@ -15,10 +17,10 @@ from typing import Any
 import pytest
 
 from mjforce.build import build
-from mjforce.metrics import compute
 from mjforce.scenario import load
 
 pytestmark = pytest.mark.slow
+RATES = pytest.mark.parametrize("rate", ["", "-1khz"], ids=["paper rate", "1 kHz"])
 
 
 @cache
@@ -28,7 +30,7 @@ def _metrics(name: str, *overrides: str) -> dict[str, Any]:
     result = sim.run()
     assert result.status == "ok", result.reason
     assert result.t_end_s == pytest.approx(sc["simulation.duration_s"])
-    return compute(result.series, sc["simulation.t_eval_s"], sc["simulation.control_dt_s"])
+    return result.metrics  # from every control step
 
 
 def _assert_targets(m: dict[str, Any]) -> None:
@@ -37,30 +39,40 @@ def _assert_targets(m: dict[str, Any]) -> None:
     assert m["rms_position_error_m"] <= 1e-3, m
 
 
-def test_paper_levant_meets_the_targets() -> None:
-    _assert_targets(_metrics("paper-levant"))
+@RATES
+def test_paper_levant_meets_the_targets(rate: str) -> None:
+    _assert_targets(_metrics("paper-levant" + rate))
 
 
-def test_paper_gpi_runs_to_the_end() -> None:
-    m = _metrics("paper-gpi")
+def test_paper_levant_at_the_paper_rate_tracks_the_true_velocity() -> None:
+    """With L from the accuracy rule (L tau^3 = 1e-6 rad/s) the estimate is within 1e-4 rad/s."""
+    assert _metrics("paper-levant")["rms_velocity_error_rad_s"] < 1e-4
+
+
+@RATES
+def test_paper_gpi_runs_to_the_end(rate: str) -> None:
+    m = _metrics("paper-gpi" + rate)
     assert m["rms_force_estimate_error_N"] is not None
 
 
+@RATES
 @pytest.mark.xfail(strict=True, reason="Lambda = 20 leaves a lightly damped observer mode in contact (README)")
-def test_paper_gpi_meets_the_targets() -> None:
-    _assert_targets(_metrics("paper-gpi"))
+def test_paper_gpi_meets_the_targets(rate: str) -> None:
+    _assert_targets(_metrics("paper-gpi" + rate))
 
 
-def test_gpi_with_lambda_50_meets_the_targets() -> None:
-    m = _metrics("gpi-lambda50")
+@RATES
+def test_gpi_with_lambda_50_meets_the_targets(rate: str) -> None:
+    m = _metrics("gpi-lambda50" + rate)
     _assert_targets(m)
     assert m["rms_force_estimate_error_N"] < 1.0
     assert m["rms_normal_estimate_error_deg"] < 3.0
 
 
-def test_controller_alone_with_exact_velocity_and_force_meets_the_targets() -> None:
+@RATES
+def test_controller_alone_with_exact_velocity_and_force_meets_the_targets(rate: str) -> None:
     """The hybrid law with MuJoCo's own velocity, force and the known surface (truth estimator)."""
-    for gains in ("paper-gpi", "paper-levant"):
+    for gains in ("paper-gpi" + rate, "paper-levant" + rate):
         m = _metrics(
             gains,
             "estimator.name=truth",

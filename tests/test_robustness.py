@@ -24,7 +24,7 @@ from mjforce.cli import main
 from mjforce.model import PAPER_MODEL
 from mjforce.scenario import SCHEMA, resolve
 
-BASE = resolve("paper-levant").read_text()
+BASE = resolve("paper-levant-1khz").read_text()  # the schema cases were written against its lines
 SHORT = ["--set", "simulation.duration_s=0.2", "--set", "outputs.figures=false", "--no-rrd", "--quiet"]
 
 
@@ -392,7 +392,7 @@ def _readable(out: Path) -> dict:
 def test_an_unstable_scenario_diverges_and_keeps_its_outputs(tmp_path: Path) -> None:
     out = tmp_path / "unstable"
     r = subprocess.run(
-        [sys.executable, "-m", "mjforce", "run", "paper-levant", "--out", str(out), "--quiet",
+        [sys.executable, "-m", "mjforce", "run", "paper-levant-1khz", "--out", str(out), "--quiet",
          "--set", "controller.params.Kp=1e7", "--set", "simulation.duration_s=2"],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -424,7 +424,7 @@ def test_ctrl_c_stops_the_run_and_keeps_its_outputs(tmp_path: Path) -> None:
 
 
 def test_contact_loss_warns_or_fails(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    args = ["run", "paper-levant", "--set", 'force.profile="constant"', "--set", "force.value_N=0", *SHORT]
+    args = ["run", "paper-levant-1khz", "--set", 'force.profile="constant"', "--set", "force.value_N=0", *SHORT]
     args[args.index("simulation.duration_s=0.2")] = "simulation.duration_s=2"
     assert main([*args, "--out", str(tmp_path / "warn")]) == 0
     assert "warning" in capsys.readouterr().err

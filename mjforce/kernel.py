@@ -1,0 +1,94 @@
+"""Compiled per-step kernels: what a plugin hands the loop's fast path, and their shared tools.
+
+A plugin's ``update()`` is its readable reference and the path every
+third-party plugin takes. A built-in plugin also offers ``kernel()``: the same
+update as a numba function
+
+    step(bus, L, params, state) -> None
+
+that reads its inputs from the step vector ``bus`` and writes its outputs
+into it, at the offsets ``L`` of ``mjforce.signals.Layout`` (so one compiled
+function serves any n and d), with its parameters and its state in two more
+float64 arrays. When both plugins of a run offer one (and neither's
+``update`` was replaced), the loop calls the kernels instead of ``update()``:
+no Python objects are made per step.
+
+``terms`` names the model terms the kernel reads from the bus, which the loop
+computes once per control step with Pinocchio and shares: "H" (mass matrix),
+"J" (task rows of the tip Jacobian), "tip" (tip position), "g" (gravity) at
+the measured q, all before the estimator; and "bias", C(q, v) v + g(q) at the
+measured q and the velocity the estimator wrote to V_MODEL, computed after
+the estimator (for its next step).
+
+Kernels are compiled with numba on first use and cached on disk
+(``cache=True``), so only the first run after an install pays the compilation.
+IEEE arithmetic is kept (no fastmath) so that a kernel and its reference agree
+to rounding; ``error_model="numpy"`` makes a division by zero give inf or NaN,
+which the loop's divergence check reports, instead of raising.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+#: the decorator of every per-step kernel
+jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+
+TERMS = frozenset({"H", "J", "tip", "g", "bias"})
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """A plugin's compiled step with its parameters and its state (fresh for each run)."""
+
+    step: Callable[..., None]
+    params: np.ndarray
+    state: np.ndarray
+    terms: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        unknown = set(self.terms) - TERMS
+        if unknown:
+            raise ValueError(f"unknown model terms {sorted(unknown)}; known: {sorted(TERMS)}")
+
+
+@jit
+def solve_into(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) -> None:
+    """x = A^-1 b for a small square A (Gaussian elimination with partial pivoting, no allocation).
+
+    ``work`` holds at least n (n + 1) floats; A and b are not changed.
+    """
+    n = b.shape[0]
+    M = work[: n * (n + 1)].reshape(n, n + 1)
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = A[i, j]
+        M[i, n] = b[i]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[p, c]):
+                p = r
+        if p != c:
+            for j in range(c, n + 1):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            for j in range(c, n + 1):
+                M[r, j] -= f * M[c, j]
+    for i in range(n - 1, -1, -1):
+        s = M[i, n]
+        for j in range(i + 1, n):
+            s -= M[i, j] * x[j]
+        x[i] = s / M[i, i]
+
+
+@jit
+def part(bus: np.ndarray, L: np.ndarray, signal: int, size: int) -> np.ndarray:
+    """The signal's slice of the step vector (a view: writing to it writes the bus)."""
+    a = L[signal]
+    return bus[a : a + size]

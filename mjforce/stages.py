@@ -1,0 +1,330 @@
+"""The stages of one control step, in the order the loop runs them.
+
+Each stage reads the step vector (``mjforce.signals``) and writes its own
+signals into it; data flows one way: sensors, model terms, estimator,
+references, sources, controller, check, record, then physics. ``Stages``
+holds what one run needs (MuJoCo's data, the plugins or their kernels, the
+noise and references ahead of time, the record) and gives each stage as a
+method taking the control step k. The estimator and controller stages come
+in two forms, the plugin's ``update()`` (the Python path) or its compiled
+kernel (the fast path); every other stage is the same on both paths.
+
+Only this module and ``mjforce.sensors`` touch MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from mjforce import signals as S
+from mjforce.controller import ControlInput, Reference
+from mjforce.estimator import GroundTruth, Measurement
+from mjforce.kernel import Kernel, jit, part
+from mjforce.metrics import CONTACT_GRACE_S, accumulate, accumulator
+from mjforce.sensors import contact_force
+from mjforce.surface import unit_normal
+
+if TYPE_CHECKING:
+    from mjforce.simulation import Simulation
+
+BLOCK = 10_000  #: control steps of references and noise computed at a time
+FORCE_SOURCES = ("sensor", "estimator", "none")
+NORMAL_SOURCES = ("surface", "estimator", "none")
+_WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+_BAD_STATE_NAMES = (
+    mujoco.mjtWarning.mjWARN_BADCTRL,  # a torque MuJoCo refused (and replaced by zero)
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+)
+_BAD_STATE = np.array([int(w) for w in _BAD_STATE_NAMES])
+
+
+@jit
+def _sense(
+    bus: np.ndarray,
+    L: np.ndarray,
+    k: int,
+    dt: float,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    tip: np.ndarray,
+    anchors: np.ndarray,
+    noise: np.ndarray,
+    i: int,
+    bounds: np.ndarray,
+    surface: np.ndarray,
+) -> None:
+    """MuJoCo's truth into the step vector, then what the estimator sees: q + noise, the force +
+    noise (NaN without a sensor); and the true normal at MuJoCo's tip point.
+    noise[i] = [u_1..u_n, u_f] in [-1, 1]; bounds = [position bound, force bound, has a sensor]."""
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    bus[L[S.T]] = k * dt
+    q, qdot, q_meas = part(bus, L, S.Q, n), part(bus, L, S.QDOT, n), part(bus, L, S.Q_MEAS, n)
+    for j in range(n):
+        q[j], qdot[j] = qpos[j], qvel[j]
+        q_meas[j] = q[j] + bounds[0] * noise[i, j] if bounds[0] != 0.0 else q[j]
+    x = part(bus, L, S.X, d)
+    for a in range(d):
+        x[a] = tip[a]
+    joints = part(bus, L, S.JOINTS, 3 * n)
+    for j in range(n):
+        for a in range(3):
+            joints[3 * j + a] = anchors[j, a]
+    f = bus[L[S.F]]
+    bus[L[S.F_MEAS]] = (f + bounds[1] * noise[i, n] if bounds[1] != 0.0 else f) if bounds[2] != 0.0 else np.nan
+    unit_normal(surface, x, part(bus, L, S.NORMAL, d))
+
+
+@jit
+def _sources(bus: np.ndarray, L: np.ndarray, modes: np.ndarray, surface: np.ndarray) -> None:
+    """The force and normal the controller uses, from the source the scenario names:
+    modes = [force: 0 sensor, 1 estimator, 2 none; normal: 0 surface (at the model's tip), 1 estimator, 2 none]."""
+    d = L[S.DIM]
+    fm = modes[0]
+    bus[L[S.F_USED]] = bus[L[S.F_MEAS]] if fm == 0 else bus[L[S.F_HAT]] if fm == 1 else np.nan
+    out = part(bus, L, S.NORMAL_USED, d)
+    if modes[1] == 0:
+        unit_normal(surface, part(bus, L, S.TIP, d), out)
+    elif modes[1] == 1:
+        out[:] = part(bus, L, S.NORMAL_HAT, d)
+    else:
+        out[:] = np.nan
+
+
+@jit
+def _check(bus: np.ndarray, L: np.ndarray, vmax: float) -> int:
+    """0, or 1 if a state, torque or estimate is not finite, or 2 if a joint is faster than vmax."""
+    n = L[S.N_JOINTS]
+    q, qdot, tau, qhat = (
+        part(bus, L, S.Q, n),
+        part(bus, L, S.QDOT, n),
+        part(bus, L, S.TAU, n),
+        part(bus, L, S.QDOT_HAT, n),
+    )
+    fast = 0
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(qdot[j]) and math.isfinite(tau[j]) and math.isfinite(qhat[j])):
+            return 1
+        if abs(qdot[j]) > vmax:
+            fast = 2
+    return fast
+
+
+class Stages:
+    """One run's stages over the step vector; ``Simulation.run`` calls them in order."""
+
+    def __init__(self, sim: Simulation, fast: bool, estimator_kernel: Kernel | None, controller_kernel: Kernel | None):
+        cfg, robot = sim.config, sim.robot
+        self.sim, self.cfg, self.fast = sim, cfg, fast
+        self.m, self.d = robot.mj, sim.data
+        self.lay = sim.layout
+        self.L = self.lay.offsets
+        self.bus = self.lay.new()
+        n, dim = robot.n, sim.dim
+        self.n, self.dim, self.dt, self.N = n, dim, cfg.control_dt_s, cfg.steps + 1
+        self.rec = np.full((sim.record_rows, self.lay.recorded), np.nan)
+        self.rows = 0  # rows recorded so far
+        self.acc = accumulator(n)
+        self.status, self.reason, self.last = "ok", "", False
+        self.warnings: list[str] = []
+        self.out_of_contact, self.warned = 0.0, False
+        self.surface = sim.surface.kernel_params() if sim.surface is not None else np.array([-1.0])
+        self.modes = np.array([FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source)])
+        self.est_kernel, self.ctrl_kernel = estimator_kernel, controller_kernel
+        # the model terms to compute each step: what the kernels read, and the tip for a known surface
+        terms: set[str] = set()
+        if fast:
+            terms |= estimator_kernel.terms | controller_kernel.terms
+        if cfg.normal_source == "surface":
+            terms.add("tip")
+        self.bias = "bias" in terms
+        self.terms = terms - {"bias"}
+        dyn = robot.dynamics
+        self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
+        self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
+        self.zero_n = np.zeros(n)
+        self.lower = np.tril_indices(n, -1)
+        # MuJoCo's arrays, taken once (views stay valid: the data is never reallocated)
+        self.qpos, self.qvel, self.ctrl = self.d.qpos, self.d.qvel, self.d.ctrl
+        self.tip_xpos, self.xanchor = self.d.site_xpos[robot.tip_site], self.d.xanchor
+        self.geoms = (robot.surface_geom, robot.tip_geom)
+        # noise: one seeded stream per signal, drawn a block at a time
+        self.rng_q = np.random.default_rng([cfg.seed, 1])
+        self.rng_f = np.random.default_rng([cfg.seed, 2])
+        self.bounds = np.array([cfg.position_noise_rad, cfg.force_noise_N, float(cfg.force_sensor)])
+        self.block_from = -BLOCK
+        # slices of the step vector the Python code writes
+        o, sz = self.L, self.lay.sizes
+        self.sl = {sig: slice(int(o[sig]), int(o[sig]) + sz[sig]) for sig in sz}
+        self.bus[self.sl[S.TAU_PREV]] = 0.0  # nothing was applied before t = 0
+        self.uses_truth = type(sim.estimator).uses_truth
+
+    # -- 1. sensors ------------------------------------------------------------------------------
+    def sense(self, k: int) -> None:
+        """MuJoCo at t_k with the last torque still held; the truth, then the measurements."""
+        m, d, b, L = self.m, self.d, self.bus, self.L
+        mujoco.mj_forward(m, d)
+        if k - self.block_from >= BLOCK:
+            self._next_block(k)
+        active, f, penetration = contact_force(m, d, *self.geoms)
+        b[L[S.F]], b[L[S.PENETRATION]], b[L[S.IN_CONTACT]] = f, penetration, float(active)
+        _sense(b, L, k, self.dt, self.qpos, self.qvel, self.tip_xpos, self.xanchor, self.noise_block,
+               k - self.block_from, self.bounds, self.surface)  # fmt: skip
+
+    def _next_block(self, k: int) -> None:
+        """References and noise for the next BLOCK steps, vectorised."""
+        self.block_from = k
+        ks = np.arange(k, min(k + BLOCK, self.N))
+        refs = self.sim.task.table(ks * self.dt)
+        self.ref_block = np.column_stack([refs.qd, refs.qd_dot, refs.qd_ddot, refs.xd, refs.force_N])
+        self.noise_block = np.column_stack(
+            [self.rng_q.uniform(-1.0, 1.0, (len(ks), self.n)), self.rng_f.uniform(-1.0, 1.0, len(ks))]
+        )
+
+    # -- 2. model terms --------------------------------------------------------------------------
+    def model_terms(self, k: int) -> None:
+        """H, J, the tip and g at the measured q (Pinocchio), once, for every stage that reads them."""
+        if not self.terms:
+            return
+        b, sl, pm, pd = self.bus, self.sl, self.pm, self.pd
+        q = b[sl[S.Q_MEAS]]
+        if "H" in self.terms:  # as Dynamics.mass_matrix gives it to the references
+            H = pin.crba(pm, pd, q)
+            H[self.lower] = H.T[self.lower]
+            b[sl[S.H]] = H.ravel()
+        if "J" in self.terms:  # also places the tip frame
+            b[sl[S.J]] = pin.computeFrameJacobian(pm, pd, q, self.tip_frame, _WORLD)[: self.dim].ravel()
+        elif "tip" in self.terms:
+            pin.framesForwardKinematics(pm, pd, q)
+        if "tip" in self.terms:
+            b[sl[S.TIP]] = self.tip_placement.translation[: self.dim]
+        if "g" in self.terms:
+            b[sl[S.G]] = pin.computeGeneralizedGravity(pm, pd, q)
+
+    # -- 3. estimator ----------------------------------------------------------------------------
+    def estimate(self, k: int) -> None:
+        if self.fast:
+            kern = self.est_kernel
+            kern.step(self.bus, self.L, kern.params, kern.state)
+            if self.bias:  # C(q, v) v + g(q) at the velocity the estimator asked for, for its next step
+                b, sl = self.bus, self.sl
+                b[sl[S.BIAS]] = pin.rnea(self.pm, self.pd, b[sl[S.Q_MEAS]], b[sl[S.V_MODEL]], self.zero_n)
+            return
+        b, sl, L = self.bus, self.sl, self.L
+        truth = None
+        if self.uses_truth:
+            truth = GroundTruth(
+                b[sl[S.QDOT]].copy(), float(b[L[S.F]]), b[sl[S.NORMAL]].copy(), bool(b[L[S.IN_CONTACT]])
+            )
+        f = float(b[L[S.F_MEAS]])
+        m = Measurement(
+            float(b[L[S.T]]), b[sl[S.Q_MEAS]].copy(), b[sl[S.TAU_PREV]].copy(), None if math.isnan(f) else f, truth
+        )
+        est = self.sim.estimator.update(m)
+        b[sl[S.QDOT_HAT]] = est.qdot
+        b[L[S.F_HAT]] = np.nan if est.force_N is None else est.force_N
+        b[sl[S.NORMAL_HAT]] = np.nan if est.normal is None else est.normal
+
+    # -- 4. references and sources ---------------------------------------------------------------
+    def references(self, k: int) -> None:
+        a = self.L[S.QD]
+        self.bus[a : a + self.ref_block.shape[1]] = self.ref_block[k - self.block_from]
+
+    def sources(self, k: int) -> None:
+        _sources(self.bus, self.L, self.modes, self.surface)
+
+    # -- 5. controller ---------------------------------------------------------------------------
+    def control(self, k: int) -> None:
+        if self.fast:
+            kern = self.ctrl_kernel
+            kern.step(self.bus, self.L, kern.params, kern.state)
+            return
+        b, sl, L = self.bus, self.sl, self.L
+        f, normal = float(b[L[S.F_USED]]), b[sl[S.NORMAL_USED]]
+        ref = Reference(
+            b[sl[S.QD]].copy(), b[sl[S.QD_DOT]].copy(), b[sl[S.QD_DDOT]].copy(), b[sl[S.XD]].copy(), float(b[L[S.F_D]])
+        )
+        u = ControlInput(
+            float(b[L[S.T]]),
+            b[sl[S.Q_MEAS]].copy(),
+            b[sl[S.QDOT_HAT]].copy(),
+            None if self.modes[0] == 2 else f,
+            None if self.modes[1] == 2 else normal.copy(),
+            ref,
+        )
+        b[sl[S.TAU]] = self.sim.controller.update(u)
+
+    # -- 6. divergence, interruption, contact loss -----------------------------------------------
+    def check(self, k: int) -> None:
+        """Whether this step ends the run (the step that ends a run is always recorded)."""
+        cfg, b = self.cfg, self.bus
+        code = _check(b, self.L, cfg.max_joint_velocity_rad_s)
+        reason = self._divergence(k, code)
+        if reason:
+            self.status, self.reason = "diverged", reason
+        elif self.stop is not None and self.stop():
+            self.status, self.reason = "interrupted", "stopped by the user"
+        elif self.sim.task.in_contact and b[self.L[S.T]] >= CONTACT_GRACE_S and not b[self.L[S.IN_CONTACT]]:
+            self.out_of_contact += self.dt  # counted like the metric contact_lost_s
+            if self.out_of_contact >= cfg.contact_loss_limit_s - 1e-12 and not self.warned:
+                t = b[self.L[S.T]]
+                lost = f"out of contact for {self.out_of_contact:.3g} s in all by t = {t:.3f} s"
+                if cfg.contact_loss_fails:
+                    self.status, self.reason = "contact_lost", lost
+                else:
+                    self.warnings.append(lost)
+                    self.warned = True
+        self.last = bool(self.reason) or k == self.N - 1
+
+    def _divergence(self, k: int, code: int) -> str:
+        """Why the run must stop now, or "". The compiled check each step, the detail on failure."""
+        b, sl = self.bus, self.sl
+        if code == 1:
+            for name, sig in (
+                ("joint position", S.Q),
+                ("joint velocity", S.QDOT),
+                ("torque", S.TAU),
+                ("velocity estimate", S.QDOT_HAT),
+            ):
+                if not np.all(np.isfinite(b[sl[sig]])):
+                    return f"{name} is not finite"
+        vmax = self.cfg.max_joint_velocity_rad_s
+        if code == 2:
+            return f"joint velocity {float(np.max(np.abs(b[sl[S.QDOT]]))):.3g} rad/s exceeds the bound {vmax:g} rad/s"
+        # on a bad state MuJoCo warns and resets the data, which sets its clock back to 0
+        d = self.d
+        if abs(d.time - k * self.dt) > 0.5 * self.cfg.physics_dt_s or (
+            k % 50 == 0 and d.warning.number[_BAD_STATE].any()
+        ):
+            w = next((w for w in _BAD_STATE_NAMES if d.warning.number[int(w)] > 0), None)
+            what = w.name if w is not None else "a reset of the simulation"
+            return f"MuJoCo warning {what} (the physics became unstable)"
+        return ""
+
+    # -- 7. record -------------------------------------------------------------------------------
+    def record(self, k: int) -> None:
+        """Every step into the metrics' sums; one step in record_every (and the last) into the record."""
+        accumulate(self.bus, self.L, self.acc, self.cfg.t_eval_s)
+        if k % self.cfg.record_every == 0 or self.last:
+            self.rec[self.rows] = self.bus[: self.lay.recorded]
+            self.rows += 1
+
+    # -- 8. physics ------------------------------------------------------------------------------
+    def physics(self, k: int) -> None:
+        """MuJoCo to t_(k+1) with the new torque held. mj_forward in ``sense`` did this step's
+        position and velocity stages, so mj_step2 finishes the first physics step."""
+        b, sl = self.bus, self.sl
+        self.ctrl[:] = b[sl[S.TAU]]
+        mujoco.mj_step2(self.m, self.d)
+        if self.cfg.substeps > 1:
+            mujoco.mj_step(self.m, self.d, self.cfg.substeps - 1)
+        b[sl[S.TAU_PREV]] = b[sl[S.TAU]]
+
+    stop = None  # set by the loop: a callable that asks the run to stop

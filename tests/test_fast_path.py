@@ -1,0 +1,234 @@
+"""Issue 11: the compiled fast path against the Python reference path.
+
+The kernels and the references sum in the same order (mjforce.linalg) and use
+the same compiled solve, so the two paths agree to the last bit; the tests
+hold them to 1e-9 relative, the issue's bound, per recorded series.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mjforce import registry
+from mjforce import signals as S
+from mjforce.build import build
+from mjforce.controller import ControlInput, ControllerContext, Reference
+from mjforce.estimator import EstimatorContext, GroundTruth, Measurement
+from mjforce.estimators.levant import LevantDifferentiator, _levant_step
+from mjforce.kernel import jit
+from mjforce.scenario import built_in_names, load
+from mjforce.signals import Layout
+
+TOL = 1e-9
+
+
+def _both(name: str, overrides: list[str], patch=None):
+    out = {}
+    for loop in ("python", "fast"):
+        sim = build(load(name, [*overrides, f'simulation.loop="{loop}"']))
+        if patch is not None:
+            patch(sim)
+        out[loop] = sim.run(stop=getattr(sim, "stop_rule", None))
+    return out["python"], out["fast"]
+
+
+def assert_same(a, b) -> None:
+    assert (a.status, a.reason) == (b.status, b.reason)
+    assert not a.fast_path and b.fast_path
+    assert a.series.keys() == b.series.keys()
+    for key in a.series:
+        x, y = a.series[key].astype(float), b.series[key].astype(float)
+        assert x.shape == y.shape, key
+        assert np.array_equal(np.isnan(x), np.isnan(y)), key
+        if np.isfinite(x).any():
+            scale = np.nanmax(np.abs(x)) or 1.0
+            assert np.nanmax(np.abs(x - y)) <= TOL * scale, (key, np.nanmax(np.abs(x - y)), scale)
+    for key, v in a.metrics.items():
+        w = b.metrics[key]
+        if isinstance(v, float):
+            assert w == pytest.approx(v, rel=TOL, abs=1e-300), key
+        else:
+            assert w == v, key
+
+
+@pytest.mark.parametrize("name", built_in_names())
+def test_every_built_in_scenario_runs_the_same_on_both_paths(name: str) -> None:
+    a, b = _both(name, ["simulation.duration_s=0.3"])
+    assert a.status == "ok"
+    assert_same(a, b)
+
+
+def test_the_paper_rate_runs_the_same_on_both_paths() -> None:
+    a, b = _both("paper-gpi", ["simulation.duration_s=0.15", "simulation.control_dt_s=1e-4"])
+    assert_same(a, b)
+
+
+def test_divergence_is_the_same_on_both_paths() -> None:
+    a, b = _both("paper-levant-1khz", ["simulation.duration_s=2", "controller.params.Kp=1e7"])
+    assert a.status == "diverged" and "joint velocity" in a.reason
+    assert_same(a, b)
+
+
+def test_an_interruption_is_the_same_on_both_paths() -> None:
+    def patch(sim):
+        calls = iter(range(10**9))
+        sim.stop_rule = lambda: next(calls) >= 123  # the same step on both paths
+
+    a, b = _both("paper-gpi-1khz", ["simulation.duration_s=1"], patch)
+    assert a.status == "interrupted" and a.t_end_s == pytest.approx(0.123)
+    assert_same(a, b)
+
+
+class Breaks(LevantDifferentiator):
+    """A plugin that fails at t = 0.1 s, in its update and in its kernel."""
+
+    def update(self, m: Measurement):
+        if m.t >= 0.1 - 1e-12:
+            raise ZeroDivisionError("the estimator broke")
+        return super().update(m)
+
+    def kernel(self):
+        k = super().kernel()
+        return type(k)(_broken_step, k.params, k.state, k.terms)
+
+
+@jit
+def _broken_step(bus, L, params, state):
+    if bus[L[S.T]] >= 0.1 - 1e-12:
+        raise ZeroDivisionError("the estimator broke")
+    _levant_step(bus, L, params, state)
+
+
+def test_a_failing_plugin_is_the_same_on_both_paths() -> None:
+    def patch(sim):
+        sim.estimator.__class__ = Breaks
+
+    a, b = _both("paper-levant-1khz", ["simulation.duration_s=0.5"], patch)
+    assert a.status == "failed" and "ZeroDivisionError" in a.reason and "the estimator broke" in a.reason
+    assert len(a.series["t_s"]) == 100
+    assert_same(a, b)
+
+
+def test_a_replaced_update_takes_the_python_path() -> None:
+    """A kernel is only used for the update it was written for."""
+    sim = build(load("paper-levant", ["simulation.duration_s=0.05"]))
+    sim.estimator.update = sim.estimator.update  # an instance attribute: someone replaced it
+    assert sim.estimator.compiled() is None and not sim.run().fast_path
+
+    class Tweaked(LevantDifferentiator):
+        def update(self, m):
+            return super().update(m)
+
+    sim = build(load("paper-levant", ["simulation.duration_s=0.05"]))
+    sim.estimator.__class__ = Tweaked
+    assert not sim.run().fast_path
+    with pytest.raises(ValueError, match="no compiled kernel"):
+        s2 = build(load("paper-levant", ["simulation.duration_s=0.05", 'simulation.loop="fast"']))
+        s2.estimator.__class__ = Tweaked
+        s2.run()
+
+
+# -- per kernel, on random inputs ----------------------------------------------------------------
+ESTIMATORS = {
+    "gpi": {"initial_normal": (-0.8, 0.6)},
+    "levant": {"lipschitz": 5.0},
+    "finite-difference": {},
+    "dirty-derivative": {"cutoff_hz": 30.0},
+    "truth": {},
+}
+
+
+def _bus(lay: Layout, rng: np.random.Generator, t: float, dyn) -> np.ndarray:
+    """A step vector with random truth, measurements, references and the model terms at q_meas."""
+    d = lay.d
+    b = lay.new()
+    for sig in (
+        S.Q,
+        S.QDOT,
+        S.X,
+        S.NORMAL,
+        S.Q_MEAS,
+        S.QD,
+        S.QD_DOT,
+        S.QD_DDOT,
+        S.XD,
+        S.NORMAL_USED,
+        S.TAU_PREV,
+        S.QDOT_HAT,
+    ):
+        lay.view(b, sig)[:] = rng.uniform(-1, 1, lay.sizes[sig])
+    lay.view(b, S.NORMAL_USED)[:] /= np.linalg.norm(lay.view(b, S.NORMAL_USED))
+    b[lay.offsets[S.T]] = t
+    b[lay.offsets[S.F]] = b[lay.offsets[S.F_MEAS]] = b[lay.offsets[S.F_USED]] = rng.uniform(5, 50)
+    b[lay.offsets[S.F_D]] = rng.uniform(5, 50)
+    b[lay.offsets[S.IN_CONTACT]] = 1.0
+    q = lay.view(b, S.Q_MEAS)
+    lay.view(b, S.H)[:] = dyn.mass_matrix(q).ravel()
+    lay.view(b, S.J)[:] = dyn.tip_jacobian(q)[:d].ravel()
+    lay.view(b, S.G)[:] = dyn.gravity(q)
+    return b
+
+
+@pytest.mark.parametrize("name", list(ESTIMATORS))
+def test_each_estimator_kernel_matches_its_update_on_random_inputs(name: str, paper) -> None:
+    dyn, dt = paper.dynamics, 1e-3
+    cls = registry.load(registry.ESTIMATORS, name)
+    ref = cls(cls.Config(**ESTIMATORS[name]), EstimatorContext(dyn, dt, 2))
+    kern = cls(cls.Config(**ESTIMATORS[name]), EstimatorContext(dyn, dt, 2)).kernel()
+    lay, rng = Layout(2, 2), np.random.default_rng(7)
+    ref.reset()
+    b = None
+    for k in range(200):
+        t = k * dt
+        new = _bus(lay, rng, t, dyn)
+        if b is not None:  # what the loop keeps from the last step: the bias at the estimator's velocity
+            new[lay.offsets[S.BIAS] : lay.offsets[S.BIAS] + 2] = dyn.bias(lay.view(b, S.Q_MEAS), lay.view(b, S.V_MODEL))
+        b = new
+        truth = GroundTruth(lay.view(b, S.QDOT).copy(), float(b[lay.offsets[S.F]]), lay.view(b, S.NORMAL).copy(), True)
+        m = Measurement(
+            t, lay.view(b, S.Q_MEAS).copy(), lay.view(b, S.TAU_PREV).copy(), float(b[lay.offsets[S.F_MEAS]]), truth
+        )
+        est = ref.update(m)
+        kern.step(b, lay.offsets, kern.params, kern.state)
+        np.testing.assert_allclose(lay.view(b, S.QDOT_HAT), est.qdot, rtol=TOL, atol=0)
+        f_hat = b[lay.offsets[S.F_HAT]]
+        assert math.isnan(f_hat) if est.force_N is None else f_hat == pytest.approx(est.force_N, rel=TOL)
+        if est.normal is not None:
+            np.testing.assert_allclose(lay.view(b, S.NORMAL_HAT), est.normal, rtol=TOL, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["hybrid", "pd"])
+def test_each_controller_kernel_matches_its_update_on_random_inputs(name: str, paper) -> None:
+    dyn, dt = paper.dynamics, 1e-3
+    cls = registry.load(registry.CONTROLLERS, name)
+    ref = cls(cls.Config(), ControllerContext(dyn, dt, 2))
+    kern = cls(cls.Config(), ControllerContext(dyn, dt, 2)).kernel()
+    lay, rng = Layout(2, 2), np.random.default_rng(8)
+    ref.reset()
+    for k in range(200):
+        b = _bus(lay, rng, k * dt, dyn)
+        v = lambda s, b=b: lay.view(b, s).copy()  # noqa: E731
+        r = Reference(v(S.QD), v(S.QD_DOT), v(S.QD_DDOT), v(S.XD), float(b[lay.offsets[S.F_D]]))
+        tau = ref.update(
+            ControlInput(k * dt, v(S.Q_MEAS), v(S.QDOT_HAT), float(b[lay.offsets[S.F_USED]]), v(S.NORMAL_USED), r)
+        )
+        kern.step(b, lay.offsets, kern.params, kern.state)
+        np.testing.assert_allclose(lay.view(b, S.TAU), tau, rtol=TOL, atol=1e-12)
+
+
+def test_the_streamed_metrics_equal_those_of_the_recorded_series() -> None:
+    """With every step recorded, the metrics summed in the loop equal metrics.compute on the series."""
+    from mjforce.metrics import compute
+
+    sim = build(load("paper-gpi", ["simulation.duration_s=1.5", "simulation.record_every=1"]))
+    r = sim.run()
+    m = compute(r.series, 1.0, 1e-4)
+    for key, v in m.items():
+        w = r.metrics[key]
+        if isinstance(v, list):
+            np.testing.assert_allclose(w, v, rtol=1e-9)
+        elif isinstance(v, float):
+            assert w == pytest.approx(v, rel=1e-9, abs=1e-15), key
