@@ -47,25 +47,40 @@ def _pair_contacts(d: mujoco.MjData, geom_a: int, geom_b: int) -> list[int]:
     return [i for i, (a, b) in enumerate(pairs) if (a == geom_a and b == geom_b) or (a == geom_b and b == geom_a)]
 
 
-def contact_force(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> tuple[bool, float, float]:
+def only_pair_collides(m: mujoco.MjModel, geom_a: int, geom_b: int) -> bool:
+    """True if the model's only possible contacts are between the two geoms: one explicit
+    <pair> of them, and no geom that collides by contype/conaffinity."""
+    if m.npair != 1 or ((m.geom_contype != 0).any() and (m.geom_conaffinity != 0).any()):
+        return False
+    return {int(m.pair_geom1[0]), int(m.pair_geom2[0])} == {geom_a, geom_b}
+
+
+def contact_force(
+    m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int, only_pair: bool = False
+) -> tuple[bool, float, float]:
     """(in contact, normal force N, penetration m) of the two geoms, summed over their contact
     points, from the last mj_forward/step. The normal force comes from mj_contactForce, as
     MuJoCo's touch sensor's does (NOTES.md). The per-step fast path of ``read_contact``: the
-    contact list is read once (each access to ``d.contact`` builds a new view)."""
+    contact list is read once (each access to ``d.contact`` builds a new view), and not
+    searched at all when ``only_pair`` (``only_pair_collides``: every contact is theirs)."""
     ncon = d.ncon
     if ncon == 0 or geom_a < 0 or geom_b < 0:
         return False, 0.0, 0.0
     c = d.contact
-    geoms, dist = c.geom, c.dist
-    force, depth, hit = 0.0, -math.inf, False
-    for i in range(ncon):
-        a, b = geoms[i]
+    if only_pair:
+        force = 0.0
+        for i in range(ncon):
+            mujoco.mj_contactForce(m, d, i, _FORCE)
+            force += float(_FORCE[0])
+        return True, force, -min(c.dist.tolist())
+    force, depth, dist = 0.0, -math.inf, None
+    for i, (a, b) in enumerate(c.geom.tolist()):  # Python ints: cheaper than numpy scalars
         if (a == geom_a and b == geom_b) or (a == geom_b and b == geom_a):
             mujoco.mj_contactForce(m, d, i, _FORCE)
             force += float(_FORCE[0])
+            dist = c.dist if dist is None else dist
             depth = max(depth, -float(dist[i]))
-            hit = True
-    return (True, force, depth) if hit else (False, 0.0, 0.0)
+    return (False, 0.0, 0.0) if dist is None else (True, force, depth)
 
 
 def read_contact(m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int) -> Contact:

@@ -49,7 +49,7 @@ from mjforce.task import Task
 __all__ = ["CONTACT_GRACE_S", "FORCE_SOURCES", "LOOPS", "NORMAL_SOURCES", "Result", "SimConfig", "Simulation"]
 
 LOOPS = ("auto", "fast", "python")
-STAGES = ("sensors", "model terms", "estimator", "references", "sources", "controller", "check", "record")
+STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record")
 
 
 @dataclass(frozen=True)
@@ -181,7 +181,7 @@ class Simulation:
         self.controller.reset()
         st = Stages(self, fast, est_k, ctrl_k)
         st.stop = stop
-        stages = [st.sense, st.model_terms, st.estimate, st.references, st.sources, st.control, st.check, st.record]
+        stages = [st.sense, st.model_terms, st.estimate, st.sources, st.control, st.record]
         physics = st.physics
         clock = time.perf_counter
         spent = dict.fromkeys((*STAGES, "physics"), 0.0)

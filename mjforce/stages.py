@@ -26,7 +26,7 @@ from mjforce.controller import ControlInput, Reference
 from mjforce.estimator import GroundTruth, Measurement
 from mjforce.kernel import Kernel, jit, part
 from mjforce.metrics import CONTACT_GRACE_S, accumulate, accumulator
-from mjforce.sensors import contact_force
+from mjforce.sensors import contact_force, only_pair_collides
 from mjforce.surface import unit_normal
 
 if TYPE_CHECKING:
@@ -50,14 +50,17 @@ _BAD_STATE = np.array([int(w) for w in _BAD_STATE_NAMES])
 def _sense(
     bus: np.ndarray,
     L: np.ndarray,
-    k: int,
-    dt: float,
     qpos: np.ndarray,
     qvel: np.ndarray,
     tip: np.ndarray,
     anchors: np.ndarray,
+    k: int,
+    active: bool,
+    f: float,
+    penetration: float,
     noise: np.ndarray,
     i: int,
+    dt: float,
     bounds: np.ndarray,
     surface: np.ndarray,
 ) -> None:
@@ -66,6 +69,7 @@ def _sense(
     noise[i] = [u_1..u_n, u_f] in [-1, 1]; bounds = [position bound, force bound, has a sensor]."""
     n, d = L[S.N_JOINTS], L[S.DIM]
     bus[L[S.T]] = k * dt
+    bus[L[S.F]], bus[L[S.PENETRATION]], bus[L[S.IN_CONTACT]] = f, penetration, 1.0 if active else 0.0
     q, qdot, q_meas = part(bus, L, S.Q, n), part(bus, L, S.QDOT, n), part(bus, L, S.Q_MEAS, n)
     for j in range(n):
         q[j], qdot[j] = qpos[j], qvel[j]
@@ -77,16 +81,19 @@ def _sense(
     for j in range(n):
         for a in range(3):
             joints[3 * j + a] = anchors[j, a]
-    f = bus[L[S.F]]
     bus[L[S.F_MEAS]] = (f + bounds[1] * noise[i, n] if bounds[1] != 0.0 else f) if bounds[2] != 0.0 else np.nan
     unit_normal(surface, x, part(bus, L, S.NORMAL, d))
 
 
 @jit
-def _sources(bus: np.ndarray, L: np.ndarray, modes: np.ndarray, surface: np.ndarray) -> None:
-    """The force and normal the controller uses, from the source the scenario names:
+def _sources(bus: np.ndarray, L: np.ndarray, refs: np.ndarray, i: int, modes: np.ndarray, surface: np.ndarray) -> None:
+    """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
+    force and normal the controller uses, from the source the scenario names:
     modes = [force: 0 sensor, 1 estimator, 2 none; normal: 0 surface (at the model's tip), 1 estimator, 2 none]."""
     d = L[S.DIM]
+    a = L[S.QD]
+    for c in range(refs.shape[1]):
+        bus[a + c] = refs[i, c]
     fm = modes[0]
     bus[L[S.F_USED]] = bus[L[S.F_MEAS]] if fm == 0 else bus[L[S.F_HAT]] if fm == 1 else np.nan
     out = part(bus, L, S.NORMAL_USED, d)
@@ -99,8 +106,48 @@ def _sources(bus: np.ndarray, L: np.ndarray, modes: np.ndarray, surface: np.ndar
 
 
 @jit
-def _check(bus: np.ndarray, L: np.ndarray, vmax: float) -> int:
-    """0, or 1 if a state, torque or estimate is not finite, or 2 if a joint is faster than vmax."""
+def _terms(bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np.ndarray, g: np.ndarray) -> None:
+    """Pinocchio's terms into the step vector (those given: an empty array is a term not asked
+    for): H with its lower triangle from the upper (as Dynamics.mass_matrix), the tip
+    Jacobian's d task rows, the tip's d coordinates, g."""
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    if H.size:
+        out = part(bus, L, S.H, n * n).reshape(n, n)
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = H[i, j] if j >= i else H[j, i]
+    if J.size:
+        out = part(bus, L, S.J, d * n).reshape(d, n)
+        for a in range(d):
+            for j in range(n):
+                out[a, j] = J[a, j]
+    if tip.size:
+        part(bus, L, S.TIP, d)[:] = tip[:d]
+    if g.size:
+        part(bus, L, S.G, n)[:] = g
+
+
+#: what _post returns: nothing to say, a state or estimate not finite, a joint too fast, the
+#: contact lost for the limit's length (the first time), MuJoCo's clock set back (it resets the
+#: data on a bad state)
+OK, NOT_FINITE, TOO_FAST, CONTACT_LOST, RESET = 0, 1, 2, 3, 4
+
+
+@jit
+def _post(
+    bus: np.ndarray,
+    L: np.ndarray,
+    acc: np.ndarray,
+    t_eval_s: float,
+    vmax: float,
+    loss: np.ndarray,
+    ctrl: np.ndarray,
+    mujoco_time: float,
+    physics_dt: float,
+) -> int:
+    """After the controller: the divergence checks, the time out of contact, the metrics' sums,
+    and the torque to MuJoCo (held over the next period, and the estimator's "last torque").
+    loss = [seconds out of contact, limit s, contact task, dt s, already said]."""
     n = L[S.N_JOINTS]
     q, qdot, tau, qhat = (
         part(bus, L, S.Q, n),
@@ -108,13 +155,25 @@ def _check(bus: np.ndarray, L: np.ndarray, vmax: float) -> int:
         part(bus, L, S.TAU, n),
         part(bus, L, S.QDOT_HAT, n),
     )
-    fast = 0
+    code = OK
     for j in range(n):
         if not (math.isfinite(q[j]) and math.isfinite(qdot[j]) and math.isfinite(tau[j]) and math.isfinite(qhat[j])):
-            return 1
-        if abs(qdot[j]) > vmax:
-            fast = 2
-    return fast
+            code = NOT_FINITE
+        elif abs(qdot[j]) > vmax and code == OK:
+            code = TOO_FAST
+    if code == OK and abs(mujoco_time - bus[L[S.T]]) > 0.5 * physics_dt:
+        code = RESET
+    if loss[2] != 0.0 and bus[L[S.T]] >= CONTACT_GRACE_S and bus[L[S.IN_CONTACT]] == 0.0:
+        loss[0] += loss[3]  # counted like the metric contact_lost_s
+        if loss[0] >= loss[1] - 1e-12 and loss[4] == 0.0 and code == OK:
+            loss[4] = 1.0
+            code = CONTACT_LOST
+    accumulate(bus, L, acc, t_eval_s)
+    prev = part(bus, L, S.TAU_PREV, n)
+    for j in range(n):
+        ctrl[j] = tau[j]
+        prev[j] = tau[j]
+    return code
 
 
 class Stages:
@@ -134,7 +193,7 @@ class Stages:
         self.acc = accumulator(n)
         self.status, self.reason, self.last = "ok", "", False
         self.warnings: list[str] = []
-        self.out_of_contact, self.warned = 0.0, False
+        self.loss = np.array([0.0, cfg.contact_loss_limit_s, float(sim.task.in_contact), cfg.control_dt_s, 0.0])
         self.surface = sim.surface.kernel_params() if sim.surface is not None else np.array([-1.0])
         self.modes = np.array([FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source)])
         self.est_kernel, self.ctrl_kernel = estimator_kernel, controller_kernel
@@ -146,6 +205,8 @@ class Stages:
             terms.add("tip")
         self.bias = "bias" in terms
         self.terms = terms - {"bias"}
+        self.want = tuple(name in terms for name in ("H", "J", "tip", "g"))
+        self.none, self.none1 = np.zeros((0, 0)), np.zeros(0)  # a term not asked for
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
@@ -154,7 +215,11 @@ class Stages:
         # MuJoCo's arrays, taken once (views stay valid: the data is never reallocated)
         self.qpos, self.qvel, self.ctrl = self.d.qpos, self.d.qvel, self.d.ctrl
         self.tip_xpos, self.xanchor = self.d.site_xpos[robot.tip_site], self.d.xanchor
-        self.geoms = (robot.surface_geom, robot.tip_geom)
+        self.geoms = (
+            robot.surface_geom,
+            robot.tip_geom,
+            only_pair_collides(self.m, robot.surface_geom, robot.tip_geom),
+        )
         # noise: one seeded stream per signal, drawn a block at a time
         self.rng_q = np.random.default_rng([cfg.seed, 1])
         self.rng_f = np.random.default_rng([cfg.seed, 2])
@@ -164,19 +229,38 @@ class Stages:
         o, sz = self.L, self.lay.sizes
         self.sl = {sig: slice(int(o[sig]), int(o[sig]) + sz[sig]) for sig in sz}
         self.bus[self.sl[S.TAU_PREV]] = 0.0  # nothing was applied before t = 0
+        # views of the step vector that Pinocchio reads or writes each step (the vector is never reallocated)
+        self.v_qmeas, self.v_vmodel, self.v_bias = (self.bus[self.sl[s]] for s in (S.Q_MEAS, S.V_MODEL, S.BIAS))
         self.uses_truth = type(sim.estimator).uses_truth
+        # the arguments of the per-step calls that stay the same all run, bound once
+        self.contact_args = (self.m, self.d, *self.geoms)
+        self.sense_head = (self.bus, self.L, self.qpos, self.qvel, self.tip_xpos, self.xanchor)
+        self.sense_tail = (self.dt, self.bounds, self.surface)
+        self.post_args = (self.bus, self.L, self.acc, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, self.loss, self.ctrl)
+        if fast:
+            self.est_step, self.est_args = (
+                estimator_kernel.step,
+                (self.bus, self.L, estimator_kernel.params, estimator_kernel.state),
+            )
+            self.ctrl_step, self.ctrl_args = (
+                controller_kernel.step,
+                (self.bus, self.L, controller_kernel.params, controller_kernel.state),
+            )
 
     # -- 1. sensors ------------------------------------------------------------------------------
     def sense(self, k: int) -> None:
         """MuJoCo at t_k with the last torque still held; the truth, then the measurements."""
-        m, d, b, L = self.m, self.d, self.bus, self.L
-        mujoco.mj_forward(m, d)
+        mujoco.mj_forward(self.m, self.d)
         if k - self.block_from >= BLOCK:
             self._next_block(k)
-        active, f, penetration = contact_force(m, d, *self.geoms)
-        b[L[S.F]], b[L[S.PENETRATION]], b[L[S.IN_CONTACT]] = f, penetration, float(active)
-        _sense(b, L, k, self.dt, self.qpos, self.qvel, self.tip_xpos, self.xanchor, self.noise_block,
-               k - self.block_from, self.bounds, self.surface)  # fmt: skip
+        _sense(
+            *self.sense_head,
+            k,
+            *contact_force(*self.contact_args),
+            self.noise_block,
+            k - self.block_from,
+            *self.sense_tail,
+        )
 
     def _next_block(self, k: int) -> None:
         """References and noise for the next BLOCK steps, vectorised."""
@@ -193,29 +277,25 @@ class Stages:
         """H, J, the tip and g at the measured q (Pinocchio), once, for every stage that reads them."""
         if not self.terms:
             return
-        b, sl, pm, pd = self.bus, self.sl, self.pm, self.pd
-        q = b[sl[S.Q_MEAS]]
-        if "H" in self.terms:  # as Dynamics.mass_matrix gives it to the references
-            H = pin.crba(pm, pd, q)
-            H[self.lower] = H.T[self.lower]
-            b[sl[S.H]] = H.ravel()
-        if "J" in self.terms:  # also places the tip frame
-            b[sl[S.J]] = pin.computeFrameJacobian(pm, pd, q, self.tip_frame, _WORLD)[: self.dim].ravel()
-        elif "tip" in self.terms:
-            pin.framesForwardKinematics(pm, pd, q)
-        if "tip" in self.terms:
-            b[sl[S.TIP]] = self.tip_placement.translation[: self.dim]
-        if "g" in self.terms:
-            b[sl[S.G]] = pin.computeGeneralizedGravity(pm, pd, q)
+        pm, pd, want, none = self.pm, self.pd, self.want, self.none
+        q = self.v_qmeas
+        H = pin.crba(pm, pd, q) if want[0] else none
+        if want[1]:  # also places the tip frame
+            J = pin.computeFrameJacobian(pm, pd, q, self.tip_frame, _WORLD)
+        else:
+            J = none
+            if want[2]:
+                pin.framesForwardKinematics(pm, pd, q)
+        tip = self.tip_placement.translation if want[2] else self.none1
+        g = pin.computeGeneralizedGravity(pm, pd, q) if want[3] else self.none1
+        _terms(self.bus, self.L, H, J, tip, g)
 
     # -- 3. estimator ----------------------------------------------------------------------------
     def estimate(self, k: int) -> None:
         if self.fast:
-            kern = self.est_kernel
-            kern.step(self.bus, self.L, kern.params, kern.state)
+            self.est_step(*self.est_args)
             if self.bias:  # C(q, v) v + g(q) at the velocity the estimator asked for, for its next step
-                b, sl = self.bus, self.sl
-                b[sl[S.BIAS]] = pin.rnea(self.pm, self.pd, b[sl[S.Q_MEAS]], b[sl[S.V_MODEL]], self.zero_n)
+                self.v_bias[:] = pin.rnea(self.pm, self.pd, self.v_qmeas, self.v_vmodel, self.zero_n)
             return
         b, sl, L = self.bus, self.sl, self.L
         truth = None
@@ -233,18 +313,13 @@ class Stages:
         b[sl[S.NORMAL_HAT]] = np.nan if est.normal is None else est.normal
 
     # -- 4. references and sources ---------------------------------------------------------------
-    def references(self, k: int) -> None:
-        a = self.L[S.QD]
-        self.bus[a : a + self.ref_block.shape[1]] = self.ref_block[k - self.block_from]
-
     def sources(self, k: int) -> None:
-        _sources(self.bus, self.L, self.modes, self.surface)
+        _sources(self.bus, self.L, self.ref_block, k - self.block_from, self.modes, self.surface)
 
     # -- 5. controller ---------------------------------------------------------------------------
     def control(self, k: int) -> None:
         if self.fast:
-            kern = self.ctrl_kernel
-            kern.step(self.bus, self.L, kern.params, kern.state)
+            self.ctrl_step(*self.ctrl_args)
             return
         b, sl, L = self.bus, self.sl, self.L
         f, normal = float(b[L[S.F_USED]]), b[sl[S.NORMAL_USED]]
@@ -261,32 +336,36 @@ class Stages:
         )
         b[sl[S.TAU]] = self.sim.controller.update(u)
 
-    # -- 6. divergence, interruption, contact loss -----------------------------------------------
-    def check(self, k: int) -> None:
-        """Whether this step ends the run (the step that ends a run is always recorded)."""
+    # -- 6. check and record ---------------------------------------------------------------------
+    def record(self, k: int) -> None:
+        """Whether this step ends the run (divergence, Ctrl-C, contact loss); the step into the
+        metrics' sums (every step) and into the record (one in record_every, and the last)."""
         cfg, b = self.cfg, self.bus
-        code = _check(b, self.L, cfg.max_joint_velocity_rad_s)
+        code = _post(*self.post_args, self.d.time, cfg.physics_dt_s)
+        if code != OK or k % 50 == 0:  # the rare cases, and MuJoCo's warnings now and then
+            self._verdict(k, code)
+        if self.stop is not None and not self.reason and self.stop():
+            self.status, self.reason = "interrupted", "stopped by the user"
+        self.last = bool(self.reason) or k == self.N - 1
+        if k % cfg.record_every == 0 or self.last:
+            self.rec[self.rows] = b[: self.lay.recorded]
+            self.rows += 1
+
+    def _verdict(self, k: int, code: int) -> None:
+        if code == CONTACT_LOST:
+            lost = f"out of contact for {self.loss[0]:.3g} s in all by t = {self.bus[self.L[S.T]]:.3f} s"
+            if self.cfg.contact_loss_fails:
+                self.status, self.reason = "contact_lost", lost
+            else:
+                self.warnings.append(lost)
         reason = self._divergence(k, code)
         if reason:
             self.status, self.reason = "diverged", reason
-        elif self.stop is not None and self.stop():
-            self.status, self.reason = "interrupted", "stopped by the user"
-        elif self.sim.task.in_contact and b[self.L[S.T]] >= CONTACT_GRACE_S and not b[self.L[S.IN_CONTACT]]:
-            self.out_of_contact += self.dt  # counted like the metric contact_lost_s
-            if self.out_of_contact >= cfg.contact_loss_limit_s - 1e-12 and not self.warned:
-                t = b[self.L[S.T]]
-                lost = f"out of contact for {self.out_of_contact:.3g} s in all by t = {t:.3f} s"
-                if cfg.contact_loss_fails:
-                    self.status, self.reason = "contact_lost", lost
-                else:
-                    self.warnings.append(lost)
-                    self.warned = True
-        self.last = bool(self.reason) or k == self.N - 1
 
     def _divergence(self, k: int, code: int) -> str:
         """Why the run must stop now, or "". The compiled check each step, the detail on failure."""
         b, sl = self.bus, self.sl
-        if code == 1:
+        if code == NOT_FINITE:
             for name, sig in (
                 ("joint position", S.Q),
                 ("joint velocity", S.QDOT),
@@ -296,35 +375,22 @@ class Stages:
                 if not np.all(np.isfinite(b[sl[sig]])):
                     return f"{name} is not finite"
         vmax = self.cfg.max_joint_velocity_rad_s
-        if code == 2:
+        if code == TOO_FAST:
             return f"joint velocity {float(np.max(np.abs(b[sl[S.QDOT]]))):.3g} rad/s exceeds the bound {vmax:g} rad/s"
         # on a bad state MuJoCo warns and resets the data, which sets its clock back to 0
         d = self.d
-        if abs(d.time - k * self.dt) > 0.5 * self.cfg.physics_dt_s or (
-            k % 50 == 0 and d.warning.number[_BAD_STATE].any()
-        ):
+        if code == RESET or d.warning.number[_BAD_STATE].any():
             w = next((w for w in _BAD_STATE_NAMES if d.warning.number[int(w)] > 0), None)
             what = w.name if w is not None else "a reset of the simulation"
             return f"MuJoCo warning {what} (the physics became unstable)"
         return ""
 
-    # -- 7. record -------------------------------------------------------------------------------
-    def record(self, k: int) -> None:
-        """Every step into the metrics' sums; one step in record_every (and the last) into the record."""
-        accumulate(self.bus, self.L, self.acc, self.cfg.t_eval_s)
-        if k % self.cfg.record_every == 0 or self.last:
-            self.rec[self.rows] = self.bus[: self.lay.recorded]
-            self.rows += 1
-
-    # -- 8. physics ------------------------------------------------------------------------------
+    # -- 7. physics ------------------------------------------------------------------------------
     def physics(self, k: int) -> None:
         """MuJoCo to t_(k+1) with the new torque held. mj_forward in ``sense`` did this step's
         position and velocity stages, so mj_step2 finishes the first physics step."""
-        b, sl = self.bus, self.sl
-        self.ctrl[:] = b[sl[S.TAU]]
-        mujoco.mj_step2(self.m, self.d)
+        mujoco.mj_step2(self.m, self.d)  # the torque is in MuJoCo's ctrl already (_post)
         if self.cfg.substeps > 1:
             mujoco.mj_step(self.m, self.d, self.cfg.substeps - 1)
-        b[sl[S.TAU_PREV]] = b[sl[S.TAU]]
 
     stop = None  # set by the loop: a callable that asks the run to stop

@@ -141,3 +141,28 @@ def test_sliding_friction_is_coulomb_plus_viscous(paper: Robot) -> None:
         qdd = np.linalg.solve(H, tau - dyn.bias(d.qpos, v) - dyn.friction(v))
         assert np.allclose(d.qacc, qdd, rtol=1e-6, atol=1e-6)
     assert np.all(dyn.coulomb > 0) and np.all(np.diag(dyn.D) > 0)
+
+
+def test_the_only_pair_shortcut_reads_the_same_contact(paper) -> None:
+    """The paper's model can only make tip-surface contacts, so the loop skips the search."""
+    import mujoco
+
+    from mjforce.sensors import contact_force, only_pair_collides
+
+    m, g = paper.mj, (paper.surface_geom, paper.tip_geom)
+    assert only_pair_collides(m, *g)
+    assert not only_pair_collides(m, g[0], g[0])
+    d = mujoco.MjData(m)
+    q0 = two_link_ik(surface_point(paper.surface.centre, paper.surface.radius, 90.0))
+    d.qpos[:] = q0
+    dyn = paper.dynamics
+    Jphi = paper.surface.constraint_jacobian(dyn.tip_position(q0), dyn.tip_jacobian(q0))
+    seen = 0
+    for k in range(3000):  # pressed, then pulled away and back: in and out of contact
+        push = 20.0 if (k // 500) % 2 == 0 else -5.0
+        d.ctrl[:] = dyn.gravity(d.qpos) - Jphi * push - 2.0 * d.qvel
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        assert contact_force(m, d, *g, only_pair=True) == contact_force(m, d, *g)
+        seen += d.ncon > 0
+    assert 0 < seen < 3000
