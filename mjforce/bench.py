@@ -176,6 +176,7 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
                 "case": c.name,
                 "median_s": c.median_s,
                 "repeats": len(c.seconds),
+                "seconds": c.seconds,  # every repetition, in the order they ran
                 "ratio_to_raw": c.median_s / raw.median_s,
                 "realtime_factor": c.sim_time_s / c.median_s,
                 "us_per_physics_step": 1e6 * c.median_s / physics_steps,

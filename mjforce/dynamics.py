@@ -59,8 +59,9 @@ class Dynamics:
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
     def bias(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
-        """C(q, qdot) qdot + g(q), N m (one RNEA pass)."""
-        return pin.rnea(self.model, self.data, q, qdot, self._zero).copy()
+        """C(q, qdot) qdot + g(q), N m (Pinocchio's nonLinearEffects; the loop's model-terms
+        stage calls the same function, so a plugin's reference and its kernel see the same bits)."""
+        return pin.nonLinearEffects(self.model, self.data, q, qdot).copy()
 
     def acceleration(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """H^-1(q) (tau - C(q, qdot) qdot - g(q)), rad/s^2, by the ABA (O(n), no H formed).

@@ -142,6 +142,8 @@ def _post(
     vmax: float,
     loss: np.ndarray,
     ctrl: np.ndarray,
+    rec: np.ndarray,
+    rows: np.ndarray,
     mujoco_time: float,
     physics_dt: float,
 ) -> int:
@@ -169,6 +171,12 @@ def _post(
             loss[4] = 1.0
             code = CONTACT_LOST
     accumulate(bus, L, acc, t_eval_s)
+    # one step in rows[1] into the record (rows[0]: rows so far; rows[2]: the step's index);
+    # the step that ends a run is recorded by the loop, which knows it ends
+    if int(rows[2]) % int(rows[1]) == 0:
+        rec[int(rows[0]), :] = bus[: L[S.RECORDED]]
+        rows[0] += 1
+    rows[2] += 1
     prev = part(bus, L, S.TAU_PREV, n)
     for j in range(n):
         ctrl[j] = tau[j]
@@ -189,7 +197,6 @@ class Stages:
         n, dim = robot.n, sim.dim
         self.n, self.dim, self.dt, self.N = n, dim, cfg.control_dt_s, cfg.steps + 1
         self.rec = np.full((sim.record_rows, self.lay.recorded), np.nan)
-        self.rows = 0  # rows recorded so far
         self.acc = accumulator(n)
         self.status, self.reason, self.last = "ok", "", False
         self.warnings: list[str] = []
@@ -210,7 +217,6 @@ class Stages:
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
-        self.zero_n = np.zeros(n)
         self.lower = np.tril_indices(n, -1)
         # MuJoCo's arrays, taken once (views stay valid: the data is never reallocated)
         self.qpos, self.qvel, self.ctrl = self.d.qpos, self.d.qvel, self.d.ctrl
@@ -236,7 +242,10 @@ class Stages:
         self.contact_args = (self.m, self.d, *self.geoms)
         self.sense_head = (self.bus, self.L, self.qpos, self.qvel, self.tip_xpos, self.xanchor)
         self.sense_tail = (self.dt, self.bounds, self.surface)
-        self.post_args = (self.bus, self.L, self.acc, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, self.loss, self.ctrl)
+        self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
+        self.counts = np.array([0.0, cfg.record_every, 0.0])  # rows recorded, record_every, steps
+        self.post_args = (self.bus, self.L, self.acc, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, self.loss, self.ctrl,
+                          self.rec, self.counts)  # fmt: skip
         if fast:
             self.est_step, self.est_args = (
                 estimator_kernel.step,
@@ -295,7 +304,7 @@ class Stages:
         if self.fast:
             self.est_step(*self.est_args)
             if self.bias:  # C(q, v) v + g(q) at the velocity the estimator asked for, for its next step
-                self.v_bias[:] = pin.rnea(self.pm, self.pd, self.v_qmeas, self.v_vmodel, self.zero_n)
+                self.v_bias[:] = pin.nonLinearEffects(self.pm, self.pd, self.v_qmeas, self.v_vmodel)
             return
         b, sl, L = self.bus, self.sl, self.L
         truth = None
@@ -347,9 +356,14 @@ class Stages:
         if self.stop is not None and not self.reason and self.stop():
             self.status, self.reason = "interrupted", "stopped by the user"
         self.last = bool(self.reason) or k == self.N - 1
-        if k % cfg.record_every == 0 or self.last:
-            self.rec[self.rows] = b[: self.lay.recorded]
-            self.rows += 1
+        if self.last and k % cfg.record_every != 0:  # the step that ends a run is always recorded
+            self.rec[int(self.counts[0])] = b[: self.lay.recorded]
+            self.counts[0] += 1
+
+    @property
+    def rows(self) -> int:
+        """Rows recorded so far."""
+        return int(self.counts[0])
 
     def _verdict(self, k: int, code: int) -> None:
         if code == CONTACT_LOST:
@@ -389,8 +403,8 @@ class Stages:
     def physics(self, k: int) -> None:
         """MuJoCo to t_(k+1) with the new torque held. mj_forward in ``sense`` did this step's
         position and velocity stages, so mj_step2 finishes the first physics step."""
-        mujoco.mj_step2(self.m, self.d)  # the torque is in MuJoCo's ctrl already (_post)
-        if self.cfg.substeps > 1:
-            mujoco.mj_step(self.m, self.d, self.cfg.substeps - 1)
+        mujoco.mj_step2(*self.mjd)  # the torque is in MuJoCo's ctrl already (_post)
+        if self.more:
+            mujoco.mj_step(*self.mjd, self.more)
 
     stop = None  # set by the loop: a callable that asks the run to stop
