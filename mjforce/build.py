@@ -10,6 +10,7 @@ surface or out of reach.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from typing import Any
 
@@ -20,6 +21,7 @@ from mjforce import registry
 from mjforce.controller import ControllerContext
 from mjforce.errors import InputError
 from mjforce.estimator import EstimatorContext
+from mjforce.instruments import Actuators, Sensors
 from mjforce.model import MODELS_DIR, Robot, load_mjcf
 from mjforce.params import build_config
 from mjforce.scenario import Scenario
@@ -122,6 +124,39 @@ def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
         raise InputError(f"{w}: {key}: {msg}") from None
 
 
+def _per_joint(sc: Scenario, key: str, n: int, default: float) -> tuple[float, ...]:
+    v = sc[key]
+    if v is None:
+        return (default,) * n
+    if len(v) not in (1, n):
+        raise InputError(f"{sc.where(key)}: {key}: {len(v)} values for {n} joints (give one, or one per joint)")
+    return tuple(v) * (n if len(v) == 1 else 1)
+
+
+def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
+    """The sensor and actuator models of the scenario (mjforce.instruments)."""
+    sensors = Sensors(
+        force_sensor=sc["sensors.force_sensor"],
+        encoder_counts_per_rev=_per_joint(sc, "sensors.encoder_counts_per_rev", n, 0.0),
+        noise=sc["sensors.noise"],
+        position_noise_rad=sc["sensors.position_noise_rad"],
+        force_noise_N=sc["sensors.force_noise_N"],
+        force_bias_N=sc["sensors.force_bias_N"],
+        force_bandwidth_hz=sc["sensors.force_bandwidth_hz"],
+        force_range_N=math.inf if sc["sensors.force_range_N"] is None else sc["sensors.force_range_N"],
+        force_resolution_N=sc["sensors.force_resolution_N"],
+        position_delay_steps=sc["sensors.position_delay_steps"],
+        force_delay_steps=sc["sensors.force_delay_steps"],
+    )
+    actuators = Actuators(
+        torque_limit_Nm=_per_joint(sc, "actuators.torque_limit_Nm", n, math.inf),
+        torque_resolution_Nm=sc["actuators.torque_resolution_Nm"],
+        bandwidth_hz=sc["actuators.bandwidth_hz"],
+        delay_steps=sc["actuators.delay_steps"],
+    )
+    return sensors, actuators
+
+
 def build(sc: Scenario) -> Simulation:
     """Everything a run needs, checked."""
     robot = load_model(sc)
@@ -148,15 +183,15 @@ def build(sc: Scenario) -> Simulation:
     if type(controller).needs_normal and sc["controller.normal_source"] == "none":
         where = sc.where("controller.normal_source")
         raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
+    sensors, actuators = _instruments(sc, robot.n)
     cfg = SimConfig(
         physics_dt_s=sc["simulation.physics_dt_s"],
         control_dt_s=dt,
         duration_s=sc["simulation.duration_s"],
-        force_sensor=sc["sensors.force_sensor"],
         force_source=sc["controller.force_source"],
         normal_source=sc["controller.normal_source"],
-        position_noise_rad=sc["sensors.position_noise_rad"],
-        force_noise_N=sc["sensors.force_noise_N"],
+        sensors=sensors,
+        actuators=actuators,
         seed=sc["seed"],
         max_joint_velocity_rad_s=sc["simulation.max_joint_velocity_rad_s"],
         record_every=sc["simulation.record_every"],

@@ -22,6 +22,10 @@ the estimator (for its next step).
 
 Kernels are compiled with numba on first use and cached on disk
 (``cache=True``), so only the first run after an install pays the compilation.
+numba freezes the globals a kernel reads (the signal offsets of
+``mjforce.signals``, say) and keys its cache on the kernel's own file only, so
+the cache lives in a folder named for a hash of all of mjforce's sources
+(``cache_dir()``): change any of them and every kernel is compiled afresh.
 IEEE arithmetic is kept (no fastmath) so that a kernel and its reference agree
 to rounding; ``error_model="numpy"`` makes a division by zero give inf or NaN,
 which the loop's divergence check reports, instead of raising.
@@ -29,11 +33,31 @@ which the loop's divergence check reports, instead of raising.
 
 from __future__ import annotations
 
+import hashlib
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numba
 import numpy as np
+
+
+def cache_dir() -> Path:
+    """Where numba keeps mjforce's compiled kernels: <cache>/mjforce/numba-<hash of the sources>,
+    <cache> being NUMBA_CACHE_DIR if set, else XDG_CACHE_HOME or ~/.cache."""
+    here = Path(__file__).resolve().parent
+    roots = [here, here.parent / "estimators", here.parent / "controllers", here / "estimators", here / "controllers"]
+    digest = hashlib.sha1()
+    for root in roots:
+        for f in sorted(root.glob("*.py")) if root.is_dir() else []:
+            digest.update(f.name.encode())
+            digest.update(f.read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "mjforce" / f"numba-{digest.hexdigest()[:16]}"
+
+
+numba.config.CACHE_DIR = str(cache_dir())  # before any kernel below is defined
 
 #: the decorator of every per-step kernel
 jit = numba.njit(cache=True, error_model="numpy", nogil=True)

@@ -73,13 +73,13 @@ def compute(
 
 # -- the same metrics from every control step, accumulated by the loop ---------------------------
 # per window (0: t >= t_eval, 1: the whole run) a block of sums, counts and maxima:
-(_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2) = range(12)
-_BLOCK = 12  # then n per-joint sums of squared velocity errors
+(_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2, _QM2, _FM_N, _FM2, _TA2) = range(16)
+_BLOCK = 16  # then n per-joint sums of squared velocity errors
 _OUT, _PEN = 0, 1  # after both windows: steps out of contact after the grace time, max penetration
 
 
 def accumulator(n: int) -> np.ndarray:
-    """The zeroed sums for ``accumulate``: two windows of (12 + n), then 2."""
+    """The zeroed sums for ``accumulate``: two windows of (16 + n), then 2."""
     return np.zeros(2 * (_BLOCK + n) + 2)
 
 
@@ -99,6 +99,12 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
     v2 = 0.0
     for j in range(n):
         v2 += (qhat[j] - qdot[j]) ** 2
+    qm2, ta2 = 0.0, 0.0
+    qm, tau, tau_a = part(bus, L, S.Q_MEAS, n), part(bus, L, S.TAU, n), part(bus, L, S.TAU_APPLIED, n)
+    for j in range(n):
+        qm2 += (qm[j] - bus[L[S.Q] + j]) ** 2
+        ta2 += (tau_a[j] - tau[j]) ** 2
+    fm_err = bus[L[S.F_MEAS]] - bus[L[S.F]]
     cos = 0.0
     for a in range(d):
         cos += nhat[a] * nrm[a]
@@ -126,6 +132,11 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
         if math.isfinite(deg):
             b[_NH_N] += 1.0
             b[_NH2] += deg * deg
+        b[_QM2] += qm2
+        b[_TA2] += ta2
+        if math.isfinite(fm_err):
+            b[_FM_N] += 1.0
+            b[_FM2] += fm_err * fm_err
     tail = acc[2 * (_BLOCK + n) :]
     if t >= CONTACT_GRACE_S and bus[L[S.IN_CONTACT]] == 0.0:
         tail[_OUT] += 1.0
@@ -154,6 +165,9 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "max_velocity_error_rad_s": float(win[_V_MAX]) if steps else None,
         "rms_velocity_error_per_joint_rad_s": [rms(win[_BLOCK + j], steps) for j in range(n)],
         "rms_normal_estimate_error_deg": rms(win[_NH2], win[_NH_N]),
+        "rms_position_measurement_error_rad": rms(win[_QM2], steps),
+        "rms_force_measurement_error_N": rms(win[_FM2], win[_FM_N]),
+        "rms_torque_actuation_error_Nm": rms(win[_TA2], steps),
         "contact_lost_s": float(tail[_OUT] * control_dt_s),
         "max_penetration_m": float(max(tail[_PEN], 0.0)),
         "metrics_steps": int(steps),

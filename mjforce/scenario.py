@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from mjforce.errors import InputError
+from mjforce.instruments import NOISES
 from mjforce.simulation import FORCE_SOURCES, LOOPS, NORMAL_SOURCES
 
 _BUILT_IN = "mjforce.scenarios"
@@ -39,7 +40,7 @@ _BUILT_IN = "mjforce.scenarios"
 class Field:
     """One key: its kind, default (None = required or taken from the model) and check."""
 
-    kind: str  # "str", "int", "float", "bool", "vec2", "floats", "table", "points"
+    kind: str  # "str", "int", "float", "bool", "vec2", "floats", "numbers" (one or a list), "table", "points"
     default: Any = None
     check: Callable[[Any], str] | None = None  # returns "" or what is wrong
     required: bool = False
@@ -63,6 +64,10 @@ def _one_of(*options: str) -> Callable[[Any], str]:
 
 def _all_nonneg(v: list[float]) -> str:
     return "" if all(x >= 0 for x in v) else "every entry must be >= 0"
+
+
+def _all_positive(v: list[float]) -> str:
+    return "" if all(x > 0 for x in v) else "every entry must be > 0"
 
 
 def _at_most(bound: float) -> Callable[[Any], str]:
@@ -118,8 +123,20 @@ SCHEMA: dict[str, Field] = {
     "force.value_N": Field("float", 20.0, _nonneg, help="the constant profile's force, N"),
     "force.table": Field("points", (), help="[[t_s, force_N], ...] for the table profile"),
     "sensors.force_sensor": Field("bool", True),
-    "sensors.position_noise_rad": Field("float", 0.0, _nonneg, help="uniform noise bound, rad"),
-    "sensors.force_noise_N": Field("float", 0.0, _nonneg, help="uniform noise bound, N"),
+    "sensors.encoder_counts_per_rev": Field("numbers", None, _all_nonneg, help="one, or one per joint; 0 = exact"),
+    "sensors.noise": Field("str", "uniform", _one_of(*NOISES), help="the noise keys are bounds or sigmas"),
+    "sensors.position_noise_rad": Field("float", 0.0, _nonneg, help="noise bound (uniform) or sigma (gaussian), rad"),
+    "sensors.force_noise_N": Field("float", 0.0, _nonneg, help="noise bound (uniform) or sigma (gaussian), N"),
+    "sensors.force_bias_N": Field("float", 0.0, help="added to the measured force, N"),
+    "sensors.force_bandwidth_hz": Field("float", 0.0, _nonneg, help="first-order low-pass, Hz; 0 = none"),
+    "sensors.force_range_N": Field("float", None, _positive, help="the force saturates at +-range, N"),
+    "sensors.force_resolution_N": Field("float", 0.0, _nonneg, help="quantization step, N; 0 = none"),
+    "sensors.position_delay_steps": Field("int", 0, _nonneg, help="control periods late"),
+    "sensors.force_delay_steps": Field("int", 0, _nonneg, help="control periods late"),
+    "actuators.torque_limit_Nm": Field("numbers", None, _all_positive, help="saturation, one or per joint, N m"),
+    "actuators.torque_resolution_Nm": Field("float", 0.0, _nonneg, help="quantization step, N m; 0 = none"),
+    "actuators.bandwidth_hz": Field("float", 0.0, _nonneg, help="first-order lag of the torque, Hz; 0 = none"),
+    "actuators.delay_steps": Field("int", 0, _nonneg, help="control periods between computing and applying"),
     "estimator.name": Field("str", None, required=True, help="an installed estimator"),
     "estimator.params": Field("table", {}, help="the estimator's Config fields"),
     "controller.name": Field("str", None, required=True, help="an installed controller"),
@@ -151,6 +168,9 @@ def _coerce(kind: str, v: Any) -> tuple[Any, str]:
         if not math.isfinite(v):
             return None, f"must be finite, got {v!r}"
         return (float(v), "") if abs(v) <= MAX_MAGNITUDE else (None, f"must be within +-{MAX_MAGNITUDE:g}, got {v!r}")
+    if kind == "numbers":  # one number, or a list of them
+        v = [v] if _is_number(v) else v
+        kind = "floats"
     if kind in ("vec2", "floats"):
         if not isinstance(v, list) or not all(_is_number(x) for x in v):
             return None, f"must be a list of numbers, got {_short(v)}"
@@ -377,6 +397,15 @@ def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]
         raise InputError(
             f"{w}: simulation.control_dt_s: {ctrl:g} s is not a whole multiple of simulation.physics_dt_s = {phys:g} s"
         )
+    for key, step, what in (
+        ("sensors.force_bandwidth_hz", ctrl, "the control period"),
+        ("actuators.bandwidth_hz", phys, "the physics step"),
+    ):
+        if v[key] > 0.5 / step:
+            w = _where(flat, key, where)
+            raise InputError(
+                f"{w}: {key}: {v[key]:g} Hz is above the Nyquist rate {0.5 / step:g} Hz of {what} it is discretised at"
+            )
     if v["simulation.duration_s"] < ctrl:
         w = _where(flat, "simulation.duration_s", where)
         raise InputError(f"{w}: simulation.duration_s: shorter than one control period")

@@ -19,8 +19,9 @@ serves any number of joints n and task dimension d.
 | QD, QD_DOT, QD_DDOT, XD, F_D | qd_rad, ... force_d_N | n, n, n, d, 1 | the task's references |
 | QDOT_HAT, F_HAT, NORMAL_HAT | qdot_hat_rad_s, force_hat_N, normal_hat | n, 1, d | estimates (NaN: not estimated) |
 | F_USED, NORMAL_USED | force_used_N, normal_used | 1, d | what the controller was given |
-| TAU | tau_Nm | n | N m, held over the next period |
-| TAU_PREV | - | n | the torque held over the last period |
+| TAU | tau_Nm | n | N m, the torque the controller commands for the next period |
+| TAU_APPLIED | tau_applied_Nm | n | N m, what MuJoCo got at the period's first physics step |
+| TAU_PREV | - | n | the torque commanded for the last period |
 | H, J, TIP, G | - | n n, d n, d, n | model terms at Q_MEAS (Pinocchio; row-major) |
 | V_MODEL, BIAS | - | n | a velocity an estimator asks for; C(q, v) v + g(q) at (Q_MEAS, V_MODEL) |
 """
@@ -31,9 +32,9 @@ import numpy as np
 
 # signal indices into Layout.offsets (the recorded ones first, in this order)
 (T, Q, QDOT, X, JOINTS, F, PENETRATION, IN_CONTACT, NORMAL, Q_MEAS, F_MEAS, QD, QD_DOT, QD_DDOT, XD, F_D,
- QDOT_HAT, F_HAT, NORMAL_HAT, F_USED, NORMAL_USED, TAU,
- TAU_PREV, H, J, TIP, G, V_MODEL, BIAS) = range(29)  # fmt: skip
-N_SIGNALS = 29
+ QDOT_HAT, F_HAT, NORMAL_HAT, F_USED, NORMAL_USED, TAU, TAU_APPLIED,
+ TAU_PREV, H, J, TIP, G, V_MODEL, BIAS) = range(30)  # fmt: skip
+N_SIGNALS = 30
 #: Layout.offsets[N_JOINTS] is n, [DIM] is d, [RECORDED] the length of a recorded row
 N_JOINTS, DIM, RECORDED = N_SIGNALS, N_SIGNALS + 1, N_SIGNALS + 2
 
@@ -61,6 +62,7 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (F_USED, "force_used_N", lambda n, d: 1),
     (NORMAL_USED, "normal_used", lambda n, d: d),
     (TAU, "tau_Nm", lambda n, d: n),
+    (TAU_APPLIED, "tau_applied_Nm", lambda n, d: n),
     (TAU_PREV, "", lambda n, d: n),
     (H, "", lambda n, d: n * n),
     (J, "", lambda n, d: d * n),

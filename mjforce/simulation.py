@@ -39,6 +39,7 @@ import numpy as np
 
 from mjforce.controller import Controller
 from mjforce.estimator import Estimator
+from mjforce.instruments import Actuators, Sensors
 from mjforce.metrics import CONTACT_GRACE_S, finish
 from mjforce.model import Robot
 from mjforce.signals import Layout
@@ -60,12 +61,10 @@ class SimConfig:
         physics_dt_s: MuJoCo's time step.
         control_dt_s: control period; a whole multiple of physics_dt_s.
         duration_s: simulated time.
-        force_sensor: the robot has a contact-force sensor.
         force_source: where the controller's force comes from: "sensor", "estimator", "none".
         normal_source: where its surface normal comes from: "surface" (known), "estimator", "none".
-        position_noise_rad: bound of the uniform noise on measured positions.
-        force_noise_N: bound of the uniform noise on the measured force.
-        seed: seed of the noise generator.
+        sensors, actuators: the measurement and motor models (``mjforce.instruments``).
+        seed: seed of the noise generators (one stream per signal).
         max_joint_velocity_rad_s: a faster joint means the run diverged.
         record_every: record one control step in this many (long runs); 1 records all.
         contact_loss_limit_s: in a contact task, this much time out of contact in all (after the
@@ -78,11 +77,10 @@ class SimConfig:
     physics_dt_s: float = 1e-4
     control_dt_s: float = 1e-3
     duration_s: float = 10.0
-    force_sensor: bool = True
     force_source: str = "sensor"
     normal_source: str = "surface"
-    position_noise_rad: float = 0.0
-    force_noise_N: float = 0.0
+    sensors: Sensors = field(default_factory=Sensors)
+    actuators: Actuators = field(default_factory=Actuators)
     seed: int = 0
     max_joint_velocity_rad_s: float = 50.0
     record_every: int = 1

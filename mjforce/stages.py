@@ -24,6 +24,7 @@ import pinocchio as pin
 from mjforce import signals as S
 from mjforce.controller import ControlInput, Reference
 from mjforce.estimator import GroundTruth, Measurement
+from mjforce.instruments import apply, command, measure
 from mjforce.kernel import Kernel, jit, part
 from mjforce.metrics import CONTACT_GRACE_S, accumulate, accumulator
 from mjforce.sensors import contact_force, only_pair_collides
@@ -61,19 +62,18 @@ def _sense(
     noise: np.ndarray,
     i: int,
     dt: float,
-    bounds: np.ndarray,
+    sensors: np.ndarray,
+    sensor_state: np.ndarray,
     surface: np.ndarray,
 ) -> None:
-    """MuJoCo's truth into the step vector, then what the estimator sees: q + noise, the force +
-    noise (NaN without a sensor); and the true normal at MuJoCo's tip point.
-    noise[i] = [u_1..u_n, u_f] in [-1, 1]; bounds = [position bound, force bound, has a sensor]."""
+    """MuJoCo's truth into the step vector and the true normal at MuJoCo's tip point; then
+    what the estimator sees, through the sensor models (``mjforce.instruments.measure``)."""
     n, d = L[S.N_JOINTS], L[S.DIM]
     bus[L[S.T]] = k * dt
     bus[L[S.F]], bus[L[S.PENETRATION]], bus[L[S.IN_CONTACT]] = f, penetration, 1.0 if active else 0.0
-    q, qdot, q_meas = part(bus, L, S.Q, n), part(bus, L, S.QDOT, n), part(bus, L, S.Q_MEAS, n)
+    q, qdot = part(bus, L, S.Q, n), part(bus, L, S.QDOT, n)
     for j in range(n):
         q[j], qdot[j] = qpos[j], qvel[j]
-        q_meas[j] = q[j] + bounds[0] * noise[i, j] if bounds[0] != 0.0 else q[j]
     x = part(bus, L, S.X, d)
     for a in range(d):
         x[a] = tip[a]
@@ -81,8 +81,8 @@ def _sense(
     for j in range(n):
         for a in range(3):
             joints[3 * j + a] = anchors[j, a]
-    bus[L[S.F_MEAS]] = (f + bounds[1] * noise[i, n] if bounds[1] != 0.0 else f) if bounds[2] != 0.0 else np.nan
     unit_normal(surface, x, part(bus, L, S.NORMAL, d))
+    measure(bus, L, sensors, sensor_state, noise, i)
 
 
 @jit
@@ -142,13 +142,14 @@ def _post(
     vmax: float,
     loss: np.ndarray,
     ctrl: np.ndarray,
+    ideal_actuators: bool,
     rec: np.ndarray,
     rows: np.ndarray,
     mujoco_time: float,
     physics_dt: float,
 ) -> int:
-    """After the controller: the divergence checks, the time out of contact, the metrics' sums,
-    and the torque to MuJoCo (held over the next period, and the estimator's "last torque").
+    """After the controller: the divergence checks, the time out of contact, the torque to
+    MuJoCo (with ideal actuators) and as the estimator's "last torque", the metrics' sums.
     loss = [seconds out of contact, limit s, contact task, dt s, already said]."""
     n = L[S.N_JOINTS]
     q, qdot, tau, qhat = (
@@ -170,6 +171,12 @@ def _post(
         if loss[0] >= loss[1] - 1e-12 and loss[4] == 0.0 and code == OK:
             loss[4] = 1.0
             code = CONTACT_LOST
+    prev, applied = part(bus, L, S.TAU_PREV, n), part(bus, L, S.TAU_APPLIED, n)
+    for j in range(n):
+        prev[j] = tau[j]  # what the estimator will know was commanded
+        if ideal_actuators:  # else the physics stage applies it through the actuator models
+            ctrl[j] = tau[j]
+            applied[j] = tau[j]
     accumulate(bus, L, acc, t_eval_s)
     # one step in rows[1] into the record (rows[0]: rows so far; rows[2]: the step's index);
     # the step that ends a run is recorded by the loop, which knows it ends
@@ -177,10 +184,6 @@ def _post(
         rec[int(rows[0]), :] = bus[: L[S.RECORDED]]
         rows[0] += 1
     rows[2] += 1
-    prev = part(bus, L, S.TAU_PREV, n)
-    for j in range(n):
-        ctrl[j] = tau[j]
-        prev[j] = tau[j]
     return code
 
 
@@ -229,7 +232,11 @@ class Stages:
         # noise: one seeded stream per signal, drawn a block at a time
         self.rng_q = np.random.default_rng([cfg.seed, 1])
         self.rng_f = np.random.default_rng([cfg.seed, 2])
-        self.bounds = np.array([cfg.position_noise_rad, cfg.force_noise_N, float(cfg.force_sensor)])
+        self.sensors, self.sensor_state = cfg.sensors.params(n, self.dt), cfg.sensors.state(n)
+        self.gaussian = cfg.sensors.noise == "gaussian"
+        self.actuators, self.actuator_state = cfg.actuators.params(n, cfg.physics_dt_s), cfg.actuators.state(n)
+        self.ideal_actuators = cfg.actuators.ideal
+        self.lag = cfg.actuators.bandwidth_hz > 0
         self.block_from = -BLOCK
         # slices of the step vector the Python code writes
         o, sz = self.L, self.lay.sizes
@@ -241,11 +248,11 @@ class Stages:
         # the arguments of the per-step calls that stay the same all run, bound once
         self.contact_args = (self.m, self.d, *self.geoms)
         self.sense_head = (self.bus, self.L, self.qpos, self.qvel, self.tip_xpos, self.xanchor)
-        self.sense_tail = (self.dt, self.bounds, self.surface)
+        self.sense_tail = (self.dt, self.sensors, self.sensor_state, self.surface)
         self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
         self.counts = np.array([0.0, cfg.record_every, 0.0])  # rows recorded, record_every, steps
         self.post_args = (self.bus, self.L, self.acc, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, self.loss, self.ctrl,
-                          self.rec, self.counts)  # fmt: skip
+                          self.ideal_actuators, self.rec, self.counts)  # fmt: skip
         if fast:
             self.est_step, self.est_args = (
                 estimator_kernel.step,
@@ -277,9 +284,11 @@ class Stages:
         ks = np.arange(k, min(k + BLOCK, self.N))
         refs = self.sim.task.table(ks * self.dt)
         self.ref_block = np.column_stack([refs.qd, refs.qd_dot, refs.qd_ddot, refs.xd, refs.force_N])
-        self.noise_block = np.column_stack(
-            [self.rng_q.uniform(-1.0, 1.0, (len(ks), self.n)), self.rng_f.uniform(-1.0, 1.0, len(ks))]
-        )
+        if self.gaussian:
+            u_q, u_f = self.rng_q.standard_normal((len(ks), self.n)), self.rng_f.standard_normal(len(ks))
+        else:
+            u_q, u_f = self.rng_q.uniform(-1.0, 1.0, (len(ks), self.n)), self.rng_f.uniform(-1.0, 1.0, len(ks))
+        self.noise_block = np.column_stack([u_q, u_f])
 
     # -- 2. model terms --------------------------------------------------------------------------
     def model_terms(self, k: int) -> None:
@@ -350,6 +359,9 @@ class Stages:
         """Whether this step ends the run (divergence, Ctrl-C, contact loss); the step into the
         metrics' sums (every step) and into the record (one in record_every, and the last)."""
         cfg, b = self.cfg, self.bus
+        if not self.ideal_actuators:  # the torque through the motor models, into MuJoCo's ctrl
+            command(b, self.L, self.actuators, self.actuator_state)
+            apply(b, self.L, self.actuators, self.actuator_state, self.ctrl, True)
         code = _post(*self.post_args, self.d.time, cfg.physics_dt_s)
         if code != OK or k % 50 == 0:  # the rare cases, and MuJoCo's warnings now and then
             self._verdict(k, code)
@@ -403,8 +415,13 @@ class Stages:
     def physics(self, k: int) -> None:
         """MuJoCo to t_(k+1) with the new torque held. mj_forward in ``sense`` did this step's
         position and velocity stages, so mj_step2 finishes the first physics step."""
-        mujoco.mj_step2(*self.mjd)  # the torque is in MuJoCo's ctrl already (_post)
-        if self.more:
-            mujoco.mj_step(*self.mjd, self.more)
+        mujoco.mj_step2(*self.mjd)  # the torque is in MuJoCo's ctrl already (record)
+        if not self.lag:  # the torque is held over the whole period
+            if self.more:
+                mujoco.mj_step(*self.mjd, self.more)
+            return
+        for _ in range(self.more):  # a lagging motor changes its torque at every physics step
+            apply(self.bus, self.L, self.actuators, self.actuator_state, self.ctrl, False)
+            mujoco.mj_step(*self.mjd)
 
     stop = None  # set by the loop: a callable that asks the run to stop

@@ -66,6 +66,32 @@ def test_the_paper_rate_runs_the_same_on_both_paths() -> None:
     assert_same(a, b)
 
 
+REALISTIC = [
+    "sensors.encoder_counts_per_rev=131072",
+    'sensors.noise="gaussian"',
+    "sensors.position_noise_rad=1e-6",
+    "sensors.force_noise_N=0.05",
+    "sensors.force_bias_N=0.2",
+    "sensors.force_bandwidth_hz=300",
+    "sensors.force_range_N=100",
+    "sensors.force_resolution_N=0.01",
+    "sensors.position_delay_steps=1",
+    "sensors.force_delay_steps=1",
+    "actuators.torque_limit_Nm=[30, 10]",
+    "actuators.torque_resolution_Nm=0.001",
+    "actuators.bandwidth_hz=300",
+    "actuators.delay_steps=1",
+]
+
+
+@pytest.mark.parametrize("name", ["paper-levant-1khz", "gpi-lambda50-1khz"])
+def test_every_sensor_and_actuator_effect_runs_the_same_on_both_paths(name: str) -> None:
+    a, b = _both(name, ["simulation.duration_s=0.3", *REALISTIC])
+    assert not np.array_equal(a.series["q_meas_rad"], a.series["q_rad"])
+    assert not np.array_equal(a.series["tau_applied_Nm"], a.series["tau_Nm"])
+    assert_same(a, b)
+
+
 def test_divergence_is_the_same_on_both_paths() -> None:
     a, b = _both("paper-levant-1khz", ["simulation.duration_s=2", "controller.params.Kp=1e7"])
     assert a.status == "diverged" and "joint velocity" in a.reason

@@ -96,3 +96,12 @@ def test_free_motion_with_pd_tracks() -> None:
     m = _metrics("free-motion")
     assert m["rms_position_error_m"] <= 1e-3
     assert m["max_penetration_m"] == 0.0
+
+
+@pytest.mark.parametrize("name", ["realistic-levant", "realistic-gpi"])
+def test_the_realistic_robots_keep_contact(name: str) -> None:
+    """Encoders, force-sensor noise, bandwidth, range and resolution, a computation delay and
+    torque limits (issue 12): each scheme, tuned for them, keeps contact and the targets."""
+    m = _metrics(name)
+    _assert_targets(m)
+    assert m["rms_position_measurement_error_rad"] > 0 and m["rms_torque_actuation_error_Nm"] > 0

@@ -156,6 +156,18 @@ CASES: list[tuple[str, str | None, list[str], list[str]]] = [
         ["--set", "estimator.name=truth", "--set", "estimator.params.L=1"],
         ["estimator.params.L", "'truth' takes no parameters"],
     ),
+    # issue 12's sensor and actuator keys
+    ("negative counts", None, ["--set", "sensors.encoder_counts_per_rev=-4096"], ["encoder_counts_per_rev", ">= 0"]),
+    ("counts per joint", None, ["--set", "sensors.encoder_counts_per_rev=[1, 2, 3]"], ["3 values for 2 joints"]),
+    ("negative bandwidth", None, ["--set", "sensors.force_bandwidth_hz=-5"], ["sensors.force_bandwidth_hz", ">= 0"]),
+    ("bandwidth above nyquist", None, ["--set", "sensors.force_bandwidth_hz=600"], ["force_bandwidth_hz", "Nyquist"]),
+    ("motor above nyquist", None, ["--set", "actuators.bandwidth_hz=6000"], ["actuators.bandwidth_hz", "Nyquist"]),
+    ("range zero", None, ["--set", "sensors.force_range_N=0"], ["sensors.force_range_N", "> 0"]),
+    ("delay not whole", None, ["--set", "sensors.position_delay_steps=1.5"], ["position_delay_steps", "whole"]),
+    ("delay negative", None, ["--set", "actuators.delay_steps=-1"], ["actuators.delay_steps", ">= 0"]),
+    ("bad noise", None, ["--set", 'sensors.noise="pink"'], ["sensors.noise", "one of"]),
+    ("torque limit zero", None, ["--set", "actuators.torque_limit_Nm=0"], ["actuators.torque_limit_Nm", "> 0"]),
+    ("torque limits per joint", None, ["--set", "actuators.torque_limit_Nm=[1, 2, 3]"], ["3 values for 2 joints"]),
     (
         "record beyond memory",
         None,
@@ -326,6 +338,7 @@ BAD_BY_KIND: dict[str, list[object]] = {
     "bool": ["yes", 1, 0.5],
     "vec2": [[1.0], [1.0, 2.0, 3.0], "x", [float("nan"), 0.0]],
     "floats": ["x", [-1.0, 0.0], [True]],
+    "numbers": ["x", [True], ["a"], [float("nan")]],
     "points": ["x", [[1.0]], [1.0, 2.0]],
     "table": ["x", 3],
 }
