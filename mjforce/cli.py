@@ -266,6 +266,50 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return code
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from mjforce import study as studies
+    from mjforce import sweep
+    from mjforce.figures import study_figures
+
+    st = studies.load(args.study)  # every point's scenario checked (and built) before anything runs
+    out = Path(args.out) if args.out else _default_out(f"sweep-{st.source.stem}")
+    if out.exists() and not (args.resume or args.force):
+        raise InputError(f"{out}: output folder already exists (use --resume to finish it, --force to overwrite)")
+    from mjforce.outputs import prepare_folder
+
+    prepare_folder(out, True)
+    sweep.write_study(st, out / "study.toml")
+    done = sweep.done_points(st, out) if args.resume else set()
+    todo = [p.index for p in st.points if p.index not in done]
+    workers = args.workers or os.cpu_count() or 1
+    print(f"{st.source.name}: {len(st.points)} points ({len(done)} already done), {workers} workers -> {out}")
+    bar, close = _progress(args.quiet, "points")
+    finished = [0]
+
+    def tick(index: int, status: str) -> None:
+        finished[0] += 1
+        if bar is not None:
+            bar(finished[0], len(todo))
+
+    with _Interrupt() as interrupt:
+        try:
+            if args.ray is not None:
+                sweep.run_ray(st, out, args.ray, args.keep_series, todo, tick, interrupt)
+            else:
+                sweep.run_local(st, out, workers, args.keep_series, todo, tick, interrupt)
+        finally:
+            close()
+    rows = sweep.results(st, out)
+    sweep.write_results(rows, out / "results.csv")
+    study_figures(rows, [a.key for a in st.axes if len(a.values) > 1], sweep.MAIN_METRICS, out / "figures")
+    print(sweep.summary(rows))
+    print(f"written: {out / 'results.csv'}, {out / 'figures'}")
+    if interrupt():
+        print("mjforce: interrupted: finished points kept; --resume runs the rest", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK if len(rows) == len(st.points) else EXIT_FAILED
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from mjforce.bench import format_table, run_bench, write_json
 
@@ -350,6 +394,19 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=_count(1), help="repetitions per case (default 3, quick 1)")
     b.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     b.set_defaults(func=_cmd_bench)
+
+    s = sub.add_parser("sweep", help="run a study: scenario keys over grids, samples and seeds, in parallel")
+    s.add_argument("study", help="a built-in study name or a study file (.toml)")
+    s.add_argument("--out", help="study folder (default runs/sweep-<study>-<timestamp>)")
+    s.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
+    s.add_argument(
+        "--ray", nargs="?", const="auto", metavar="ADDRESS", help="run on a Ray cluster ('auto' or an address)"
+    )
+    s.add_argument("--keep-series", action="store_true", help="keep each point's timeseries.npz")
+    s.add_argument("--resume", action="store_true", help="run only the points not finished in --out")
+    s.add_argument("--force", action="store_true", help="write into an existing study folder, from scratch")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=_cmd_sweep)
 
     ls = sub.add_parser("list", help="built-in scenarios, installed estimators and controllers")
     ls.set_defaults(func=_cmd_list)

@@ -155,3 +155,74 @@ def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Circle |
     ax.legend(loc="best")
     paths.append(_save(fig, out / "compare_xy_path.png"))
     return paths
+
+
+def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], out: Path) -> list[Path]:
+    """One axis: each metric against it (mean and spread over seeds; points that did not
+    end ok marked); two axes: a heat map per metric, cells that did not end ok marked."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    if not rows or not axes or len(axes) > 2:
+        return paths
+
+    def value(r: dict, key: str) -> float:
+        v = r.get(key)
+        return float(v) if isinstance(v, int | float) and r["status"] == "ok" else np.nan
+
+    def log_scale(vals: np.ndarray) -> bool:
+        vals = vals[np.isfinite(vals) & (vals > 0)]
+        return vals.size > 1 and vals.max() / vals.min() >= 10
+
+    if len(axes) == 1:
+        a = axes[0]
+        xs = sorted({r[a] for r in rows})
+        for key in metrics:
+            by = {x: [value(r, key) for r in rows if r[a] == x] for x in xs}
+            mean = np.array([np.nanmean(v) if np.isfinite(v).any() else np.nan for v in by.values()])
+            spread = np.array([np.nanstd(v) if np.isfinite(v).any() else np.nan for v in by.values()])
+            bad = [x for x in xs if any(r[a] == x and r["status"] != "ok" for r in rows)]
+            fig, ax = plt.subplots(figsize=(7, 4))
+            ax.errorbar(xs, mean, yerr=spread if np.nanmax(spread, initial=0) > 0 else None, marker="o", capsize=3)
+            if bad:
+                ax.plot(bad, [np.nanmin(mean) if np.isfinite(mean).any() else 0] * len(bad), "rx", ms=10,
+                        label="diverged, lost contact or failed")  # fmt: skip
+                ax.legend()
+            if log_scale(np.array(xs, dtype=float)):
+                ax.set_xscale("log")
+            if log_scale(mean):
+                ax.set_yscale("log")
+            ax.set_xlabel(a)
+            ax.set_ylabel(key)
+            ax.grid(True, alpha=0.3)
+            paths.append(_save(fig, out / f"{key}.png"))
+        return paths
+    a, b = axes
+    xs, ys = sorted({r[a] for r in rows}), sorted({r[b] for r in rows})
+    for key in metrics:
+        grid = np.full((len(ys), len(xs)), np.nan)
+        bad = np.zeros_like(grid, dtype=bool)
+        for i, y in enumerate(ys):
+            for j, x in enumerate(xs):
+                cell = [r for r in rows if r[a] == x and r[b] == y]
+                vals = [value(r, key) for r in cell]
+                if np.isfinite(vals).any():
+                    grid[i, j] = np.nanmean(vals)
+                bad[i, j] = any(r["status"] != "ok" for r in cell)
+        fig, ax = plt.subplots(figsize=(7, 5))
+        finite = grid[np.isfinite(grid)]
+        norm = None
+        if finite.size and finite.min() > 0 and finite.max() / finite.min() >= 10:
+            from matplotlib.colors import LogNorm
+
+            norm = LogNorm(finite.min(), finite.max())
+        im = ax.imshow(grid, origin="lower", aspect="auto", norm=norm, cmap="viridis")
+        for i, j in zip(*np.nonzero(bad), strict=True):
+            ax.text(j, i, "x", ha="center", va="center", color="red", fontsize=14)
+        ax.set_xticks(range(len(xs)), [f"{x:.3g}" if isinstance(x, float) else str(x) for x in xs], rotation=45)
+        ax.set_yticks(range(len(ys)), [f"{y:.3g}" if isinstance(y, float) else str(y) for y in ys])
+        ax.set_xlabel(a)
+        ax.set_ylabel(b)
+        ax.set_title(f"{key} (x: diverged, lost contact or failed)")
+        fig.colorbar(im, ax=ax, label=key)
+        paths.append(_save(fig, out / f"{key}.png"))
+    return paths

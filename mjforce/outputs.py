@@ -112,10 +112,12 @@ def run_scenario(
     stop: Callable[[], bool] | None = None,
     recorder: Recorder | None = None,
     sim: Simulation | None = None,
+    series: bool = True,
 ) -> RunOutcome:
     """Check, run and write one scenario (and its part of a Rerun recording).
 
-    InputError before anything is written; ``sim`` may be given already built.
+    InputError before anything is written; ``sim`` may be given already built; ``series``
+    False writes no time series (a study's points keep only their metrics by default).
     """
     sim = build(sc) if sim is None else sim
     prepare_folder(out, force)
@@ -144,7 +146,8 @@ def run_scenario(
         problem = recorder.flush()  # the file holds this run before anything else is written
         if problem:
             result.warnings.append(problem)
-    write_series(result.series, out, csv_too=sc["outputs.csv"])
+    if series:
+        write_series(result.series, out, csv_too=sc["outputs.csv"])
     write_json({"name": sc.name, "source": str(sc.source), **sc.values}, out / "scenario.json")
     if sc["outputs.figures"]:
         run_figures(result.series, sc.name, sim.surface, out / "figures")

@@ -1,0 +1,227 @@
+"""Studies: one scenario swept over grids, random samples and seeds (``mjforce sweep``).
+
+A study file (TOML) names a scenario (built-in or file), fixed overrides, and
+axes (dotted scenario keys with their values):
+
+    description = "GPI: observer pole against control rate"
+    scenario = "paper-gpi"
+    [set]
+    "simulation.duration_s" = 10.0
+    [axes]
+    "estimator.params.Lambda" = { logspace = [10, 200, 9] }
+    "simulation.control_dt_s" = [1e-4, 5e-4, 1e-3]
+    [combine]
+    mode = "grid"        # or "zip"
+    seeds = 1            # every point with seeds 0 .. seeds-1
+    samples = 0          # > 0: that many random points instead of the grid
+    sample_seed = 0
+
+Every point is an ordinary scenario (``Scenario`` with the overrides), checked
+like one before anything runs. Problems are ``InputError`` naming the file,
+the key and, for an axis, the value.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjforce.errors import InputError
+from mjforce.scenario import Scenario, built_in_names
+
+_BUILT_IN = "mjforce.studies"
+_TOP = {"description", "scenario", "set", "axes", "combine"}
+_COMBINE = {"mode": "grid", "seeds": 1, "samples": 0, "sample_seed": 0}
+
+
+@dataclass(frozen=True)
+class Axis:
+    key: str
+    values: tuple[Any, ...]
+    kind: str = "list"  #: "list" (samples pick a listed value), "linspace" (uniform), "logspace" (log-uniform)
+
+
+@dataclass(frozen=True)
+class Point:
+    """One run of a study: its index, axis values and seed, and the scenario it makes."""
+
+    index: int
+    values: dict[str, Any]
+    seed: int
+    scenario: Scenario = field(repr=False)
+
+    @property
+    def name(self) -> str:
+        return f"point-{self.index:04d}"
+
+
+@dataclass(frozen=True)
+class Study:
+    source: Path
+    description: str
+    scenario: str
+    fixed: dict[str, Any]
+    axes: tuple[Axis, ...]
+    mode: str
+    seeds: int
+    samples: int
+    sample_seed: int
+    points: tuple[Point, ...]
+
+    def resolved(self) -> dict[str, Any]:
+        """The study as run: every point listed (study.toml in the study folder)."""
+        return {
+            "description": self.description,
+            "scenario": self.scenario,
+            "set": self.fixed,
+            "axes": {a.key: list(a.values) for a in self.axes},
+            "combine": {
+                "mode": self.mode,
+                "seeds": self.seeds,
+                "samples": self.samples,
+                "sample_seed": self.sample_seed,
+            },
+            "points": [{"index": p.index, "seed": p.seed, **p.values} for p in self.points],
+        }
+
+
+def built_in_studies() -> list[str]:
+    return sorted(p.name[:-5] for p in resources.files(_BUILT_IN).iterdir() if p.name.endswith(".toml"))
+
+
+def resolve(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise InputError(f"{p}: study file not found")
+        return p
+    if name_or_path in built_in_studies():
+        return Path(str(resources.files(_BUILT_IN) / f"{name_or_path}.toml"))
+    raise InputError(f"{name_or_path}: not a study file nor a built-in study ({', '.join(built_in_studies())})")
+
+
+def _literal(v: Any) -> str:
+    """A value as a TOML literal, for an override."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_literal(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    return repr(v)
+
+
+def _axis(path: Path, key: str, spec: Any) -> Axis:
+    where = f"{path}: axes.{key}"
+    if isinstance(spec, list):
+        if not spec:
+            raise InputError(f"{where}: the list of values is empty")
+        return Axis(key, tuple(spec))
+    if isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("linspace", "logspace"):
+        kind, args = next(iter(spec.items()))
+        ok = (
+            isinstance(args, list)
+            and len(args) == 3
+            and all(isinstance(x, int | float) and not isinstance(x, bool) for x in args)
+        )
+        if not ok or not isinstance(args[2], int) or args[2] < 1:
+            raise InputError(f"{where}: {kind} must be [lo, hi, n] with n a whole number >= 1, got {args!r}")
+        lo, hi, n = args
+        if kind == "logspace":
+            if lo <= 0 or hi <= 0:
+                raise InputError(f"{where}: logspace needs lo and hi > 0, got {args!r}")
+            vals = np.geomspace(lo, hi, n)
+        else:
+            vals = np.linspace(lo, hi, n)
+        return Axis(key, tuple(float(v) for v in vals), kind)
+    raise InputError(
+        f"{where}: must be a list of values or {{ linspace = [lo, hi, n] }} / {{ logspace = [lo, hi, n] }}"
+    )
+
+
+def load(name_or_path: str) -> Study:
+    """Read and check a study and every point's scenario; InputError on the first problem."""
+    from mjforce import scenario as scenarios
+    from mjforce.build import build
+
+    path = resolve(name_or_path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{path}: TOML syntax error: {e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read it: {e}") from None
+    for key in raw:
+        if key not in _TOP:
+            raise InputError(f"{path}: {key}: unknown key (a study has {', '.join(sorted(_TOP))})")
+    name = raw.get("scenario")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{path}: scenario: missing (a built-in name or a scenario file)")
+    if name not in built_in_names() and not Path(name).is_absolute():
+        name = str(path.parent / name) if (path.parent / name).exists() else name
+    fixed = raw.get("set", {})
+    axes_raw = raw.get("axes", {})
+    comb = {**_COMBINE, **raw.get("combine", {})}
+    for table, value in (("set", fixed), ("axes", axes_raw), ("combine", raw.get("combine", {}))):
+        if not isinstance(value, dict):
+            raise InputError(f"{path}: {table}: must be a table")
+    for key in comb:
+        if key not in _COMBINE:
+            raise InputError(f"{path}: combine.{key}: unknown key (known: {', '.join(_COMBINE)})")
+    if comb["mode"] not in ("grid", "zip"):
+        raise InputError(f"{path}: combine.mode: must be 'grid' or 'zip', got {comb['mode']!r}")
+    for key in ("seeds", "samples", "sample_seed"):
+        v = comb[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "seeds" else 0):
+            raise InputError(
+                f"{path}: combine.{key}: must be a whole number >= {1 if key == 'seeds' else 0}, got {v!r}"
+            )
+    axes = tuple(_axis(path, k, v) for k, v in axes_raw.items())
+    if comb["mode"] == "zip" and len({len(a.values) for a in axes}) > 1:
+        lengths = ", ".join(f"{a.key}: {len(a.values)}" for a in axes)
+        raise InputError(f"{path}: combine.mode: 'zip' needs axes of one length, got {lengths}")
+    if comb["samples"] > 0:
+        rng = np.random.default_rng(comb["sample_seed"])
+        combos = []
+        for _ in range(comb["samples"]):
+            row = []
+            for a in axes:
+                if a.kind == "logspace":
+                    lo, hi = math.log(a.values[0]), math.log(a.values[-1])
+                    row.append(float(np.exp(rng.uniform(min(lo, hi), max(lo, hi)))))
+                elif a.kind == "linspace":
+                    row.append(float(rng.uniform(min(a.values), max(a.values))))
+                else:  # a list: one of its values (a control period must stay a multiple, say)
+                    row.append(a.values[int(rng.integers(len(a.values)))])
+            combos.append(tuple(row))
+    elif comb["mode"] == "zip":
+        combos = list(zip(*(a.values for a in axes), strict=True))
+    else:
+        combos = list(itertools.product(*(a.values for a in axes)))
+    base = [f"{k}={_literal(v)}" for k, v in fixed.items()]
+    points = []
+    for combo in combos:
+        for seed in range(comb["seeds"]):
+            values = {a.key: v for a, v in zip(axes, combo, strict=True)}
+            overrides = [*base, *(f"{k}={_literal(v)}" for k, v in values.items()), f"seed={seed}"]
+            try:
+                sc = scenarios.load(name, overrides)
+                build(sc)  # the model and the plugins' parameters, checked like a run's
+            except InputError as e:
+                axis = next((k for k in values if k in str(e)), None)
+                at = f"axes.{axis} = {values[axis]!r}: " if axis else ""
+                raise InputError(f"{path}: {at}{str(e).replace('--set: ', '')}") from None
+            points.append(Point(len(points), values, seed, sc))
+    if not points:
+        raise InputError(f"{path}: axes: the study has no points")
+    return Study(path, str(raw.get("description", "")), name, fixed, axes, comb["mode"], comb["seeds"], comb["samples"],
+                 comb["sample_seed"], tuple(points))  # fmt: skip

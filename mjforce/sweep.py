@@ -1,0 +1,253 @@
+"""Running a study's points in parallel (``mjforce sweep``), into a study folder.
+
+    study.toml     the study as run, every point listed
+    results.csv    one row per point: index, axis values, seed, status, every scalar metric,
+                   wall time (rebuilt from the points' folders, so it survives a crash)
+    points/point-NNNN/   each point's metrics.json and scenario.json (timeseries.npz
+                   with --keep-series)
+    figures/       each main metric against one axis, or a heat map over two
+
+Each point is an ordinary run (``mjforce.outputs.run_scenario``, figures, CSV and
+recording off) in a worker process: a local pool of ``workers`` processes. A
+worker that dies (a segfault, a kill) costs only its point, recorded as failed;
+a fresh worker takes its place. Ctrl-C stops after the points under way and
+keeps every finished one; ``resume`` runs only the points without a
+metrics.json. The metrics do not depend on the number of workers: every point
+is the same deterministic run wherever it runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing as mp
+import os
+import queue
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from mjforce.outputs import write_json
+from mjforce.study import Study
+
+MAIN_METRICS = ("rms_position_error_m", "rms_force_error_N", "rms_velocity_error_rad_s", "contact_lost_s")
+
+
+def _run_point(folder: str, scenario: Any, keep_series: bool) -> dict[str, Any]:
+    """One point, in a worker: the same code path as ``mjforce run``."""
+    import dataclasses
+
+    from mjforce.outputs import run_scenario
+
+    values = dict(scenario.values)
+    values["outputs.figures"] = False
+    values["outputs.csv"] = False
+    sc = dataclasses.replace(scenario, values=values)
+    t0 = time.perf_counter()
+    o = run_scenario(sc, Path(folder), force=True, series=keep_series)
+    return {"status": o.metrics["status"], "point_wall_s": time.perf_counter() - t0}
+
+
+def _worker(tasks: Any, results: Any, keep_series: bool) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
+    while True:
+        task = tasks.get()
+        if task is None:
+            return
+        index, folder, scenario = task
+        try:
+            out = _run_point(folder, scenario, keep_series)
+            results.put((os.getpid(), index, "done", out))
+        except Exception as e:
+            results.put((os.getpid(), index, "failed", f"{type(e).__name__}: {e}"))
+
+
+def _fail(folder: Path, reason: str) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json({"status": "failed", "reason": reason}, folder / "metrics.json")
+
+
+def run_local(
+    study: Study,
+    out: Path,
+    workers: int,
+    keep_series: bool,
+    todo: list[int],
+    tick: Callable[[int, str], None],
+    stop: Callable[[], bool],
+) -> None:
+    """The points ``todo`` on a pool of worker processes; ``tick(index, status)`` after each.
+
+    Each worker has its own task queue, so the parent always knows which point a worker
+    holds: if the worker dies, that point is a failed row and a fresh worker goes on."""
+    ctx = mp.get_context("spawn")  # a clean interpreter per worker: MuJoCo and numba are not fork-safe
+    results = ctx.Queue()
+    pending = list(reversed(todo))  # popped from the end: in order
+    pool: dict[int, tuple[Any, Any]] = {}  # pid -> (process, its task queue)
+    holding: dict[int, int] = {}  # pid -> the point it runs
+    stopping = False
+
+    def folder(i: int) -> Path:
+        return out / "points" / study.points[i].name
+
+    def feed(pid: int) -> None:
+        tasks = pool[pid][1]
+        if pending and not stopping:
+            i = pending.pop()
+            holding[pid] = i
+            tasks.put((i, str(folder(i)), study.points[i].scenario))
+        else:
+            tasks.put(None)
+
+    def start() -> None:
+        tasks = ctx.SimpleQueue()
+        proc = ctx.Process(target=_worker, args=(tasks, results, keep_series), daemon=True)
+        proc.start()
+        pool[proc.pid] = (proc, tasks)
+        feed(proc.pid)
+
+    for _ in range(min(workers, len(todo))):
+        start()
+    while holding:
+        stopping = stopping or stop()
+        try:
+            pid, i, kind, payload = results.get(timeout=0.2)
+        except queue.Empty:
+            for pid, (proc, _) in list(pool.items()):
+                if proc.is_alive():
+                    continue
+                del pool[pid]
+                if pid in holding:  # it died with a point (a segfault, a kill): that point failed
+                    i = holding.pop(pid)
+                    f = folder(i) / "metrics.json"
+                    if f.is_file():  # ... unless it had finished it
+                        tick(i, json.loads(f.read_text()).get("status", "ok"))
+                    else:
+                        _fail(folder(i), f"the worker died (exit code {proc.exitcode})")
+                        tick(i, "failed")
+                    if pending and not stopping:
+                        start()
+            continue
+        holding.pop(pid, None)
+        if kind == "failed":
+            _fail(folder(i), payload)
+            tick(i, "failed")
+        else:
+            tick(i, payload["status"])
+        if pid in pool:
+            feed(pid)
+    for proc, tasks in pool.values():
+        if proc.is_alive():
+            tasks.put(None)
+    for proc, _ in pool.values():
+        proc.join(timeout=5)
+        if proc.is_alive():
+            proc.terminate()
+
+
+def done_points(study: Study, out: Path) -> set[int]:
+    return {p.index for p in study.points if (out / "points" / p.name / "metrics.json").is_file()}
+
+
+def results(study: Study, out: Path) -> list[dict[str, Any]]:
+    """One row per finished point, from the points' folders."""
+    rows = []
+    for p in study.points:
+        f = out / "points" / p.name / "metrics.json"
+        if not f.is_file():
+            continue
+        m = json.loads(f.read_text())
+        row: dict[str, Any] = {"index": p.index, **p.values, "seed": p.seed, "status": m.get("status")}
+        for k, v in m.items():
+            if isinstance(v, int | float) and not isinstance(v, bool) and k not in row:
+                row[k] = v
+        row["reason"] = m.get("reason") or ""
+        rows.append(row)
+    return rows
+
+
+def write_results(rows: list[dict[str, Any]], path: Path) -> None:
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def summary(rows: list[dict[str, Any]]) -> str:
+    ok = [r for r in rows if r["status"] == "ok"]
+    lines = [f"{len(rows)} points: {len(ok)} ok, {len(rows) - len(ok)} not ok"]
+    for key in MAIN_METRICS:
+        vals = [(r[key], r["index"]) for r in ok if isinstance(r.get(key), float) and math.isfinite(r[key])]
+        if vals:
+            (lo, i), (hi, j) = min(vals), max(vals)
+            lines.append(f"  {key}: best {lo:.4g} (point {i}), worst {hi:.4g} (point {j})")
+    return "\n".join(lines)
+
+
+def _toml(v: Any) -> str:
+    from mjforce.study import _literal
+
+    return _literal(v)
+
+
+def write_study(study: Study, path: Path) -> None:
+    """study.toml: the study as run, with every point (an array of tables)."""
+    r = study.resolved()
+    lines = [f"description = {_toml(r['description'])}", f"scenario = {_toml(r['scenario'])}", "", "[set]"]
+    lines += [f"{_toml(k)} = {_toml(v)}" for k, v in r["set"].items()]
+    lines += ["", "[axes]", *(f"{_toml(k)} = {_toml(v)}" for k, v in r["axes"].items())]
+    lines += ["", "[combine]", *(f"{k} = {_toml(v)}" for k, v in r["combine"].items())]
+    for pt in r["points"]:
+        lines += ["", "[[points]]", *(f"{_toml(k)} = {_toml(v)}" for k, v in pt.items())]
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
+
+
+def run_ray(
+    study: Study,
+    out: Path,
+    address: str,
+    keep_series: bool,
+    todo: list[int],
+    tick: Callable[[int, str], None],
+    stop: Callable[[], bool],
+) -> None:
+    """The points ``todo`` as Ray tasks on the cluster at ``address`` ("auto", "local" for a
+    Ray started here, or a head node's address). Every worker node needs mjforce installed and
+    the study folder on a file system it shares with this machine."""
+    try:
+        import ray
+    except ImportError:
+        from mjforce.errors import InputError
+
+        raise InputError("--ray: Ray is not installed (pip install 'mjforce[ray]')") from None
+    if not ray.is_initialized():
+        ray.init(address=None if address == "local" else address, ignore_reinit_error=True, log_to_driver=False)
+    remote = ray.remote(max_retries=0)(_run_point)
+    pending = {}
+    for i in todo:
+        p = study.points[i]
+        pending[remote.remote(str(out / "points" / p.name), p.scenario, keep_series)] = i
+    while pending:
+        if stop():
+            for ref in pending:
+                ray.cancel(ref)
+            return
+        ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+        for ref in ready:
+            i = pending.pop(ref)
+            try:
+                tick(i, ray.get(ref)["status"])
+            except Exception as e:
+                _fail(out / "points" / study.points[i].name, f"{type(e).__name__}: {str(e).splitlines()[0]}")
+                tick(i, "failed")

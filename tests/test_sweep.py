@@ -1,0 +1,211 @@
+"""Issue 13: study files, and mjforce sweep on a local pool (and on a local Ray instance)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjforce.cli import main
+from mjforce.errors import InputError
+from mjforce.study import built_in_studies, load
+
+STUDY = """
+description = "test"
+scenario = "paper-levant-1khz"
+[set]
+"simulation.duration_s" = {duration}
+[axes]
+{axes}
+[combine]
+{combine}
+"""
+
+
+def _study(tmp: Path, axes: str, combine: str = "", duration: float = 0.3, name: str = "s.toml") -> Path:
+    p = tmp / name
+    p.write_text(STUDY.format(axes=axes, combine=combine, duration=duration))
+    return p
+
+
+def test_grid_zip_samples_and_seeds(tmp_path: Path) -> None:
+    axes = '"controller.params.Kv" = [3.0, 9.0]\n"estimator.params.lipschitz" = { logspace = [1, 100, 3] }'
+    grid = load(str(_study(tmp_path, axes)))
+    assert len(grid.points) == 6
+    assert [p.values["estimator.params.lipschitz"] for p in grid.points[:3]] == pytest.approx([1.0, 10.0, 100.0])
+    assert grid.points[4].scenario["controller.params"]["Kv"] == 9.0
+    seeds = load(str(_study(tmp_path, axes, "seeds = 3")))
+    assert len(seeds.points) == 18 and [p.seed for p in seeds.points[:3]] == [0, 1, 2]
+    assert seeds.points[2].scenario["seed"] == 2
+    zipped = load(
+        str(
+            _study(
+                tmp_path, '"controller.params.Kv" = [3.0, 9.0]\n"controller.params.kFi" = [0.5, 1.0]', 'mode = "zip"'
+            )
+        )
+    )
+    assert [(p.values["controller.params.Kv"], p.values["controller.params.kFi"]) for p in zipped.points] == [
+        (3.0, 0.5),
+        (9.0, 1.0),
+    ]
+    sampled = load(str(_study(tmp_path, axes, "samples = 50\nsample_seed = 4")))
+    lam = np.array([p.values["estimator.params.lipschitz"] for p in sampled.points])
+    assert len(lam) == 50 and lam.min() >= 1 and lam.max() <= 100
+    assert np.sum(lam < 10) > 10  # log-uniform: about half below 10
+    assert {p.values["controller.params.Kv"] for p in sampled.points} == {3.0, 9.0}  # a list: its values
+    again = load(str(_study(tmp_path, axes, "samples = 50\nsample_seed = 4")))
+    assert [p.values for p in again.points] == [p.values for p in sampled.points]
+
+
+@pytest.mark.parametrize(
+    ("axes", "combine", "words"),
+    [
+        ('"controller.params.Kv" = [3.0, -1.0]', "", ["axes.controller.params.Kv = -1.0", "Kv"]),
+        ('"simulation.duraton_s" = [1.0]', "", ["simulation.duraton_s", "unknown key"]),
+        ('"controller.params.Kv" = []', "", ["axes.controller.params.Kv", "empty"]),
+        ('"controller.params.Kv" = { logspace = [0, 10, 3] }', "", ["logspace", "> 0"]),
+        ('"controller.params.Kv" = { linspace = [1, 10] }', "", ["linspace", "[lo, hi, n]"]),
+        ('"controller.params.Kv" = [1.0, 2.0]\n"controller.params.Kp" = [1.0]', 'mode = "zip"', ["zip", "one length"]),
+        ('"controller.params.Kv" = [1.0]', 'mode = "spiral"', ["combine.mode"]),
+        ('"controller.params.Kv" = [1.0]', "seeds = 0", ["combine.seeds", ">= 1"]),
+        ('"controller.params.Kv" = [1.0]', "sample = 3", ["combine.sample", "unknown key"]),
+    ],
+)
+def test_bad_studies_are_refused_before_anything_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], axes: str, combine: str, words: list[str]
+) -> None:
+    path = _study(tmp_path, axes, combine)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err, err
+    for w in words:
+        assert w in err, (w, err)
+    assert not out.exists()
+
+
+def test_every_built_in_study_loads() -> None:
+    assert set(built_in_studies()) >= {"gpi-rate", "levant-rate", "sensor-quality", "paper-monte-carlo"}
+    for name in built_in_studies():
+        assert load(name).points
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "results.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def _sweep(*args: str, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mjforce", "sweep", *args, "--quiet"], capture_output=True,
+                          text=True, env=env, **kw)  # fmt: skip
+
+
+@pytest.mark.slow
+def test_results_do_not_depend_on_the_number_of_workers(tmp_path: Path) -> None:
+    path = _study(tmp_path, '"controller.params.Kv" = [3.0, 9.0, 20.0]', "seeds = 2")
+    for workers in ("1", "2"):
+        r = _sweep(str(path), "--out", str(tmp_path / workers), "--workers", workers)
+        assert r.returncode == 0, r.stderr
+    a, b = _rows(tmp_path / "1"), _rows(tmp_path / "2")
+    assert len(a) == 6
+    skip = {"wall_time_s", "realtime_factor", "logging_s"}
+    for ra, rb in zip(a, b, strict=True):
+        assert {k: v for k, v in ra.items() if k not in skip} == {k: v for k, v in rb.items() if k not in skip}
+    assert (tmp_path / "1" / "figures" / "rms_force_error_N.png").is_file()
+    assert "[[points]]" in (tmp_path / "1" / "study.toml").read_text()
+    assert not (tmp_path / "1" / "points" / "point-0000" / "timeseries.npz").exists()
+    assert (tmp_path / "1" / "points" / "point-0000" / "scenario.json").is_file()
+
+
+@pytest.mark.slow
+def test_a_crashing_worker_costs_only_its_point(tmp_path: Path) -> None:
+    """A worker that dies (here: os._exit in point 1, as a segfault would) is a failed row."""
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    # only in the sweep's worker processes (spawned with --multiprocessing-fork): any other
+    # Python started with this path (libraries start helpers) must not import mjforce
+    (hook / "sitecustomize.py").write_text(
+        "import os, sys\n"
+        "if '--multiprocessing-fork' in sys.argv:\n"
+        "    import mjforce.sweep as s\n"
+        "    _run = s._run_point\n"
+        "    def _crash(folder, scenario, keep):\n"
+        "        if folder.endswith('point-0001'):\n"
+        "            os._exit(7)\n"
+        "        return _run(folder, scenario, keep)\n"
+        "    s._run_point = _crash\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(hook)}
+    path = _study(tmp_path, '"controller.params.Kv" = [3.0, 9.0, 20.0, 30.0]')
+    r = _sweep(str(path), "--out", str(tmp_path / "out"), "--workers", "2", env=env)
+    assert r.returncode == 0, r.stderr
+    rows = {int(x["index"]): x for x in _rows(tmp_path / "out")}
+    assert len(rows) == 4
+    assert rows[1]["status"] == "failed" and "worker died" in rows[1]["reason"]
+    assert all(rows[i]["status"] == "ok" for i in (0, 2, 3))
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_finished_points_and_resume_runs_the_rest(tmp_path: Path) -> None:
+    path = _study(tmp_path, '"controller.params.Kv" = { linspace = [3, 12, 10] }', duration=1.5)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "mjforce", "sweep", str(path), "--out", str(out), "--workers", "1",
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "points" / "point-0001" / "metrics.json").exists():
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    first = _rows(out)
+    assert 2 <= len(first) < 10 and all(r["status"] == "ok" for r in first)
+    r = _sweep(str(path), "--out", str(out), "--resume")
+    assert r.returncode == 0, r.stderr
+    assert f"({len(first)} already done)" in r.stdout
+    rows = _rows(out)
+    assert sorted(int(x["index"]) for x in rows) == list(range(10))
+    assert r.returncode == 0 and main(["sweep", str(path), "--out", str(out)]) == 2  # exists: --resume or --force
+
+
+@pytest.mark.slow
+def test_a_two_axis_study_draws_heat_maps(tmp_path: Path) -> None:
+    path = _study(tmp_path, '"controller.params.Kv" = [3.0, 9.0]\n"controller.params.Kp" = [1850.0, 1e7]')
+    r = _sweep(str(path), "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    rows = _rows(tmp_path / "out")
+    assert {x["status"] for x in rows} == {"ok", "diverged"}  # Kp = 1e7 diverges
+    assert (tmp_path / "out" / "figures" / "rms_position_error_m.png").is_file()
+    assert "1 not ok" in r.stdout or "2 not ok" in r.stdout
+
+
+@pytest.mark.slow
+def test_the_ray_engine_gives_the_same_results(tmp_path: Path) -> None:
+    import ray  # noqa: F401 - the optional extra mjforce[ray]; the test extra installs it
+
+    path = _study(tmp_path, '"controller.params.Kv" = [3.0, 9.0]')
+    a = _sweep(str(path), "--out", str(tmp_path / "local"), "--workers", "2")
+    b = _sweep(str(path), "--out", str(tmp_path / "ray"), "--ray", "local")
+    assert a.returncode == 0 and b.returncode == 0, b.stderr
+    skip = {"wall_time_s", "realtime_factor", "logging_s"}
+    for ra, rb in zip(_rows(tmp_path / "local"), _rows(tmp_path / "ray"), strict=True):
+        assert {k: v for k, v in ra.items() if k not in skip} == {k: v for k, v in rb.items() if k not in skip}
+    m = json.loads((tmp_path / "ray" / "points" / "point-0001" / "metrics.json").read_text())
+    assert m["status"] == "ok"
+
+
+def test_a_study_file_is_checked_like_a_scenario(tmp_path: Path) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text('scenario = "paper-levant"\n[axes\n')
+    with pytest.raises(InputError, match="TOML syntax error"):
+        load(str(p))
+    p.write_text('scenario = "nope"\n')
+    with pytest.raises(InputError, match="nope"):
+        load(str(p))
