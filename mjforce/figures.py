@@ -169,6 +169,10 @@ def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], o
         v = r.get(key)
         return float(v) if isinstance(v, int | float) and r["status"] == "ok" else np.nan
 
+    def bad(r: dict) -> bool:  # diverged, failed, or out of contact beyond the default limit (0.2 s)
+        lost = r.get("contact_lost_s")
+        return r["status"] != "ok" or (isinstance(lost, int | float) and lost > 0.2)
+
     def log_scale(vals: np.ndarray) -> bool:
         vals = vals[np.isfinite(vals) & (vals > 0)]
         return vals.size > 1 and vals.max() / vals.min() >= 10
@@ -180,11 +184,11 @@ def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], o
             by = {x: [value(r, key) for r in rows if r[a] == x] for x in xs}
             mean = np.array([np.nanmean(v) if np.isfinite(v).any() else np.nan for v in by.values()])
             spread = np.array([np.nanstd(v) if np.isfinite(v).any() else np.nan for v in by.values()])
-            bad = [x for x in xs if any(r[a] == x and r["status"] != "ok" for r in rows)]
+            marked = [x for x in xs if any(r[a] == x and bad(r) for r in rows)]
             fig, ax = plt.subplots(figsize=(7, 4))
             ax.errorbar(xs, mean, yerr=spread if np.nanmax(spread, initial=0) > 0 else None, marker="o", capsize=3)
-            if bad:
-                ax.plot(bad, [np.nanmin(mean) if np.isfinite(mean).any() else 0] * len(bad), "rx", ms=10,
+            if marked:
+                ax.plot(marked, [np.nanmin(mean) if np.isfinite(mean).any() else 0] * len(marked), "rx", ms=10,
                         label="diverged, lost contact or failed")  # fmt: skip
                 ax.legend()
             if log_scale(np.array(xs, dtype=float)):
@@ -200,14 +204,14 @@ def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], o
     xs, ys = sorted({r[a] for r in rows}), sorted({r[b] for r in rows})
     for key in metrics:
         grid = np.full((len(ys), len(xs)), np.nan)
-        bad = np.zeros_like(grid, dtype=bool)
+        marks = np.zeros_like(grid, dtype=bool)
         for i, y in enumerate(ys):
             for j, x in enumerate(xs):
                 cell = [r for r in rows if r[a] == x and r[b] == y]
                 vals = [value(r, key) for r in cell]
                 if np.isfinite(vals).any():
                     grid[i, j] = np.nanmean(vals)
-                bad[i, j] = any(r["status"] != "ok" for r in cell)
+                marks[i, j] = any(bad(r) for r in cell)
         fig, ax = plt.subplots(figsize=(7, 5))
         finite = grid[np.isfinite(grid)]
         norm = None
@@ -216,13 +220,13 @@ def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], o
 
             norm = LogNorm(finite.min(), finite.max())
         im = ax.imshow(grid, origin="lower", aspect="auto", norm=norm, cmap="viridis")
-        for i, j in zip(*np.nonzero(bad), strict=True):
+        for i, j in zip(*np.nonzero(marks), strict=True):
             ax.text(j, i, "x", ha="center", va="center", color="red", fontsize=14)
         ax.set_xticks(range(len(xs)), [f"{x:.3g}" if isinstance(x, float) else str(x) for x in xs], rotation=45)
         ax.set_yticks(range(len(ys)), [f"{y:.3g}" if isinstance(y, float) else str(y) for y in ys])
         ax.set_xlabel(a)
         ax.set_ylabel(b)
-        ax.set_title(f"{key} (x: diverged, lost contact or failed)")
+        ax.set_title(f"{key}\n(x: diverged, failed, or > 0.2 s out of contact)", fontsize=10)
         fig.colorbar(im, ax=ax, label=key)
         paths.append(_save(fig, out / f"{key}.png"))
     return paths

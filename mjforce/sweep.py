@@ -47,7 +47,10 @@ def _run_point(folder: str, scenario: Any, keep_series: bool) -> dict[str, Any]:
     sc = dataclasses.replace(scenario, values=values)
     t0 = time.perf_counter()
     o = run_scenario(sc, Path(folder), force=True, series=keep_series)
-    return {"status": o.metrics["status"], "point_wall_s": time.perf_counter() - t0}
+    # the whole point (model build, run, outputs) beside the run's own wall time
+    wall = time.perf_counter() - t0
+    write_json({**o.metrics, "point_wall_s": wall}, Path(folder) / "metrics.json")
+    return {"status": o.metrics["status"], "point_wall_s": wall}
 
 
 def _worker(tasks: Any, results: Any, keep_series: bool) -> None:
