@@ -273,39 +273,56 @@ class Scenario:
         return candidates[0]
 
 
+def built_ins(package: str = _BUILT_IN) -> list[str]:
+    """The names of the .toml files a package ships (built-in scenarios, or studies)."""
+    return sorted(p.name[:-5] for p in resources.files(package).iterdir() if p.name.endswith(".toml"))
+
+
 def built_in_names() -> list[str]:
-    return sorted(p.name[:-5] for p in resources.files(_BUILT_IN).iterdir() if p.name.endswith(".toml"))
+    return built_ins(_BUILT_IN)
 
 
-def resolve(name_or_path: str) -> Path:
-    """A built-in scenario name or a .toml path -> the file."""
+def resolve_file(name_or_path: str, package: str = _BUILT_IN, what: str = "scenario") -> Path:
+    """A built-in name (a .toml file of ``package``) or a .toml path -> the file; InputError
+    saying why a path is not one (a folder, a dangling link, not a regular file, missing)."""
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or p.is_symlink():
         if p.is_dir():
-            raise InputError(f"{p}: is a folder, not a scenario file")
+            raise InputError(f"{p}: is a folder, not a {what} file")
         if p.is_symlink() and not p.exists():
             raise InputError(f"{p}: a symbolic link to {os.readlink(p)}, which does not resolve to a file")
         if p.exists() and not p.is_file():
             raise InputError(f"{p}: not a regular file")
         if not p.is_file():
-            raise InputError(f"{p}: scenario file not found")
+            raise InputError(f"{p}: {what} file not found")
         return p
-    if name_or_path in built_in_names():
-        return Path(str(resources.files(_BUILT_IN) / f"{name_or_path}.toml"))
-    raise InputError(f"{name_or_path}: not a scenario file nor a built-in scenario ({', '.join(built_in_names())})")
+    names = built_ins(package)
+    if name_or_path in names:
+        return Path(str(resources.files(package) / f"{name_or_path}.toml"))
+    raise InputError(f"{name_or_path}: not a {what} file nor a built-in {what} ({', '.join(names)})")
 
 
-def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Read, override and check a scenario; InputError on the first problem."""
-    path = resolve(name_or_path)
+def resolve(name_or_path: str) -> Path:
+    """A built-in scenario name or a .toml path -> the file."""
+    return resolve_file(name_or_path)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """A TOML file's tables; InputError (the file, the line) on a syntax or reading problem."""
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is not an error
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is not an error
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: TOML syntax error: {e}") from None
     except RecursionError:
         raise InputError(f"{path}: its tables or arrays are nested too deeply") from None
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: cannot read it: {e}") from None
+
+
+def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, override and check a scenario; InputError on the first problem."""
+    path = resolve(name_or_path)
+    raw = read_toml(path)
     flat = {k: (v, str(path)) for k, v in _flatten(raw).items()}
     file_values = {k: v for k, (v, _) in flat.items()}
     for text in overrides:

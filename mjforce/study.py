@@ -25,16 +25,14 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mjforce.errors import InputError
-from mjforce.scenario import Scenario, built_in_names
+from mjforce.scenario import Scenario, built_in_names, built_ins, read_toml, resolve_file
 
 _BUILT_IN = "mjforce.studies"
 _TOP = {"description", "scenario", "set", "axes", "combine"}
@@ -93,18 +91,12 @@ class Study:
 
 
 def built_in_studies() -> list[str]:
-    return sorted(p.name[:-5] for p in resources.files(_BUILT_IN).iterdir() if p.name.endswith(".toml"))
+    return built_ins(_BUILT_IN)
 
 
 def resolve(name_or_path: str) -> Path:
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise InputError(f"{p}: study file not found")
-        return p
-    if name_or_path in built_in_studies():
-        return Path(str(resources.files(_BUILT_IN) / f"{name_or_path}.toml"))
-    raise InputError(f"{name_or_path}: not a study file nor a built-in study ({', '.join(built_in_studies())})")
+    """A built-in study name or a .toml path -> the file."""
+    return resolve_file(name_or_path, _BUILT_IN, "study")
 
 
 def _literal(v: Any) -> str:
@@ -154,12 +146,7 @@ def load(name_or_path: str) -> Study:
     from mjforce.build import build
 
     path = resolve(name_or_path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: TOML syntax error: {e}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read it: {e}") from None
+    raw = read_toml(path)
     for key in raw:
         if key not in _TOP:
             raise InputError(f"{path}: {key}: unknown key (a study has {', '.join(sorted(_TOP))})")
