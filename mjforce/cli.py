@@ -277,6 +277,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise InputError(f"{out}: output folder already exists (use --resume to finish it, --force to overwrite)")
     from mjforce.outputs import prepare_folder
 
+    if args.ray is not None:  # before anything is written
+        sweep.connect_ray(args.ray)
     prepare_folder(out, True)
     sweep.write_study(st, out / "study.toml")
     done = sweep.done_points(st, out) if args.resume else set()

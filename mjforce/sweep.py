@@ -216,6 +216,24 @@ def write_study(study: Study, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def connect_ray(address: str) -> None:
+    """Join the Ray cluster at ``address`` ("auto", "local" for a Ray started here, or a head
+    node's address); InputError if Ray is missing or no cluster answers."""
+    from mjforce.errors import InputError
+
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--ray: Ray is not installed (pip install 'mjforce[ray]')") from None
+    if ray.is_initialized():
+        return
+    try:
+        # "local": a Ray instance of this machine's own (Ray binds it to the machine's own address)
+        ray.init(address=None if address == "local" else address, log_to_driver=False)
+    except (ConnectionError, RuntimeError, ValueError) as e:
+        raise InputError(f"--ray: {address}: no Ray cluster to join ({str(e).splitlines()[0]})") from None
+
+
 def run_ray(
     study: Study,
     out: Path,
@@ -228,14 +246,9 @@ def run_ray(
     """The points ``todo`` as Ray tasks on the cluster at ``address`` ("auto", "local" for a
     Ray started here, or a head node's address). Every worker node needs mjforce installed and
     the study folder on a file system it shares with this machine."""
-    try:
-        import ray
-    except ImportError:
-        from mjforce.errors import InputError
+    import ray
 
-        raise InputError("--ray: Ray is not installed (pip install 'mjforce[ray]')") from None
-    if not ray.is_initialized():
-        ray.init(address=None if address == "local" else address, ignore_reinit_error=True, log_to_driver=False)
+    connect_ray(address)
     remote = ray.remote(max_retries=0)(_run_point)
     pending = {}
     for i in todo:
