@@ -325,11 +325,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     from mjforce import registry
-    from mjforce.scenario import built_in_names, load
+    from mjforce.scenario import built_in_names, load, read_toml
+    from mjforce.study import built_in_studies
+    from mjforce.study import resolve as resolve_study
 
     print("built-in scenarios:")
     for name in built_in_names():
         print(f"  {name:<18} {load(name)['description']}")
+    print("built-in studies (mjforce sweep):")
+    for name in built_in_studies():
+        print(f"  {name:<18} {read_toml(resolve_study(name)).get('description', '')}")
     for title, group in (
         ("estimators", registry.ESTIMATORS),
         ("controllers", registry.CONTROLLERS),
@@ -434,6 +439,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"mjforce: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the output went to a pipe that closed (mjforce list | head): nothing to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except KeyboardInterrupt:  # outside a run (a run catches Ctrl-C itself and writes its outputs)
         print("mjforce: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -38,7 +38,8 @@ def mjforce(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[
 def test_list_shows_scenarios_and_plugins() -> None:
     r = mjforce("list")
     assert r.returncode == 0, r.stderr
-    for name in ("paper-gpi", "paper-levant", "gpi", "levant", "finite-difference", "dirty-derivative", "truth"):
+    for name in ("paper-gpi", "paper-levant", "gpi", "levant", "finite-difference", "dirty-derivative", "truth",
+                 "realistic-levant", "paper-levant-1khz", "gpi-rate", "paper-monte-carlo"):  # fmt: skip
         assert name in r.stdout
     assert "hybrid" in r.stdout and "pd" in r.stdout
 
