@@ -197,8 +197,8 @@ class Stages:
         self.lay = sim.layout
         self.L = self.lay.offsets
         self.bus = self.lay.new()
-        n, dim = robot.n, sim.dim
-        self.n, self.dim, self.dt, self.N = n, dim, cfg.control_dt_s, cfg.steps + 1
+        n = robot.n
+        self.n, self.dt, self.N = n, cfg.control_dt_s, cfg.steps + 1
         self.rec = np.full((sim.record_rows, self.lay.recorded), np.nan)
         self.acc = accumulator(n)
         self.status, self.reason, self.last = "ok", "", False
@@ -206,7 +206,6 @@ class Stages:
         self.loss = np.array([0.0, cfg.contact_loss_limit_s, float(sim.task.in_contact), cfg.control_dt_s, 0.0])
         self.surface = sim.surface.kernel_params() if sim.surface is not None else np.array([-1.0])
         self.modes = np.array([FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source)])
-        self.est_kernel, self.ctrl_kernel = estimator_kernel, controller_kernel
         # the model terms to compute each step: what the kernels read, and the tip for a known surface
         terms: set[str] = set()
         if fast:
@@ -220,7 +219,6 @@ class Stages:
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
-        self.lower = np.tril_indices(n, -1)
         # MuJoCo's arrays, taken once (views stay valid: the data is never reallocated)
         self.qpos, self.qvel, self.ctrl = self.d.qpos, self.d.qvel, self.d.ctrl
         self.tip_xpos, self.xanchor = self.d.site_xpos[robot.tip_site], self.d.xanchor

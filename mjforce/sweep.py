@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from mjforce.outputs import write_json
-from mjforce.study import Study
+from mjforce.study import Study, _literal
 
 MAIN_METRICS = ("rms_position_error_m", "rms_force_error_N", "rms_velocity_error_rad_s", "contact_lost_s")
 
@@ -196,21 +196,15 @@ def summary(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _toml(v: Any) -> str:
-    from mjforce.study import _literal
-
-    return _literal(v)
-
-
 def write_study(study: Study, path: Path) -> None:
     """study.toml: the study as run, with every point (an array of tables)."""
     r = study.resolved()
-    lines = [f"description = {_toml(r['description'])}", f"scenario = {_toml(r['scenario'])}", "", "[set]"]
-    lines += [f"{_toml(k)} = {_toml(v)}" for k, v in r["set"].items()]
-    lines += ["", "[axes]", *(f"{_toml(k)} = {_toml(v)}" for k, v in r["axes"].items())]
-    lines += ["", "[combine]", *(f"{k} = {_toml(v)}" for k, v in r["combine"].items())]
+    lines = [f"description = {_literal(r['description'])}", f"scenario = {_literal(r['scenario'])}", "", "[set]"]
+    lines += [f"{_literal(k)} = {_literal(v)}" for k, v in r["set"].items()]
+    lines += ["", "[axes]", *(f"{_literal(k)} = {_literal(v)}" for k, v in r["axes"].items())]
+    lines += ["", "[combine]", *(f"{k} = {_literal(v)}" for k, v in r["combine"].items())]
     for pt in r["points"]:
-        lines += ["", "[[points]]", *(f"{_toml(k)} = {_toml(v)}" for k, v in pt.items())]
+        lines += ["", "[[points]]", *(f"{_literal(k)} = {_literal(v)}" for k, v in pt.items())]
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text("\n".join(lines) + "\n")
     os.replace(tmp, path)
