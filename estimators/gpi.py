@@ -70,6 +70,22 @@ def clutch(t: float, clutch_time_s: float) -> float:
     return (s2 * s2) * (s2 * s2)  # products, not pow(): the same bits in compiled code
 
 
+def discretize(gains: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One joint's observer over one control period of dt s, exactly (the module's
+    "Discretisation"): x_{k+1} = Phi x_k + g_u u_k + g_prev q_k + g_q q_{k+1}, with
+    x = (q^_1, q^_2, z^_1 .. z^_p), u held over the period and q a ramp between its samples."""
+    m = len(gains)
+    A = np.diag(np.ones(m - 1), 1)  # chain of integrators
+    F = A - np.outer(gains, np.eye(m)[0])  # error dynamics A - L C
+    G = np.column_stack([np.eye(m)[1], gains])  # inputs (u, q1)
+    # exp([[F, G, 0], [0, 0, I], [0, 0, 0]] dt): ZOH and ramp responses in one go
+    big = np.zeros((m + 4, m + 4))
+    big[:m, :m], big[:m, m : m + 2], big[m : m + 2, m + 2 :] = F, G, np.eye(2)
+    E = expm(big * dt)
+    Phi, Ga, Gb = E[:m, :m], E[:m, m : m + 2], E[:m, m + 2 :]
+    return Phi, Ga[:, 0], Ga[:, 1] - Gb[:, 1] / dt, Gb[:, 1] / dt
+
+
 @dataclass(frozen=True)
 class GPIConfig:
     """Parameters of the GPI observer.
@@ -140,25 +156,15 @@ class GPIObserver(Estimator):
         self.gains = gains  # n x (p+2): lambda_{p+1} .. lambda_0
         m = p + 2
         self._m = m
-        A = np.diag(np.ones(m - 1), 1)  # chain of integrators: x = (q1, q2, z1 .. zp)
         # one block per joint in a block-diagonal system: x_flat[j m + i] is state i of joint j,
         # driven by the inputs w = (u_1..u_n, q_prev_1..q_prev_n, q_1..q_n)
         self._Phi = np.zeros((n * m, n * m))
         self._G = np.zeros((n * m, 3 * n))
         for j in range(n):
-            Lg = gains[j]
-            F = A - np.outer(Lg, np.eye(m)[0])  # error dynamics A - L C
-            G = np.column_stack([np.eye(m)[1], Lg])  # inputs (u, q1)
-            # exp([[F, G, 0], [0, 0, I], [0, 0, 0]] dt): ZOH and ramp responses in one go
-            big = np.zeros((m + 4, m + 4))
-            big[:m, :m], big[:m, m : m + 2], big[m : m + 2, m + 2 :] = F, G, np.eye(2)
-            E = expm(big * dt)
-            Phi, Ga, Gb = E[:m, :m], E[:m, m : m + 2], E[:m, m + 2 :]
+            Phi, g_u, g_prev, g_q = discretize(gains[j], dt)
             rows = slice(j * m, (j + 1) * m)
             self._Phi[rows, rows] = Phi
-            self._G[rows, j] = Ga[:, 0]  # u held over the period
-            self._G[rows, n + j] = Ga[:, 1] - Gb[:, 1] / dt  # q at the start of the ramp
-            self._G[rows, 2 * n + j] = Gb[:, 1] / dt  # q at its end
+            self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j] = g_u, g_prev, g_q
         self._w = np.zeros(3 * n)
         self.reset()
 

@@ -303,7 +303,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             close()
     rows = sweep.results(st, out)
     sweep.write_results(rows, out / "results.csv")
-    study_figures(rows, [a.key for a in st.axes if len(a.values) > 1], sweep.MAIN_METRICS, out / "figures")
+    overlay = None
+    if st.theory == "gpi-stability" and rows:
+        from mjforce.stability import study_theory
+
+        table, overlay = study_theory(st, rows)
+        sweep.write_results(table, out / "theory.csv")
+        print(sweep.theory_summary(table))
+    axes = [a.key for a in st.axes if len(a.values) > 1]
+    if st.seeds > 1:
+        sweep.write_results(sweep.seed_stats(rows, axes), out / "seeds.csv")
+    if studies.SCENARIO_AXIS in axes and len(axes) > 1:  # one set of figures per scenario
+        others = [a for a in axes if a != studies.SCENARIO_AXIS]
+        for name in next(a.values for a in st.axes if a.key == studies.SCENARIO_AXIS):
+            mine = [r for r in rows if r[studies.SCENARIO_AXIS] == name]
+            study_figures(mine, others, sweep.MAIN_METRICS, out / "figures" / Path(name).stem, overlay, name)
+    else:
+        study_figures(rows, axes, sweep.MAIN_METRICS, out / "figures", overlay)
     print(sweep.summary(rows))
     print(f"written: {out / 'results.csv'}, {out / 'figures'}")
     if interrupt():

@@ -7,6 +7,7 @@ throughout.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -157,9 +158,75 @@ def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Circle |
     return paths
 
 
-def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], out: Path) -> list[Path]:
+def _categories(rows: list[dict], a: str, metrics: tuple[str, ...], out: Path, value, bad) -> list[Path]:
+    """One axis of names (the scenarios of a study): per metric, one panel per name with each
+    seed's value, their mean and +- one standard deviation, each on its own scale so that the
+    spread over seeds shows beside values that differ by decades between the names."""
+    names = list(dict.fromkeys(r[a] for r in rows))
+    paths = []
+    for key in metrics:
+        fig, axs = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.6), squeeze=False)
+        for ax, name in zip(axs[0], names, strict=True):
+            mine = [r for r in rows if r[a] == name]
+            seeds = np.array([r["seed"] for r in mine])
+            vals = np.array([value(r, key) for r in mine])
+            ax.plot(seeds, vals, "o", ms=4, color=ESTIMATE)
+            for r in mine:
+                if bad(r):
+                    ax.plot(r["seed"], np.nanmin(vals) if np.isfinite(vals).any() else 0, "rx", ms=8)
+            if np.isfinite(vals).any():
+                mu, sd = np.nanmean(vals), np.nanstd(vals)
+                ax.axhline(mu, color="k", lw=1)
+                ax.axhspan(mu - sd, mu + sd, color="k", alpha=0.1)
+                ax.set_title(f"{name}\n{mu:.4g} +- {sd:.2g}", fontsize=9)
+            else:
+                ax.set_title(f"{name}\n(no run ended ok)", fontsize=9)
+            ax.set_xlabel("seed")
+            ax.grid(True, alpha=0.3)
+        axs[0][0].set_ylabel(key)
+        fig.tight_layout()
+        paths.append(_save(fig, out / f"{key}.png"))
+    return paths
+
+
+_OVERLAY_STYLES = ({"ls": "-", "lw": 2.0}, {"ls": "--", "lw": 1.5}, {"ls": ":", "lw": 1.5})
+
+
+def _index(values: list, v: float) -> float:
+    """v as a fractional cell index on a heat map's axis (log-interpolated if the values are
+    all positive and span a decade, as a logspace axis does)."""
+    vals = np.asarray(values, dtype=float)
+    if vals.min() > 0 and vals.max() / vals.min() >= 10 and v > 0:
+        vals, v = np.log(vals), math.log(v)
+    return float(np.interp(v, vals, np.arange(len(vals)), left=-0.5, right=len(vals) - 0.5))
+
+
+def _draw_overlay(ax: plt.Axes, overlay: dict, along: list, across: list, along_x: bool) -> None:
+    for (label, where), style in zip(overlay["lines"].items(), _OVERLAY_STYLES, strict=False):
+        pts = [(_index(along, where[c]), i) for i, c in enumerate(across) if np.isfinite(where.get(c, np.nan))]
+        if not pts:
+            continue
+        pos, row = np.array(pts).T
+        # each row a cell high: the line spans it, joined to the next row's
+        line = np.repeat(pos, 2), np.ravel(np.column_stack([row - 0.5, row + 0.5]))
+        ax.plot(*(line if along_x else line[::-1]), color="white", **style, label=label)
+    ax.legend(fontsize=7, loc="upper right", framealpha=0.6)
+
+
+def study_figures(
+    rows: list[dict],
+    axes: list[str],
+    metrics: tuple[str, ...],
+    out: Path,
+    overlay: dict | None = None,
+    title: str = "",
+) -> list[Path]:
     """One axis: each metric against it (mean and spread over seeds; points that did not
-    end ok marked); two axes: a heat map per metric, cells that did not end ok marked."""
+    end ok marked); two axes: a heat map per metric, cells that did not end ok marked.
+    overlay: lines to draw along one axis, {"axis": key, "lines": {label: {other axis's
+    value (None with one axis): position on the axis}}} (``mjforce.stability.study_theory``).
+    title: what the figures are of (a scenario's name when a study has several)."""
+    head = f"{title}: " if title else ""
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     if not rows or not axes or len(axes) > 2:
@@ -177,6 +244,8 @@ def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], o
         vals = vals[np.isfinite(vals) & (vals > 0)]
         return vals.size > 1 and vals.max() / vals.min() >= 10
 
+    if len(axes) == 1 and not all(isinstance(r[axes[0]], int | float) for r in rows):
+        return _categories(rows, axes[0], metrics, out, value, bad)
     if len(axes) == 1:
         a = axes[0]
         xs = sorted({r[a] for r in rows})
@@ -191,12 +260,19 @@ def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], o
                 ax.plot(marked, [np.nanmin(mean) if np.isfinite(mean).any() else 0] * len(marked), "rx", ms=10,
                         label="diverged, lost contact or failed")  # fmt: skip
                 ax.legend()
-            if log_scale(np.array(xs, dtype=float)):
+            if overlay and overlay["axis"] == a:
+                for (label, where), style in zip(overlay["lines"].items(), _OVERLAY_STYLES, strict=False):
+                    if np.isfinite(where.get(None, np.nan)):
+                        ax.axvline(where[None], color="k", **style, label=label)
+                ax.legend(fontsize=8)
+            if all(isinstance(x, int | float) for x in xs) and log_scale(np.array(xs, dtype=float)):
                 ax.set_xscale("log")
             if log_scale(mean):
                 ax.set_yscale("log")
             ax.set_xlabel(a)
             ax.set_ylabel(key)
+            if title:
+                ax.set_title(title, fontsize=10)
             ax.grid(True, alpha=0.3)
             paths.append(_save(fig, out / f"{key}.png"))
         return paths
@@ -222,11 +298,14 @@ def study_figures(rows: list[dict], axes: list[str], metrics: tuple[str, ...], o
         im = ax.imshow(grid, origin="lower", aspect="auto", norm=norm, cmap="viridis")
         for i, j in zip(*np.nonzero(marks), strict=True):
             ax.text(j, i, "x", ha="center", va="center", color="red", fontsize=14)
+        if overlay and overlay["axis"] in (a, b):
+            _draw_overlay(ax, overlay, xs if overlay["axis"] == a else ys, ys if overlay["axis"] == a else xs,
+                          along_x=overlay["axis"] == a)  # fmt: skip
         ax.set_xticks(range(len(xs)), [f"{x:.3g}" if isinstance(x, float) else str(x) for x in xs], rotation=45)
         ax.set_yticks(range(len(ys)), [f"{y:.3g}" if isinstance(y, float) else str(y) for y in ys])
         ax.set_xlabel(a)
         ax.set_ylabel(b)
-        ax.set_title(f"{key}\n(x: diverged, failed, or > 0.2 s out of contact)", fontsize=10)
+        ax.set_title(f"{head}{key}\n(x: diverged, failed, or > 0.2 s out of contact)", fontsize=10)
         fig.colorbar(im, ax=ax, label=key)
         paths.append(_save(fig, out / f"{key}.png"))
     return paths

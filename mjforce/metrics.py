@@ -18,6 +18,24 @@ from mjforce import signals as S
 from mjforce.kernel import jit, part
 
 CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s; contact_lost_s counts after it
+#: the paper's task, met: contact kept after the grace time, RMS force and position errors at most these
+TARGET_RMS_FORCE_ERROR_N = 2.0
+TARGET_RMS_POSITION_ERROR_M = 1e-3
+
+
+def meets_targets(m: dict) -> bool:
+    """True if a run's metrics (metrics.json) meet the task's targets and it ended ok."""
+
+    def at_most(key: str, bound: float) -> bool:
+        v = m.get(key)
+        return isinstance(v, int | float) and math.isfinite(v) and v <= bound
+
+    return (
+        m.get("status", "ok") == "ok"
+        and m.get("contact_lost_s") == 0.0
+        and at_most("rms_force_error_N", TARGET_RMS_FORCE_ERROR_N)
+        and at_most("rms_position_error_m", TARGET_RMS_POSITION_ERROR_M)
+    )
 
 
 def _rms(x: np.ndarray) -> float | None:

@@ -50,6 +50,30 @@ def example_robot_data_dir() -> Path:
     return Path(cmeel.__path__[0]).parent / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 
 
+#: the contact sensor added between the surface and the tip: its name, and what it writes into
+#: sensordata (MuJoCo's order): found (contacts), force (3, contact frame, normal first), dist (m)
+CONTACT_SENSOR = "mjforce_tip_surface"
+CONTACT_SENSOR_DATA = ("found", "force", "force_t1", "force_t2", "dist")
+
+
+def _add_contact_sensor(spec: mujoco.MjSpec, surface_geom: str, tip_geom: str) -> None:
+    """MuJoCo's contact sensor on the surface-tip pair: the deepest contact's normal force and
+    distance, computed in MuJoCo's own sensor stage, so the loop reads them from a fixed slice of
+    sensordata instead of searching the contact list each step (mjforce.sensors)."""
+    if spec.sensor(CONTACT_SENSOR) is not None or spec.geom(tip_geom) is None:
+        return
+    spec.add_sensor(
+        name=CONTACT_SENSOR,
+        type=mujoco.mjtSensor.mjSENS_CONTACT,
+        objtype=mujoco.mjtObj.mjOBJ_GEOM,
+        objname=surface_geom,
+        reftype=mujoco.mjtObj.mjOBJ_GEOM,
+        refname=tip_geom,
+        # data = found | force | dist (MuJoCo's bit flags), reduce = 1 (mindist), num = 1
+        intprm=[1 | 2 | 8, 1, 1],
+    )
+
+
 #: example-robot-data robots mjforce knows by name: (URDF path under robots/, tip link)
 EXAMPLE_ROBOTS: dict[str, tuple[str, str]] = {
     "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", "link2"),
@@ -71,6 +95,8 @@ class Robot:
         surface_geom: MuJoCo geom id of the surface, or -1.
         tip_geom: MuJoCo geom id of the tip sphere, or -1.
         tip_radius: radius of the tip sphere, m (0 without one).
+        contact_sensor: where MuJoCo's tip-surface contact sensor starts in ``sensordata``
+            (``CONTACT_SENSOR_DATA``), or -1 without one.
     """
 
     mj: mujoco.MjModel
@@ -81,6 +107,7 @@ class Robot:
     surface_geom: int = -1
     tip_geom: int = -1
     tip_radius: float = 0.0
+    contact_sensor: int = -1
 
     @property
     def n(self) -> int:
@@ -139,6 +166,8 @@ def load_mjcf(
         raise InputError(f"{path}: no geom named {surface_geom!r} (the surface)")
     if edit is not None:
         edit(spec)
+    if surface_geom is not None:
+        _add_contact_sensor(spec, surface_geom, tip_geom)
     try:
         mj = spec.compile()
     except Exception as e:
@@ -169,6 +198,8 @@ def load_mjcf(
         robot.surface_geom = g
         centre = tuple(float(c) for c in mj.geom_pos[g, :2])
         robot.surface = Circle(centre, float(mj.geom_size[g, 0]) + robot.tip_radius)
+        sensor = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SENSOR, CONTACT_SENSOR)
+        robot.contact_sensor = int(mj.sensor_adr[sensor]) if sensor >= 0 else -1
     return robot
 
 

@@ -55,6 +55,27 @@ def only_pair_collides(m: mujoco.MjModel, geom_a: int, geom_b: int) -> bool:
     return {int(m.pair_geom1[0]), int(m.pair_geom2[0])} == {geom_a, geom_b}
 
 
+_ONE_CONTACT = {int(g) for g in (
+    mujoco.mjtGeom.mjGEOM_PLANE,
+    mujoco.mjtGeom.mjGEOM_SPHERE,
+    mujoco.mjtGeom.mjGEOM_CAPSULE,
+    mujoco.mjtGeom.mjGEOM_CYLINDER,
+    mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+    mujoco.mjtGeom.mjGEOM_BOX,
+)}  # fmt: skip
+
+
+def sensor_reads_pair(m: mujoco.MjModel, sensor: int, geom_a: int, geom_b: int) -> bool:
+    """True if the contact sensor at sensordata[sensor:] reads what ``contact_force`` does: the
+    pair is the model's only one (``only_pair_collides``) and one of them a sphere against a
+    primitive, which MuJoCo always touches in one point, so the sensor's one deepest contact is
+    every contact there is."""
+    if sensor < 0 or not only_pair_collides(m, geom_a, geom_b):
+        return False
+    types = {int(m.geom_type[geom_a]), int(m.geom_type[geom_b])}
+    return int(mujoco.mjtGeom.mjGEOM_SPHERE) in types and types <= _ONE_CONTACT
+
+
 def contact_force(
     m: mujoco.MjModel, d: mujoco.MjData, geom_a: int, geom_b: int, only_pair: bool = False
 ) -> tuple[bool, float, float]:

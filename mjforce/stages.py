@@ -27,7 +27,7 @@ from mjforce.estimator import GroundTruth, Measurement
 from mjforce.instruments import apply, command, measure
 from mjforce.kernel import Kernel, jit, part
 from mjforce.metrics import CONTACT_GRACE_S, accumulate, accumulator
-from mjforce.sensors import contact_force, only_pair_collides
+from mjforce.sensors import contact_force, only_pair_collides, sensor_reads_pair
 from mjforce.surface import unit_normal
 
 if TYPE_CHECKING:
@@ -56,9 +56,7 @@ def _sense(
     tip: np.ndarray,
     anchors: np.ndarray,
     k: int,
-    active: bool,
-    f: float,
-    penetration: float,
+    contact: np.ndarray,
     noise: np.ndarray,
     i: int,
     dt: float,
@@ -67,10 +65,15 @@ def _sense(
     surface: np.ndarray,
 ) -> None:
     """MuJoCo's truth into the step vector and the true normal at MuJoCo's tip point; then
-    what the estimator sees, through the sensor models (``mjforce.instruments.measure``)."""
+    what the estimator sees, through the sensor models (``mjforce.instruments.measure``).
+    contact = MuJoCo's contact sensor's data (``mjforce.model.CONTACT_SENSOR_DATA``: found,
+    the contact-frame force, dist), or the same filled in from the contact list."""
     n, d = L[S.N_JOINTS], L[S.DIM]
     bus[L[S.T]] = k * dt
-    bus[L[S.F]], bus[L[S.PENETRATION]], bus[L[S.IN_CONTACT]] = f, penetration, 1.0 if active else 0.0
+    active = contact[0] > 0.0
+    bus[L[S.F]] = contact[1] if active else 0.0
+    bus[L[S.PENETRATION]] = -contact[4] if active else 0.0
+    bus[L[S.IN_CONTACT]] = 1.0 if active else 0.0
     q, qdot = part(bus, L, S.Q, n), part(bus, L, S.QDOT, n)
     for j in range(n):
         q[j], qdot[j] = qpos[j], qvel[j]
@@ -227,6 +230,13 @@ class Stages:
             robot.tip_geom,
             only_pair_collides(self.m, robot.surface_geom, robot.tip_geom),
         )
+        # the contact as MuJoCo's sensor writes it (a view: read in the compiled stage, no Python
+        # per step), or, where that sensor would miss contacts, filled from the contact list
+        self.from_sensor = sensor_reads_pair(self.m, robot.contact_sensor, robot.surface_geom, robot.tip_geom)
+        if self.from_sensor:
+            self.contact = self.d.sensordata[robot.contact_sensor : robot.contact_sensor + 5]
+        else:
+            self.contact = np.zeros(5)
         # noise: one seeded stream per signal, drawn a block at a time
         self.rng_q = np.random.default_rng([cfg.seed, 1])
         self.rng_f = np.random.default_rng([cfg.seed, 2])
@@ -267,10 +277,13 @@ class Stages:
         mujoco.mj_forward(self.m, self.d)
         if k - self.block_from >= BLOCK:
             self._next_block(k)
+        if not self.from_sensor:
+            active, f, penetration = contact_force(*self.contact_args)
+            self.contact[0], self.contact[1], self.contact[4] = float(active), f, -penetration
         _sense(
             *self.sense_head,
             k,
-            *contact_force(*self.contact_args),
+            self.contact,
             self.noise_block,
             k - self.block_from,
             *self.sense_tail,

@@ -35,7 +35,11 @@ from mjforce.errors import InputError
 from mjforce.scenario import Scenario, built_in_names, built_ins, read_toml, resolve_file
 
 _BUILT_IN = "mjforce.studies"
-_TOP = {"description", "scenario", "set", "axes", "combine"}
+_TOP = {"description", "scenario", "set", "axes", "combine", "theory"}
+#: the axis a list of scenarios makes (scenario = ["a", "b"]): its values are the names
+SCENARIO_AXIS = "scenario"
+#: what a study's ``theory`` key can draw on its maps (mjforce.stability)
+THEORIES = ("gpi-stability",)
 _COMBINE = {"mode": "grid", "seeds": 1, "samples": 0, "sample_seed": 0}
 
 
@@ -64,7 +68,7 @@ class Point:
 class Study:
     source: Path
     description: str
-    scenario: str
+    scenario: str | list[str]
     fixed: dict[str, Any]
     axes: tuple[Axis, ...]
     mode: str
@@ -72,6 +76,7 @@ class Study:
     samples: int
     sample_seed: int
     points: tuple[Point, ...]
+    theory: str | None = None
 
     def resolved(self) -> dict[str, Any]:
         """The study as run: every point listed (study.toml in the study folder)."""
@@ -79,13 +84,14 @@ class Study:
             "description": self.description,
             "scenario": self.scenario,
             "set": self.fixed,
-            "axes": {a.key: list(a.values) for a in self.axes},
+            "axes": {a.key: list(a.values) for a in self.axes if a.key != SCENARIO_AXIS},
             "combine": {
                 "mode": self.mode,
                 "seeds": self.seeds,
                 "samples": self.samples,
                 "sample_seed": self.sample_seed,
             },
+            **({"theory": self.theory} if self.theory else {}),
             "points": [{"index": p.index, "seed": p.seed, **p.values} for p in self.points],
         }
 
@@ -150,11 +156,19 @@ def load(name_or_path: str) -> Study:
     for key in raw:
         if key not in _TOP:
             raise InputError(f"{path}: {key}: unknown key (a study has {', '.join(sorted(_TOP))})")
-    name = raw.get("scenario")
-    if not isinstance(name, str) or not name:
-        raise InputError(f"{path}: scenario: missing (a built-in name or a scenario file)")
-    if name not in built_in_names() and not Path(name).is_absolute():
-        name = str(path.parent / name) if (path.parent / name).exists() else name
+    given = raw.get("scenario")
+    listed = isinstance(given, list)
+    names = given if listed else [given]
+    if not names or not all(isinstance(n, str) and n for n in names):
+        raise InputError(f"{path}: scenario: missing (a built-in name or a scenario file, or a list of them)")
+    if len(set(names)) != len(names):
+        raise InputError(f"{path}: scenario: names a scenario twice")
+
+    def locate(name: str) -> str:
+        if name not in built_in_names() and not Path(name).is_absolute():
+            return str(path.parent / name) if (path.parent / name).exists() else name
+        return name
+
     fixed = raw.get("set", {})
     axes_raw = raw.get("axes", {})
     comb = {**_COMBINE, **raw.get("combine", {})}
@@ -172,7 +186,18 @@ def load(name_or_path: str) -> Study:
             raise InputError(
                 f"{path}: combine.{key}: must be a whole number >= {1 if key == 'seeds' else 0}, got {v!r}"
             )
+    if SCENARIO_AXIS in axes_raw:
+        raise InputError(f"{path}: axes.{SCENARIO_AXIS}: give several scenarios as the list scenario = [...]")
     axes = tuple(_axis(path, k, v) for k, v in axes_raw.items())
+    if listed:  # several scenarios: the first axis
+        axes = (Axis(SCENARIO_AXIS, tuple(names)), *axes)
+    theory = raw.get("theory")
+    if theory is not None and theory not in THEORIES:
+        raise InputError(f"{path}: theory: must be one of {', '.join(map(repr, THEORIES))}, got {theory!r}")
+    if theory == "gpi-stability" and "estimator.params.Lambda" not in axes_raw:
+        raise InputError(
+            f"{path}: theory: 'gpi-stability' draws the critical Lambda: needs the axis estimator.params.Lambda"
+        )
     if comb["mode"] == "zip" and len({len(a.values) for a in axes}) > 1:
         lengths = ", ".join(f"{a.key}: {len(a.values)}" for a in axes)
         raise InputError(f"{path}: combine.mode: 'zip' needs axes of one length, got {lengths}")
@@ -199,9 +224,10 @@ def load(name_or_path: str) -> Study:
     for combo in combos:
         for seed in range(comb["seeds"]):
             values = {a.key: v for a, v in zip(axes, combo, strict=True)}
-            overrides = [*base, *(f"{k}={_literal(v)}" for k, v in values.items()), f"seed={seed}"]
+            keys = {k: v for k, v in values.items() if k != SCENARIO_AXIS}
+            overrides = [*base, *(f"{k}={_literal(v)}" for k, v in keys.items()), f"seed={seed}"]
             try:
-                sc = scenarios.load(name, overrides)
+                sc = scenarios.load(locate(values.get(SCENARIO_AXIS, names[0])), overrides)
                 build(sc)  # the model and the plugins' parameters, checked like a run's
             except InputError as e:
                 axis = next((k for k in values if k in str(e)), None)
@@ -210,5 +236,12 @@ def load(name_or_path: str) -> Study:
             points.append(Point(len(points), values, seed, sc))
     if not points:
         raise InputError(f"{path}: axes: the study has no points")
-    return Study(path, str(raw.get("description", "")), name, fixed, axes, comb["mode"], comb["seeds"], comb["samples"],
-                 comb["sample_seed"], tuple(points))  # fmt: skip
+    if theory == "gpi-stability":
+        for pt in points[:1]:
+            est, ctrl = pt.scenario["estimator.name"], pt.scenario["controller.name"]
+            if (est, ctrl) != ("gpi", "hybrid"):
+                raise InputError(
+                    f"{path}: theory: 'gpi-stability' is the gpi observer with the hybrid law, not {est} with {ctrl}"
+                )
+    return Study(path, str(raw.get("description", "")), given, fixed, axes, comb["mode"], comb["seeds"],
+                 comb["samples"], comb["sample_seed"], tuple(points), theory)  # fmt: skip

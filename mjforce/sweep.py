@@ -29,6 +29,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mjforce.outputs import write_json
 from mjforce.study import Study, _literal
 
@@ -196,10 +198,48 @@ def summary(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def seed_stats(rows: list[dict[str, Any]], axes: list[str]) -> list[dict[str, Any]]:
+    """Over the seeds of each combination of axis values: how many ended ok, and the mean,
+    standard deviation, min and max of every scalar metric over those that did (seeds.csv)."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[a] for a in axes), []).append(r)
+    skip = {"index", "seed", *axes}
+    out = []
+    for combo, group in groups.items():
+        ok = [r for r in group if r["status"] == "ok"]
+        row: dict[str, Any] = {**dict(zip(axes, combo, strict=True)), "seeds": len(group), "ok": len(ok)}
+        keys = [k for k in group[0] if k not in skip and isinstance(group[0][k], int | float)]
+        for k in keys:
+            vals = np.array([r[k] for r in ok if isinstance(r.get(k), int | float)], dtype=float)
+            vals = vals[np.isfinite(vals)]
+            for stat, f in (("mean", np.mean), ("std", np.std), ("min", np.min), ("max", np.max)):
+                row[f"{k}_{stat}"] = float(f(vals)) if vals.size else math.nan
+        out.append(row)
+    return out
+
+
+def theory_summary(table: list[dict[str, Any]]) -> str:
+    """theory.csv in a few lines: predicted against simulated, per row."""
+    lines = ["theory (mjforce.stability) against the points:"]
+    for row in table:
+        head = ", ".join(f"{k} = {v:g}" for k, v in row.items() if not k.startswith(("predicted", "simulated")))
+        lines.append(
+            f"  {head or 'all points'}: predicted critical Lambda {row['predicted_critical_Lambda']:.3g}; "
+            f"simulated: fails up to {row['simulated_largest_Lambda_failed']:.3g}, misses the targets up to "
+            f"{row['simulated_largest_Lambda_missing_targets']:.3g}, meets them from "
+            f"{row['simulated_smallest_Lambda_meeting_targets_from_on']:.3g} on"
+        )
+    return "\n".join(lines)
+
+
 def write_study(study: Study, path: Path) -> None:
     """study.toml: the study as run, with every point (an array of tables)."""
     r = study.resolved()
-    lines = [f"description = {_literal(r['description'])}", f"scenario = {_literal(r['scenario'])}", "", "[set]"]
+    lines = [f"description = {_literal(r['description'])}", f"scenario = {_literal(r['scenario'])}"]
+    if r.get("theory"):
+        lines.append(f"theory = {_literal(r['theory'])}")
+    lines += ["", "[set]"]
     lines += [f"{_literal(k)} = {_literal(v)}" for k, v in r["set"].items()]
     lines += ["", "[axes]", *(f"{_literal(k)} = {_literal(v)}" for k, v in r["axes"].items())]
     lines += ["", "[combine]", *(f"{k} = {_literal(v)}" for k, v in r["combine"].items())]

@@ -166,3 +166,39 @@ def test_the_only_pair_shortcut_reads_the_same_contact(paper) -> None:
         assert contact_force(m, d, *g, only_pair=True) == contact_force(m, d, *g)
         seen += d.ncon > 0
     assert 0 < seen < 3000
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.3])
+def test_the_contact_sensor_reads_what_the_contact_list_does(friction: float) -> None:
+    """The loop reads MuJoCo's contact sensor (a fixed slice of sensordata) where it sees every
+    contact: found, the normal force and the distance, bit for bit those of the contact list,
+    in and out of contact, frictionless (condim 1) and with friction (condim 3)."""
+    from mjforce.sensors import contact_force, sensor_reads_pair
+
+    def edit(spec: mujoco.MjSpec) -> None:
+        for pair in spec.pairs:
+            pair.friction = [friction, friction, *pair.friction[2:]]
+            pair.condim = 3 if friction > 0 else 1
+
+    robot = load_mjcf(PAPER_MODEL, edit=edit)
+    m, g, adr = robot.mj, (robot.surface_geom, robot.tip_geom), robot.contact_sensor
+    assert adr >= 0 and sensor_reads_pair(m, adr, *g)
+    assert not sensor_reads_pair(m, -1, *g)
+    d = mujoco.MjData(m)
+    q0 = two_link_ik(surface_point(robot.surface.centre, robot.surface.radius, 90.0))
+    d.qpos[:] = q0
+    dyn = robot.dynamics
+    Jphi = robot.surface.constraint_jacobian(dyn.tip_position(q0), dyn.tip_jacobian(q0))
+    seen = 0
+    for k in range(3000):
+        push = 20.0 if (k // 500) % 2 == 0 else -5.0
+        d.ctrl[:] = dyn.gravity(d.qpos) - Jphi * push - 2.0 * d.qvel + np.array([0.5, -0.3])
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        active, force, depth = contact_force(m, d, *g)
+        s = d.sensordata[adr : adr + 5]
+        assert (s[0] > 0) == active
+        if active:
+            assert (s[1], -s[4]) == (force, depth)
+            seen += 1
+    assert 0 < seen < 3000

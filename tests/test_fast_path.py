@@ -258,3 +258,19 @@ def test_the_streamed_metrics_equal_those_of_the_recorded_series() -> None:
             np.testing.assert_allclose(w, v, rtol=1e-9)
         elif isinstance(v, float):
             assert w == pytest.approx(v, rel=1e-9, abs=1e-15), key
+
+
+@pytest.mark.parametrize("name", ["paper-levant-1khz", "realistic-gpi"])
+def test_the_contact_sensor_and_the_contact_list_give_the_same_run(name: str, monkeypatch) -> None:
+    """Where MuJoCo's contact sensor would miss contacts the sense stage searches the contact
+    list instead; both give the same run, bit for bit."""
+    import mjforce.stages
+
+    overrides = ["simulation.duration_s=0.5"]
+    fast = build(load(name, overrides)).run()
+    monkeypatch.setattr(mjforce.stages, "sensor_reads_pair", lambda *a: False)
+    sim = build(load(name, overrides))
+    listed = sim.run()
+    assert fast.status == listed.status == "ok"
+    for key in fast.series:
+        assert np.array_equal(fast.series[key], listed.series[key], equal_nan=True), key

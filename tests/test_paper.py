@@ -56,7 +56,7 @@ def test_paper_gpi_runs_to_the_end(rate: str) -> None:
 
 
 @RATES
-@pytest.mark.xfail(strict=True, reason="Lambda = 20 leaves a lightly damped observer mode in contact (README)")
+@pytest.mark.xfail(strict=True, reason="Lambda = 20 < 23.6: the loop is unstable near the path's ends (mjforce.stability, README)")
 def test_paper_gpi_meets_the_targets(rate: str) -> None:
     _assert_targets(_metrics("paper-gpi" + rate))
 
