@@ -202,7 +202,11 @@ class GPIObserver(Estimator):
         J = dyn.tip_jacobian(q)[:dim]
         Hz = matvec(dyn.mass_matrix(q), z_hat[0])
         # J^T w = Hz: square, or in the least-squares sense, (J J^T) w = J Hz
-        w_x = solve(J.T, Hz) if dim == n else solve(J @ J.T, J @ Hz)
+        if dim == n:
+            w_x = solve(J.T, Hz)
+        else:  # summed in the kernel's order (mjforce.linalg), so both paths give the same bits
+            JJ = np.array([[dot(J[a], J[b]) for b in range(dim)] for a in range(dim)])
+            w_x = solve(JJ, matvec(J, Hz))
         force = float(np.sqrt(dot(w_x, w_x)))
         if self.config.estimate_normal and not first:
             jn = self._normal

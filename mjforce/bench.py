@@ -11,7 +11,10 @@ machine's noise falls on every case alike, and the median of each case taken:
     Rerun recording, on the compiled fast path; and the Levant one on the
     Python path, for comparison;
 (c) the paper-rate built-ins paper-gpi and paper-levant, control = physics =
-    0.1 ms, on the fast path.
+    0.1 ms, on the fast path;
+(d) the UR5 on the sphere (ur5-sphere-gpi, ur5-sphere-levant, control = physics
+    = 0.1 ms, and the GPI one at 1 kHz control), with their ratios to raw
+    MuJoCo stepping of the same UR5 scene, (a) for the UR5.
 
 Before any timing, one short run of each scheme compiles its kernels (or loads
 them from numba's cache): that time is reported apart, as ``compile_s``. For
@@ -44,11 +47,13 @@ from mjforce.scenario import Scenario, load
 from mjforce.simulation import STAGES, Result, Simulation
 
 SCHEMES = ("paper-gpi", "paper-levant")
+UR5 = ("ur5-sphere-gpi", "ur5-sphere-levant")
 
 
 @dataclass
 class Case:
     name: str
+    raw: str = "(a) raw MuJoCo"  #: the raw case its ratio is to
     seconds: list[float] = field(default_factory=list)
     control_steps: int = 0
     sim_time_s: float = 0.0
@@ -137,17 +142,21 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
     repeats = repeats if repeats is not None else (1 if quick else 3)
     base = [f"simulation.duration_s={duration}"]
     compile_s = {}
-    for scheme in SCHEMES:  # compile (or load from the cache) before anything is timed
+    for scheme in (*SCHEMES, *UR5):  # compile (or load from the cache) before anything is timed
         t0 = time.perf_counter()
         _one_run(load(scheme, ["simulation.duration_s=0.01"]), False)
         compile_s[scheme] = time.perf_counter() - t0
     raw_run, raw_steps, raw_sim = _raw(f"{SCHEMES[0]}-1khz", base)
     raw = Case("(a) raw MuJoCo", control_steps=raw_steps, sim_time_s=raw_sim)
+    ur5_run, ur5_steps, _ = _raw(UR5[0], base)
+    raw_ur5 = Case("(a) raw MuJoCo, UR5 scene", control_steps=ur5_steps, sim_time_s=raw_sim)
+    raws = {raw.name: (raw, raw_run), raw_ur5.name: (raw_ur5, ur5_run)}
 
     def raw_once() -> None:
-        t0 = time.perf_counter()
-        raw_run()
-        raw.seconds.append(time.perf_counter() - t0)
+        for case, run in raws.values():
+            t0 = time.perf_counter()
+            run()
+            case.seconds.append(time.perf_counter() - t0)
 
     plan: list[tuple[Case, Callable[[], None], str, list[str], bool]] = []
     for scheme in SCHEMES:
@@ -160,6 +169,15 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
     for scheme in SCHEMES:
         name = f"(c) {scheme}, control = physics step"
         plan.append((*_closed_loop(name, scheme, base, False), scheme, base, False))
+    ur5_1khz = [*base, "simulation.control_dt_s=1e-3", "simulation.record_every=1"]
+    for scenario, overrides, name in (
+        (UR5[0], base, f"(d) {UR5[0]}, control = physics step"),
+        (UR5[1], base, f"(d) {UR5[1]}, control = physics step"),
+        (UR5[0], ur5_1khz, f"(d) {UR5[0]} at 1 kHz control"),
+    ):
+        case, once = _closed_loop(name, scenario, overrides, False)
+        case.raw = raw_ur5.name
+        plan.append((case, once, scenario, overrides, False))
     for _ in range(repeats):  # interleaved: a, b, c, a, b, c, ...
         raw_once()
         for _, once, *_ in plan:
@@ -170,14 +188,16 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
     cases = [c for c, *_ in plan]
     physics_steps = round(raw_sim / build(load(SCHEMES[0], base)).config.physics_dt_s)
     rows = []
-    for c in [raw, *cases]:
+    for c in [raw, raw_ur5, *cases]:
+        ref = raws[c.raw][0] if c.name not in raws else c
         rows.append(
             {
                 "case": c.name,
+                "raw_case": ref.name,
                 "median_s": c.median_s,
                 "repeats": len(c.seconds),
                 "seconds": c.seconds,  # every repetition, in the order they ran
-                "ratio_to_raw": c.median_s / raw.median_s,
+                "ratio_to_raw": c.median_s / ref.median_s,
                 "realtime_factor": c.sim_time_s / c.median_s,
                 "us_per_physics_step": 1e6 * c.median_s / physics_steps,
                 "peak_memory_MB": c.peak_memory_MB,

@@ -21,17 +21,75 @@ from mjforce import registry
 from mjforce.controller import ControllerContext
 from mjforce.errors import InputError
 from mjforce.estimator import EstimatorContext
+from mjforce.ik import PathIK
 from mjforce.instruments import Actuators, Sensors
 from mjforce.model import MODELS_DIR, Robot, load_mjcf
 from mjforce.params import build_config
 from mjforce.scenario import Scenario
 from mjforce.simulation import SimConfig, Simulation
-from mjforce.surface import Circle
+from mjforce.surface import Circle, Cylinder, Plane, Sphere, Surface, Surface3
 from mjforce.task import ForceProfile, FreeTask, SurfaceTask, Task, TwoLinkIK
 
 
+def _surface3(sc: Scenario) -> Surface3:
+    """The scenario's 3-D surface (surface.kind plane, sphere or cylinder)."""
+    kind = sc["surface.kind"]
+    need = {"plane": ("surface.position", "surface.normal"), "sphere": ("surface.position", "surface.radius"),
+            "cylinder": ("surface.position", "surface.axis", "surface.radius")}[kind]  # fmt: skip
+    for key in need:
+        if sc[key] is None:
+            raise InputError(f"{sc.where(key)}: {key}: a {kind} needs it")
+    try:
+        if kind == "plane":
+            return Plane(sc["surface.position"], sc["surface.normal"])
+        if kind == "sphere":
+            return Sphere(sc["surface.position"], sc["surface.radius"])
+        return Cylinder(sc["surface.position"], sc["surface.axis"], sc["surface.radius"])
+    except ValueError as e:
+        key = "surface.normal" if "normal" in str(e) else "surface.axis" if "axis" in str(e) else "surface.radius"
+        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
+
+
+def load_scene(sc: Scenario) -> Robot:
+    """A URDF robot (robot.name) with its tool and the 3-D surface (mjforce.scene)."""
+    from mjforce.scene import Tool, compose
+
+    if sc["surface.kind"] == "circle":
+        raise InputError(f"{sc.where('surface.kind')}: surface.kind: a URDF robot needs a plane, sphere or cylinder")
+    if sc["robot.tool_link"] is None:
+        raise InputError(f"{sc.where('robot.tool_link')}: robot.tool_link: missing (the link that carries the tip)")
+    tool = Tool(sc["robot.tool_link"], sc["robot.tool_offset"], sc["robot.tip_radius"])
+    try:
+        return compose(sc["robot.name"], tool, _surface3(sc), sc["model.joint_damping"], sc["model.joint_coulomb"],
+                       sc["surface.friction"])  # fmt: skip
+    except InputError as e:
+        msg = str(e)
+        key = next((k for k in ("model.joint_damping", "model.joint_coulomb", "surface.radius") if msg.startswith(k)),
+                   "robot.name")  # fmt: skip
+        raise InputError(f"{sc.where(key)}: {key}: {msg}") from None
+
+
+#: keys that belong to one kind of robot: a URDF robot's scene, or the MJCF planar arm
+_URDF_ONLY = ("robot.tool_link", "robot.tool_offset", "robot.tip_radius", "surface.position", "surface.normal",
+              "surface.axis", "task.orientation", "task.q_guess")  # fmt: skip
+_MJCF_ONLY = ("model.file", "surface.centre", "task.elbow")
+
+
 def load_model(sc: Scenario) -> Robot:
-    """The model file, with the scenario's surface and friction written into it."""
+    """The model file, with the scenario's surface and friction written into it; or the
+    composed scene of a URDF robot (``load_scene``)."""
+    urdf = sc["robot.name"] is not None
+    for key in _MJCF_ONLY if urdf else _URDF_ONLY:
+        if key in sc.origins:
+            what = "the MJCF planar arm (no robot.name)" if urdf else "a URDF robot (robot.name)"
+            raise InputError(f"{sc.where(key)}: {key}: only for {what}")
+    if urdf:
+        return load_scene(sc)
+    if sc["surface.kind"] != "circle":
+        raise InputError(
+            f"{sc.where('surface.kind')}: surface.kind: the MJCF model carries its circle; "
+            "3-D surfaces go with a URDF robot (robot.name)"
+        )
     path = sc.model_path()
     if not path.is_file():
         beside = f"beside {sc.source.parent} nor " if sc.source is not None else ""
@@ -79,7 +137,9 @@ def load_model(sc: Scenario) -> Robot:
         raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
 
 
-def build_task(sc: Scenario, robot: Robot, surface: Circle) -> Task:
+def build_task(sc: Scenario, robot: Robot, surface: Surface) -> Task:
+    if isinstance(surface, Surface3):
+        return _task3(sc, robot, surface)
     try:
         ik = TwoLinkIK(robot.dynamics, sc["task.elbow"])
     except ValueError as e:
@@ -99,6 +159,33 @@ def build_task(sc: Scenario, robot: Robot, surface: Circle) -> Task:
     prof = sc["force.profile"]
     force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
     return SurfaceTask(arc, sc["task.tf_s"], force, ik)
+
+
+def _task3(sc: Scenario, robot: Robot, surface: Surface3) -> Task:
+    """A path on a 3-D surface, its joints by the inverse kinematics computed ahead."""
+    if sc["task.kind"] != "surface":
+        raise InputError(f"{sc.where('task.kind')}: task.kind: a URDF robot's task is on the surface")
+    pts = {}
+    for key in ("task.start", "task.end"):
+        if len(sc[key]) != 3:
+            raise InputError(f"{sc.where(key)}: {key}: a 3-D surface needs [x, y, z], got {len(sc[key])} numbers")
+        pts[key] = np.asarray(sc[key], dtype=float)
+    try:
+        curve = surface.path(pts["task.start"], pts["task.end"])
+    except ValueError as e:
+        key = "task.start" if "start" in str(e) else "task.end"
+        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
+    guess = sc["task.q_guess"]
+    if guess is None or len(guess) != robot.n:
+        got = "missing" if guess is None else f"{len(guess)} values"
+        raise InputError(f"{sc.where('task.q_guess')}: task.q_guess: {got}; give {robot.n} joint positions, rad")
+    try:
+        ik = PathIK(robot.dynamics, surface, curve, np.asarray(guess), sc["task.orientation"])
+    except ValueError as e:
+        raise InputError(f"{sc.where('task.start')}: task.start/task.end: {e} (see also task.q_guess)") from None
+    prof = sc["force.profile"]
+    force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
+    return SurfaceTask(curve, sc["task.tf_s"], force, ik)
 
 
 def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
@@ -162,6 +249,9 @@ def build(sc: Scenario) -> Simulation:
     robot = load_model(sc)
     if robot.surface is None:
         raise InputError(f"{sc.where('model.file')}: model.file: the model has no surface")
+    if isinstance(robot.surface, Circle) and (len(sc["task.start"]) != 2 or len(sc["task.end"]) != 2):
+        key = "task.start" if len(sc["task.start"]) != 2 else "task.end"
+        raise InputError(f"{sc.where(key)}: {key}: the planar arm's points are [x, y]")
     surface = robot.surface
     task = build_task(sc, robot, surface)
     dt = sc["simulation.control_dt_s"]

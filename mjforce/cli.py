@@ -22,15 +22,22 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _validate_model(args: argparse.Namespace) -> int:
+    from mjforce.build import load_model
     from mjforce.model import EXAMPLE_ROBOTS, load_robot
+    from mjforce.scenario import built_in_names, load
     from mjforce.validate import TOLERANCE, compare
 
-    names = args.model or ["paper", *EXAMPLE_ROBOTS]
+    def robot_of(name: str):  # a scenario's composed scene, or a robot
+        if name in built_in_names() or name.endswith(".toml"):
+            return load_model(load(name))
+        return load_robot(name)
+
+    names = args.model or ["paper", *EXAMPLE_ROBOTS, "ur5-sphere-gpi", "ur5-plane-gpi"]
     worst = 0.0
     print(f"Pinocchio vs MuJoCo, {args.states} random states each (relative error, tol {TOLERANCE:g})")
     print(f"{'model':<24} {'n':>3} {'H':>10} {'Cqd+g':>10} {'g':>10} {'J':>10}")
     for name in names:
-        robot = load_robot(name)
+        robot = robot_of(name)
         a = compare(robot, states=args.states, seed=args.seed)
         worst = max(worst, a.worst())
         flag = "" if a.ok() else "  FAIL"
@@ -395,8 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument(
         "model",
         nargs="*",
-        help="'paper', an example-robot-data name (double_pendulum, ur5, z1) or an MJCF file; "
-        "default: all built-in robots",
+        help="'paper', an example-robot-data name (double_pendulum, ur5, z1), an MJCF file, or a scenario "
+        "(built-in name or .toml: its composed scene, robot, tool and surface); default: all built-in robots "
+        "and the UR5 scenes",
     )
     v.add_argument("--states", type=_count(1), default=100, help="random states per model (>= 1)")
     v.add_argument("--seed", type=_count(0), default=0)

@@ -85,6 +85,16 @@ class Dynamics:
         J = pin.computeFrameJacobian(self.model, self.data, q, self._tip, _WORLD)
         return J[:3].copy()
 
+    def tip_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tip frame's origin (m) and rotation matrix, world frame."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        M = self.data.oMf[self._tip]
+        return M.translation.copy(), M.rotation.copy()
+
+    def tip_jacobian6(self, q: np.ndarray) -> np.ndarray:
+        """6 x n: the tip frame's linear then angular velocity Jacobian, world axes."""
+        return pin.computeFrameJacobian(self.model, self.data, q, self._tip, _WORLD).copy()
+
     def tip_jdot_qdot(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """Jdot(q, qdot) qdot: the tip's acceleration at qddot = 0, m/s^2."""
         pin.forwardKinematics(self.model, self.data, q, qdot, self._zero)

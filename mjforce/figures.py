@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mjforce.surface import Circle
+from mjforce.surface import Circle, Surface
 
 TRUTH, ESTIMATE, REFERENCE = "tab:blue", "tab:orange", "tab:green"
 
@@ -40,8 +40,12 @@ def _time_plot(path: Path, title: str, ylabel: str, lines: list[tuple[np.ndarray
     return _save(fig, path)
 
 
-def _surface(ax: plt.Axes, surface: Circle | None) -> None:
+def _surface(ax: plt.Axes, surface: Surface | None) -> None:
     if surface is None:
+        return
+    if not isinstance(surface, Circle):  # a 3-D axes
+        for strip in surface.wireframe():
+            ax.plot(strip[:, 0], strip[:, 1], strip[:, 2], color="0.75", lw=0.6)
         return
     th = np.linspace(0, 2 * np.pi, 400)
     cx, cy = surface.centre
@@ -55,14 +59,15 @@ def _surface(ax: plt.Axes, surface: Circle | None) -> None:
     )
 
 
-def run_figures(s: dict[str, np.ndarray], title: str, surface: Circle | None, out: Path) -> list[Path]:
+def run_figures(s: dict[str, np.ndarray], title: str, surface: Surface | None, out: Path) -> list[Path]:
     """Write the figures of one run into ``out``; return their paths."""
     out.mkdir(parents=True, exist_ok=True)
     t, n = s["t_s"], s["q_rad"].shape[1]
     paths = []
 
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
-    for i, (ax, c) in enumerate(zip(axes, "xy", strict=True)):
+    d = s["x_m"].shape[1]
+    fig, axes = plt.subplots(d, 1, sharex=True, figsize=(8, 2.5 * d))
+    for i, (ax, c) in enumerate(zip(axes, "xyz"[:d], strict=True)):
         ax.plot(t, s["x_m"][:, i], color=TRUTH, label=f"{c} (MuJoCo)")
         ax.plot(t, s["xd_m"][:, i], "--", color=REFERENCE, label=f"{c} desired")
         ax.set_ylabel(f"{c} [m]")
@@ -89,11 +94,15 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Circle | None, ou
         )
     )
     e = 1e3 * (s["x_m"] - s["xd_m"])
-    lines = [(t, e[:, i], {"label": f"e_{c}"}) for i, c in enumerate("xy")]
+    lines = [(t, e[:, i], {"label": f"e_{c}"}) for i, c in enumerate("xyz"[:d])]
     paths.append(
         _time_plot(out / "position_error.png", f"Position tracking error (actual - desired), {title}", "[mm]", lines)
     )
 
+    if d == 3:
+        three = {"desired": s["xd_m"], "actual (MuJoCo)": s["x_m"]}
+        paths.append(_path_3d(surface, three, title, out / "path_3d.png", s))
+        return [*paths, _force_figure(s, t, title, out)]
     fig, ax = plt.subplots(figsize=(6, 5))
     _surface(ax, surface)
     ax.plot(s["xd_m"][:, 0], s["xd_m"][:, 1], "--", color=REFERENCE, label="desired")
@@ -107,18 +116,69 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Circle | None, ou
     ax.set_ylabel("y [m]")
     ax.legend(loc="best")
     paths.append(_save(fig, out / "xy_path.png"))
+    paths.append(_force_figure(s, t, title, out))
+    return paths
 
+
+def _force_figure(s: dict[str, np.ndarray], t: np.ndarray, title: str, out: Path) -> Path:
     lines = [
         (t, s["force_d_N"], {"ls": "--", "color": REFERENCE, "label": "desired lambda_d"}),
         (t, s["force_N"], {"color": TRUTH, "label": "true (MuJoCo)"}),
     ]
     if np.isfinite(s["force_hat_N"]).any():
         lines.append((t, s["force_hat_N"], {"ls": ":", "color": ESTIMATE, "label": "estimated"}))
-    paths.append(_time_plot(out / "force.png", f"Force tracking, {title}", "normal force [N]", lines))
-    return paths
+    return _time_plot(out / "force.png", f"Force tracking, {title}", "normal force [N]", lines)
 
 
-def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Circle | None, out: Path) -> list[Path]:
+def _path_3d(
+    surface: Surface | None,
+    paths: dict[str, np.ndarray],
+    title: str,
+    out: Path,
+    run: dict[str, np.ndarray] | None = None,
+) -> Path:
+    """Left: the whole scene, the robot's links at the start, middle and end of the run (from
+    ``run``'s joint origins); right: the tip paths over the surface, zoomed, with the contact
+    force drawn as arrows along the normal (1 mm per N) every tenth of the run."""
+    fig = plt.figure(figsize=(12, 6))
+    pts = np.concatenate(list(paths.values()))
+    lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
+    mid, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 0.02) + 0.03
+    scene = pts
+    if run is not None:
+        scene = np.concatenate([pts, run["joints_m"].reshape(-1, 3)])
+    slo, shi = np.nanmin(scene, axis=0), np.nanmax(scene, axis=0)
+    smid, shalf = (slo + shi) / 2, float(np.max(shi - slo)) / 2 + 0.05
+    for col, (c, h) in enumerate(((smid, shalf), (mid, half))):
+        ax = fig.add_subplot(1, 2, col + 1, projection="3d")
+        if surface is not None:
+            for strip in surface.wireframe():
+                inside = np.all(np.abs(strip - c) <= h, axis=1)
+                ax.plot(*np.where(inside[:, None], strip, np.nan).T, color="0.75", lw=0.6)
+        for i, (label, x) in enumerate(paths.items()):
+            ax.plot(x[:, 0], x[:, 1], x[:, 2], "--" if i == 0 else "-", label=label, lw=1.5)
+        if run is not None and col == 0:
+            rows = len(run["t_s"])
+            for k, shade in zip((0, rows // 2, rows - 1), ("0.7", "0.45", "0.2"), strict=True):
+                chain = np.vstack([run["joints_m"][k], run["x_m"][k]])
+                ax.plot(*chain.T, "-o", color=shade, ms=3, lw=2, label=f"robot at t = {run['t_s'][k]:.1f} s")
+        if run is not None and col == 1:
+            ks = np.linspace(0, len(run["t_s"]) - 1, 11).astype(int)
+            f = run["normal"][ks] * run["force_N"][ks, None] * 1e-3
+            x = run["x_m"][ks]
+            ax.quiver(*x.T, *f.T, color=TRUTH, lw=1, label="contact force (1 mm/N)")
+        for setter, v in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), c, strict=True):
+            setter(v - h, v + h)
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.legend(loc="upper left", fontsize=7)
+    fig.suptitle(f"Tip path, {title}")
+    return _save(fig, out)
+
+
+def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Surface | None, out: Path) -> list[Path]:
     """The schemes on shared axes: errors, force and path."""
     out.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 8))
@@ -141,6 +201,10 @@ def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Circle |
     lines += [(s["t_s"], s["force_N"], {"label": f"{name} true"}) for name, s in runs.items()]
     paths.append(_time_plot(out / "compare_force.png", "Force tracking, schemes compared", "normal force [N]", lines))
 
+    if first["x_m"].shape[1] == 3:
+        three = {"desired": first["xd_m"], **{name: s["x_m"] for name, s in runs.items()}}
+        paths.append(_path_3d(surface, three, "schemes compared", out / "compare_path_3d.png", first))
+        return paths
     fig, ax = plt.subplots(figsize=(6, 5))
     _surface(ax, surface)
     ax.plot(first["xd_m"][:, 0], first["xd_m"][:, 1], "--", color="k", label="desired")

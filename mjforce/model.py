@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from mjforce.dynamics import Dynamics
 from mjforce.errors import InputError
-from mjforce.surface import Circle
+from mjforce.surface import Circle, Surface
 
 
 def _models_dir() -> Path:
@@ -103,7 +103,7 @@ class Robot:
     dynamics: Dynamics
     tip_site: int
     source: Path
-    surface: Circle | None = None
+    surface: Surface | None = None
     surface_geom: int = -1
     tip_geom: int = -1
     tip_radius: float = 0.0

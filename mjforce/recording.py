@@ -40,7 +40,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mjforce.dynamics import Dynamics
-from mjforce.surface import Circle
+from mjforce.surface import Surface
 
 TIMELINE = "sim_time"
 SEND_BLOCK = 20_000  #: rows sent to Rerun at a time
@@ -137,9 +137,11 @@ def blueprint(prefixes: Sequence[str], n: int) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=True)
 
 
-def _3d(xy: np.ndarray) -> np.ndarray:
-    """Task-plane points (..., 2) to world points (..., 3) at z = 0."""
-    return np.concatenate([xy[..., :2], np.zeros((*xy.shape[:-1], 1))], axis=-1)
+def _3d(x: np.ndarray) -> np.ndarray:
+    """Task-space points to world points (..., 3): the planar arm's (..., 2) at z = 0."""
+    if x.shape[-1] == 3:
+        return x
+    return np.concatenate([x[..., :2], np.zeros((*x.shape[:-1], 1))], axis=-1)
 
 
 def viewer_executable() -> str | None:
@@ -179,7 +181,7 @@ class Recorder:
         self.rec.set_sinks(*sinks, default_blueprint=bp)
         self.seconds = 0.0  # wall time spent logging
 
-    def run_logger(self, prefix: str, dyn: Dynamics, surface: Circle | None, desired_path: np.ndarray) -> RunLogger:
+    def run_logger(self, prefix: str, dyn: Dynamics, surface: Surface | None, desired_path: np.ndarray) -> RunLogger:
         return RunLogger(self, prefix, dyn, surface, desired_path)
 
     def flush(self) -> str:
@@ -204,17 +206,21 @@ class RunLogger:
     """Sends one run's rows [k0, k1) as columns; static entities once, at the start."""
 
     def __init__(
-        self, recorder: Recorder, prefix: str, dyn: Dynamics, surface: Circle | None, desired_path: np.ndarray
+        self, recorder: Recorder, prefix: str, dyn: Dynamics, surface: Surface | None, desired_path: np.ndarray
     ) -> None:
         t0 = time.perf_counter()
         self.recorder, self.rec, self.p, self.dyn = recorder, recorder.rec, f"/{prefix}", dyn
         self.sent = 0
         rec, p = self.rec, self.p
-        rec.log(f"{p}/world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
+        # the planar arm's gravity is along -y; a 3-D robot's along -z
+        up = (
+            rr.ViewCoordinates.RIGHT_HAND_Y_UP
+            if surface is None or surface.dim == 2
+            else rr.ViewCoordinates.RIGHT_HAND_Z_UP
+        )
+        rec.log(f"{p}/world", up, static=True)
         if surface is not None:
-            th = np.linspace(0, 2 * np.pi, 361)
-            circle = np.column_stack([np.cos(th), np.sin(th)]) * surface.radius + np.asarray(surface.centre)
-            rec.log(f"{p}/world/surface", rr.LineStrips3D([_3d(circle)], colors=[(150, 150, 150)]), static=True)
+            rec.log(f"{p}/world/surface", rr.LineStrips3D(surface.wireframe(), colors=[(150, 150, 150)]), static=True)
         rec.log(
             f"{p}/world/tip_path/desired",
             rr.LineStrips3D([_3d(desired_path)], colors=[DESIRED], radii=0.0015),
@@ -241,7 +247,7 @@ class RunLogger:
                 )
         for leaf, colour in (("desired", DESIRED), ("true", TRUTH), ("estimated", ESTIMATE), ("measured", MEASURED)):
             rec.log(f"{p}/force/{leaf}", rr.SeriesLines(colors=[colour], names=f"{leaf} force"), static=True)
-        for leaf, colour in zip(("x", "y", "norm"), EXTRA, strict=False):
+        for leaf, colour in zip((*"xyz"[: surface.dim if surface is not None else 2], "norm"), EXTRA, strict=False):
             rec.log(f"{p}/position_error/{leaf}", rr.SeriesLines(colors=[colour], names=f"e_{leaf}"), static=True)
         recorder.seconds += time.perf_counter() - t0
 
@@ -284,8 +290,8 @@ class RunLogger:
         self._scalars(f"{p}/force/estimated", times, S["force_hat_N"][sl])
         self._scalars(f"{p}/force/measured", times, S["force_meas_N"][sl])
         err = S["x_m"][sl] - S["xd_m"][sl]
-        self._scalars(f"{p}/position_error/x", times, err[:, 0])
-        self._scalars(f"{p}/position_error/y", times, err[:, 1])
+        for i, c in enumerate("xyz"[: err.shape[1]]):
+            self._scalars(f"{p}/position_error/{c}", times, err[:, i])
         self._scalars(f"{p}/position_error/norm", times, np.linalg.norm(err, axis=1))
 
         x = _3d(S["x_m"][sl])

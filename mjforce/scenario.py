@@ -40,7 +40,8 @@ _BUILT_IN = "mjforce.scenarios"
 class Field:
     """One key: its kind, default (None = required or taken from the model) and check."""
 
-    kind: str  # "str", "int", "float", "bool", "vec2", "floats", "numbers" (one or a list), "table", "points"
+    kind: str  # "str", "int", "float", "bool", "vec2", "vec3", "vec" (2 or 3), "floats", "numbers" (one or a
+    # list), "table", "points"
     default: Any = None
     check: Callable[[Any], str] | None = None  # returns "" or what is wrong
     required: bool = False
@@ -93,14 +94,35 @@ def _name(v: str) -> str:
 MAX_MAGNITUDE = 1e12
 
 
+SURFACES = ("circle", "plane", "sphere", "cylinder")
+
 SCHEMA: dict[str, Field] = {
     "name": Field("str", None, _name, help="scenario name (default: the file name)"),
     "description": Field("str", ""),
     "seed": Field("int", 0, _nonneg, help="seed of the sensor-noise generator"),
     "model.file": Field("str", "two_link_surface.xml", help="MJCF file, relative to the scenario or models/"),
+    "robot.name": Field(
+        "str",
+        None,
+        help="a URDF robot (example-robot-data name, e.g. ur5, or a .urdf file); unset: the MJCF model.file",
+    ),
+    "robot.tool_link": Field("str", None, help="the link that carries the tool tip (URDF robots)"),
+    "robot.tool_offset": Field("vec3", (0.0, 0.0, 0.0), help="the tip's position in the tool link's frame, m"),
+    "robot.tip_radius": Field("float", 0.005, _positive, help="the tip sphere's radius, m"),
     "model.joint_damping": Field("floats", None, _all_nonneg, help="viscous friction per joint, N m s/rad"),
     "model.joint_coulomb": Field("floats", None, _all_nonneg, help="Coulomb friction per joint, N m"),
+    "surface.kind": Field(
+        "str",
+        "circle",
+        _one_of(*SURFACES),
+        help="circle (the MJCF model's, in its plane); plane, sphere or cylinder (3-D, URDF robots)",
+    ),
     "surface.centre": Field("vec2", None, help="circle centre (h, k), m (default: the model's)"),
+    "surface.position": Field(
+        "vec3", None, help="a point of the plane, the sphere's centre, or a point of the cylinder's axis, m"
+    ),
+    "surface.normal": Field("vec3", None, help="the plane's outward normal"),
+    "surface.axis": Field("vec3", None, help="the cylinder's axis direction"),
     "surface.radius": Field("float", None, _positive, help="circle radius r, m (default: the model's)"),
     "surface.friction": Field("float", 0.0, _nonneg, help="tip-surface Coulomb friction coefficient"),
     "simulation.physics_dt_s": Field("float", 1e-4, _at_most(1e-2), help="MuJoCo's step, s; contact needs < 10 ms"),
@@ -115,10 +137,18 @@ SCHEMA: dict[str, Field] = {
     "simulation.contact_loss_fails": Field("bool", False, help="and ends the run (status contact_lost)"),
     "simulation.loop": Field("str", "auto", _one_of(*LOOPS), help="auto: compiled kernels when both plugins have one"),
     "task.kind": Field("str", "surface", _one_of("surface", "free")),
-    "task.start": Field("vec2", None, required=True, help="start point, m"),
-    "task.end": Field("vec2", None, required=True, help="end point, m"),
+    "task.start": Field("vec", None, required=True, help="start point, m: (x, y) for the planar arm, (x, y, z) in 3-D"),
+    "task.end": Field("vec", None, required=True, help="end point, m"),
     "task.tf_s": Field("float", 10.0, _positive, help="time to go from start to end, s"),
     "task.elbow": Field("str", "up", _one_of("up", "down")),
+    "task.orientation": Field(
+        "str",
+        "normal",
+        _one_of("normal", "free"),
+        help="3-D: the tool's z axis held "
+        "along the inward normal, its x along the path (normal), or position only (free)",
+    ),
+    "task.q_guess": Field("floats", None, help="3-D: the inverse kinematics' first guess, rad (one per joint)"),
     "force.profile": Field("str", "paper", _one_of("paper", "constant", "table")),
     "force.value_N": Field("float", 20.0, _nonneg, help="the constant profile's force, N"),
     "force.table": Field("points", (), help="[[t_s, force_N], ...] for the table profile"),
@@ -171,7 +201,7 @@ def _coerce(kind: str, v: Any) -> tuple[Any, str]:
     if kind == "numbers":  # one number, or a list of them
         v = [v] if _is_number(v) else v
         kind = "floats"
-    if kind in ("vec2", "floats"):
+    if kind in ("vec2", "vec3", "vec", "floats"):
         if not isinstance(v, list) or not all(_is_number(x) for x in v):
             return None, f"must be a list of numbers, got {_short(v)}"
         if not all(math.isfinite(x) for x in v):
@@ -180,6 +210,10 @@ def _coerce(kind: str, v: Any) -> tuple[Any, str]:
             return None, f"every entry must be within +-{MAX_MAGNITUDE:g}"
         if kind == "vec2" and len(v) != 2:
             return None, f"must be 2 numbers [x, y], got {len(v)}"
+        if kind == "vec3" and len(v) != 3:
+            return None, f"must be 3 numbers [x, y, z], got {len(v)}"
+        if kind == "vec" and len(v) not in (2, 3):
+            return None, f"must be 2 numbers [x, y] or 3 [x, y, z], got {len(v)}"
         return tuple(float(x) for x in v), ""
     if kind == "points":
         ok = isinstance(v, list) and all(

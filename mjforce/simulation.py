@@ -219,9 +219,7 @@ class Simulation:
         series = self.layout.series(st.rec[:rows])
         x = series["x_m"]
         surf = self.surface
-        series["surface_distance_m"] = (
-            np.linalg.norm(x - surf._c, axis=1) - surf.radius if surf is not None else np.full(rows, np.nan)
-        )
+        series["surface_distance_m"] = surf.distances(x) if surf is not None else np.full(rows, np.nan)
         return series
 
 

@@ -46,6 +46,10 @@ class Surface(ABC):
     def distance(self, x: np.ndarray) -> float:
         """Signed distance from the surface, m; > 0 outside."""
 
+    def distances(self, x: np.ndarray) -> np.ndarray:
+        """``distance`` of each row of x (points x task dimension), m."""
+        return np.array([self.distance(p) for p in np.asarray(x, dtype=float)])
+
     def normal(self, x: np.ndarray) -> np.ndarray:
         """J_phix: the unit outward normal at x (the normalised gradient)."""
         g = self.gradient(x)
@@ -58,6 +62,15 @@ class Surface(ABC):
     @abstractmethod
     def kernel_params(self) -> np.ndarray:
         """[kind, parameters...] for ``unit_normal`` in compiled code."""
+
+    def wireframe(self) -> list[np.ndarray]:
+        """Line strips (each k x 3, m) that draw the surface (figures and recordings)."""
+        return []
+
+    def curvature_term(self, x: np.ndarray, v: np.ndarray) -> float:
+        """v^T (d n / d x) v for a tangent velocity v at x (1/m times (m/s)^2): what the
+        surface's bending adds to the second derivative of the distance (``mjforce.rigid``)."""
+        raise NotImplementedError
 
     def check_on(self, name: str, p: np.ndarray, tol: float = 1e-6) -> None:
         """ValueError unless p is on the surface within tol metres."""
@@ -94,12 +107,23 @@ class Circle(Surface):
     def distance(self, x: np.ndarray) -> float:
         return float(np.linalg.norm(np.asarray(x[:2], dtype=float) - self._c) - self.radius)
 
+    def distances(self, x: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(np.asarray(x, dtype=float)[:, :2] - self._c, axis=1) - self.radius
+
     def normal(self, x: np.ndarray) -> np.ndarray:
         d = x[:2] - self._c  # the gradient 2 (x - c), normalised
         return d / math.sqrt(d @ d)
 
     def kernel_params(self) -> np.ndarray:
         return np.array([CIRCLE, *self.centre, self.radius], dtype=float)
+
+    def curvature_term(self, x: np.ndarray, v: np.ndarray) -> float:
+        return float(v[:2] @ v[:2]) / self.radius
+
+    def wireframe(self) -> list[np.ndarray]:
+        th = np.linspace(0, 2 * np.pi, 361)
+        xy = self._c + self.radius * np.column_stack([np.cos(th), np.sin(th)])
+        return [np.column_stack([xy, np.zeros(len(th))])]
 
     def closest_point(self, x: np.ndarray) -> np.ndarray:
         d = np.asarray(x[:2], dtype=float) - self._c
@@ -188,6 +212,14 @@ def _unit(v: np.ndarray | tuple[float, ...], what: str) -> np.ndarray:
     return v / n
 
 
+def _basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors normal to n and to each other."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(n, a)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
 def quat_z_to(v: np.ndarray) -> np.ndarray:
     """The unit quaternion (w, x, y, z) turning +z onto the unit vector v (MuJoCo's order)."""
     z = np.array([0.0, 0.0, 1.0])
@@ -243,6 +275,9 @@ class Plane(Surface3):
     def distance(self, x: np.ndarray) -> float:
         return float(self._n @ (np.asarray(x[:3], dtype=float) - self._p))
 
+    def distances(self, x: np.ndarray) -> np.ndarray:
+        return (np.asarray(x, dtype=float)[:, :3] - self._p) @ self._n
+
     def normal(self, x: np.ndarray) -> np.ndarray:
         return self._n.copy()
 
@@ -256,6 +291,16 @@ class Plane(Surface3):
         for name, p in (("start", start), ("end", end)):
             self.check_on(name, p, tol)
         return Line(np.asarray(start, dtype=float), np.asarray(end, dtype=float))
+
+    def curvature_term(self, x: np.ndarray, v: np.ndarray) -> float:
+        return 0.0
+
+    def wireframe(self) -> list[np.ndarray]:
+        u, v = _basis(self._n)
+        g = np.linspace(-0.15, 0.15, 7)
+        ends = np.array([-0.15, 0.15])
+        strips = [self._p + a * u + ends[:, None] * v for a in g]
+        return strips + [self._p + a * v + ends[:, None] * u for a in g]
 
     def geom(self, tip_radius: float) -> Geom:
         pos = self._p - tip_radius * self._n
@@ -276,6 +321,9 @@ class Sphere(Surface3):
 
     def distance(self, x: np.ndarray) -> float:
         return float(np.linalg.norm(np.asarray(x[:3], dtype=float) - self._c) - self.radius)
+
+    def distances(self, x: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(np.asarray(x, dtype=float)[:, :3] - self._c, axis=1) - self.radius
 
     def normal(self, x: np.ndarray) -> np.ndarray:
         d = np.asarray(x[:3], dtype=float) - self._c
@@ -298,6 +346,21 @@ class Sphere(Surface3):
         if float(a @ b) < -1.0 + 1e-9:
             raise ValueError("start and end are opposite points of the sphere: no unique great-circle arc")
         return GreatCircle(self._c, self.radius, a, b)
+
+    def curvature_term(self, x: np.ndarray, v: np.ndarray) -> float:
+        return float(v @ v) / self.radius
+
+    def wireframe(self) -> list[np.ndarray]:
+        th = np.linspace(0, 2 * np.pi, 121)
+        r = self.radius
+        lat = []
+        for b in np.linspace(-np.pi / 2, np.pi / 2, 9)[1:-1]:
+            ring = np.column_stack([np.cos(th), np.sin(th), np.zeros_like(th)]) * r * np.cos(b)
+            lat.append(self._c + ring + np.array([0.0, 0.0, r * np.sin(b)]))
+        ph = np.linspace(-np.pi / 2, np.pi / 2, 61)
+        lon = [self._c + np.column_stack([r * np.cos(ph) * np.cos(a), r * np.cos(ph) * np.sin(a), r * np.sin(ph)])
+               for a in np.linspace(0, 2 * np.pi, 13)[:-1]]  # fmt: skip
+        return lat + lon
 
     def geom(self, tip_radius: float) -> Geom:
         return Geom("sphere", (self.radius - tip_radius,), tuple(self._c))
@@ -353,6 +416,22 @@ class Cylinder(Surface3):
         sweep = math.atan2(float(rb @ v), float(rb @ u))  # the shorter way round
         return Helix(self._p, self._a, u, v, self.radius, za, zb, sweep)
 
+    def curvature_term(self, x: np.ndarray, v: np.ndarray) -> float:
+        across = v - (v @ self._a) * self._a  # only the motion round the axis bends
+        return float(across @ across) / self.radius
+
+    def wireframe(self) -> list[np.ndarray]:
+        u, v = _basis(self._a)
+        th = np.linspace(0, 2 * np.pi, 121)
+        ring = self.radius * (np.cos(th)[:, None] * u + np.sin(th)[:, None] * v)
+        h = self.half_length
+        rings = [self._p + z * self._a + ring for z in np.linspace(-h, h, 7)]
+        ends = np.array([-h, h])[:, None] * self._a
+        lines = [
+            self._p + ends + self.radius * (np.cos(a) * u + np.sin(a) * v) for a in np.linspace(0, 2 * np.pi, 13)[:-1]
+        ]
+        return rings + lines
+
     def geom(self, tip_radius: float) -> Geom:
         return Geom("cylinder", (self.radius - tip_radius, self.half_length), tuple(self._p), tuple(quat_z_to(self._a)))
 
@@ -389,7 +468,8 @@ class Line(Curve):
     def _at(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         u = np.asarray(u)[..., None]
         d = self.b - self.a
-        return self.a + u * d, np.broadcast_to(d, u.shape[:-1] + (3,)), np.zeros(u.shape[:-1] + (3,))
+        shape = (*u.shape[:-1], 3)
+        return self.a + u * d, np.broadcast_to(d, shape), np.zeros(shape)
 
 
 class GreatCircle(Curve):

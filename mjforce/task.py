@@ -27,7 +27,8 @@ import numpy as np
 
 from mjforce.controller import Reference
 from mjforce.dynamics import Dynamics
-from mjforce.surface import Arc
+from mjforce.ik import PathIK
+from mjforce.surface import Arc, Curve
 
 
 def quintic(t: np.ndarray | float, tf: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -154,22 +155,27 @@ class Task(ABC):
 
     @abstractmethod
     def path(self, points: int = 200) -> np.ndarray:
-        """The planned tip path as points x 2 positions, m (for drawing)."""
+        """The planned tip path as points x task dimension positions, m (for drawing)."""
 
 
 class SurfaceTask(Task):
-    """Slide along ``arc`` in tf seconds with the quintic law, pressing with ``force``."""
+    """Slide along ``arc`` (the circle's arc, or any ``Curve`` on a 3-D surface) in tf seconds
+    with the quintic law, pressing with ``force``; the joints from the closed form
+    (``TwoLinkIK``) or from the path's inverse kinematics computed ahead (``PathIK``)."""
 
     in_contact = True
 
-    def __init__(self, arc: Arc, tf_s: float, force: ForceProfile, ik: TwoLinkIK) -> None:
+    def __init__(self, arc: Arc | Curve, tf_s: float, force: ForceProfile, ik: TwoLinkIK | PathIK) -> None:
         self.arc, self.tf, self.force, self.ik = arc, tf_s, force, ik
 
     def table(self, t: np.ndarray) -> ReferenceTable:
         s, sd, sdd = quintic(t, self.tf)
         S = self.arc.length
         x, xd, xdd = self.arc.kinematics(s * S, sd * S, sdd * S)
-        q, qd, qdd = self.ik.solve(x, xd, xdd)
+        if isinstance(self.ik, PathIK):
+            q, qd, qdd = self.ik.along(s * S, sd * S, sdd * S)
+        else:
+            q, qd, qdd = self.ik.solve(x, xd, xdd)
         return ReferenceTable(q, qd, qdd, x, self.force(t))
 
     def path(self, points: int = 200) -> np.ndarray:

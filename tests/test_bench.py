@@ -21,16 +21,19 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     report = json.loads(out.read_text())
     names = [c["case"] for c in report["cases"]]
-    assert names[0] == "(a) raw MuJoCo"
+    assert names[:2] == ["(a) raw MuJoCo", "(a) raw MuJoCo, UR5 scene"]
     assert sum(n.startswith("(b)") for n in names) == 5 and sum(n.startswith("(c)") for n in names) == 2
+    assert sum(n.startswith("(d) ur5") for n in names) == 3
     for c in report["cases"]:
         assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0
-    for c in report["cases"][1:]:
+        # each case's ratio is to the raw stepping of its own scene
+        assert c["raw_case"] == ("(a) raw MuJoCo, UR5 scene" if "ur5" in c["case"].lower() else "(a) raw MuJoCo")
+    for c in report["cases"][2:]:
         b = c["breakdown_us_per_control_step"]
         assert {"physics", "sensors", "estimator", "controller", "model terms", "record", "recording"} <= set(b)
         assert c["peak_memory_MB"] > 0
         assert c["fast_path"] is ("Python path" not in c["case"])
-    assert set(report["compile_s"]) == {"paper-gpi", "paper-levant"}
+    assert set(report["compile_s"]) == {"paper-gpi", "paper-levant", "ur5-sphere-gpi", "ur5-sphere-levant"}
     assert set(report["targets"]) == {
         "(b) without recording <= 1.5 x raw",
         "(b) with recording <= 1.6 x raw",
