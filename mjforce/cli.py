@@ -133,12 +133,12 @@ def _rrd_path(args: argparse.Namespace, out: Path) -> Path | None:
     return None if args.no_rrd else Path(args.rrd) if args.rrd else out / "recording.rrd"
 
 
-def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, name: str):
+def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, name: str, dim: int = 2):
     """The Rerun recording the options ask for, or None."""
     from mjforce.recording import Recorder, RecordingOptions
 
     opts = RecordingOptions(path=_rrd_path(args, out), spawn=args.spawn, connect=args.connect)
-    return Recorder(opts, prefixes, n, name) if opts.enabled else None
+    return Recorder(opts, prefixes, n, name, dim) if opts.enabled else None
 
 
 def _add_run_flags(p: argparse.ArgumentParser, default_out: str) -> None:
@@ -209,7 +209,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     prepare_folder(out, args.force)
     # from the moment the folder exists, Ctrl-C ends the run cleanly: it writes what it has
     with _Interrupt() as interrupt:
-        recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name)
+        recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name, sim.surface.dim)
         try:
             o = _run_one(sc, sim, out, True, args.quiet, interrupt, recorder)
         finally:
@@ -244,7 +244,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     outcomes: dict = {}
     code = EXIT_OK
     with _Interrupt() as interrupt:
-        recorder = _recorder(args, out, labels, max(s.robot.n for s in sims), "compare " + " ".join(labels))
+        dim = max(s.surface.dim for s in sims)
+        recorder = _recorder(args, out, labels, max(s.robot.n for s in sims), "compare " + " ".join(labels), dim)
         try:
             for sc, sim in zip(scenarios, sims, strict=True):
                 if interrupt():

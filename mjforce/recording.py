@@ -83,18 +83,22 @@ def _panel(origin: str, name: str) -> rrb.TimeSeriesView:
     return rrb.TimeSeriesView(origin=origin, name=name)
 
 
-def _world_view(prefix: str, name: str) -> rrb.Spatial3DView:
-    """The arm's plane seen from +z, y up (the paper's x-y coordinates)."""
-    eye = rrb.EyeControls3D(position=(0.25, 0.15, 0.75), look_target=(0.25, 0.15, 0.0), eye_up=(0.0, 1.0, 0.0))
+def _world_view(prefix: str, name: str, dim: int = 2) -> rrb.Spatial3DView:
+    """The arm's plane seen from +z, y up (the paper's x-y coordinates); a 3-D robot from the
+    front, above and to the side, z up."""
+    if dim == 2:
+        eye = rrb.EyeControls3D(position=(0.25, 0.15, 0.75), look_target=(0.25, 0.15, 0.0), eye_up=(0.0, 1.0, 0.0))
+    else:
+        eye = rrb.EyeControls3D(position=(1.4, -0.9, 0.9), look_target=(0.3, 0.05, 0.2), eye_up=(0.0, 0.0, 1.0))
     return rrb.Spatial3DView(origin=f"/{prefix}/world", name=name, eye_controls=eye, line_grid=False)
 
 
-def scheme_layout(prefix: str, n: int) -> rrb.Container:
+def scheme_layout(prefix: str, n: int, dim: int = 2) -> rrb.Container:
     """One scheme: the spatial view beside velocity, force, error and torque panels."""
     p = f"/{prefix}"
     velocity = [_panel(f"{p}/velocity/joint{j + 1}", f"joint {j + 1} velocity [rad/s]") for j in range(n)]
     return rrb.Horizontal(
-        _world_view(prefix, f"{prefix}: arm, surface, forces"),
+        _world_view(prefix, f"{prefix}: {'arm' if dim == 2 else 'robot'}, surface, forces", dim),
         rrb.Vertical(
             *velocity,
             _panel(f"{p}/force", "contact force [N]"),
@@ -110,9 +114,10 @@ def scheme_layout(prefix: str, n: int) -> rrb.Container:
     )
 
 
-def blueprint(prefixes: Sequence[str], n: int) -> rrb.Blueprint:
-    """One tab per scheme; with several, a first tab of the schemes side by side."""
-    tabs = [scheme_layout(p, n) for p in prefixes]
+def blueprint(prefixes: Sequence[str], n: int, dim: int = 2) -> rrb.Blueprint:
+    """One tab per scheme; with several, a first tab of the schemes side by side. dim: the
+    task space's (2 for the planar arm, 3 for a robot on a 3-D surface)."""
+    tabs = [scheme_layout(p, n, dim) for p in prefixes]
     if len(prefixes) > 1:
 
         def across(leaves: list[str], name: str) -> rrb.TimeSeriesView:
@@ -125,7 +130,7 @@ def blueprint(prefixes: Sequence[str], n: int) -> rrb.Blueprint:
             return rrb.TimeSeriesView(contents=list(paths), name=name, overrides=overrides)
 
         side = rrb.Vertical(
-            rrb.Horizontal(*(_world_view(p, p) for p in prefixes)),
+            rrb.Horizontal(*(_world_view(p, p, dim) for p in prefixes)),
             rrb.Horizontal(
                 across(["position_error/norm"], "|position error| [m]"),
                 across(["force/true"], "true force [N]"),
@@ -163,11 +168,11 @@ def viewer_reachable(url: str, timeout_s: float = 2.0) -> bool:
 class Recorder:
     """One Rerun recording stream with its sinks and blueprint; ``close()`` when done."""
 
-    def __init__(self, options: RecordingOptions, prefixes: Sequence[str], n: int, name: str) -> None:
+    def __init__(self, options: RecordingOptions, prefixes: Sequence[str], n: int, name: str, dim: int = 2) -> None:
         self.options = options
         self.rec = rr.RecordingStream("mjforce", recording_id=f"{name}-{time.time_ns()}")
         self.rec.send_recording_name(name)
-        bp = blueprint(prefixes, n)
+        bp = blueprint(prefixes, n, dim)
         sinks: list[rr.LogSinkLike] = []
         if options.path is not None:
             options.path.parent.mkdir(parents=True, exist_ok=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 
@@ -42,3 +43,21 @@ def simulate(robot, q0, torque, seconds: float, control_dt: float = 1e-3, extra=
         mujoco.mj_step(m, d, sub)
         tau_prev = np.asarray(tau, dtype=float).copy()
     mujoco.mj_forward(m, d)
+
+
+def press(robot, q0: np.ndarray, force_of_t, seconds: float, every: int = 0):
+    """Hold the tip on the surface with tau = g(q) - J_phi^T F(t); yield MuJoCo's data every N steps
+    (every > 0), and the last state."""
+    m, dyn, surf = robot.mj, robot.dynamics, robot.surface
+    d = mujoco.MjData(m)
+    d.qpos[:] = q0
+    mujoco.mj_forward(m, d)
+    for k in range(round(seconds / m.opt.timestep)):
+        q = d.qpos.copy()
+        Jphi = surf.constraint_jacobian(dyn.tip_position(q), dyn.tip_jacobian(q))
+        d.ctrl[:] = dyn.gravity(q) - Jphi * force_of_t(d.time)
+        mujoco.mj_step(m, d)
+        if every and k % every == 0:
+            yield d
+    mujoco.mj_forward(m, d)
+    yield d

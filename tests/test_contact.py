@@ -5,35 +5,18 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from helpers import surface_point, two_link_ik
+from helpers import press, surface_point, two_link_ik
 
 from mjforce.model import PAPER_MODEL, Robot, load_mjcf
 from mjforce.rigid import contact_multiplier
 from mjforce.sensors import read_contact
 
 
-def _press(robot: Robot, q0: np.ndarray, force_of_t, seconds: float, every: int = 0):
-    """Hold the tip on the surface with tau = g(q) - J_phi^T F(t); yield (d, tau) every N steps."""
-    m, dyn, surf = robot.mj, robot.dynamics, robot.surface
-    d = mujoco.MjData(m)
-    d.qpos[:] = q0
-    mujoco.mj_forward(m, d)
-    for k in range(round(seconds / m.opt.timestep)):
-        q = d.qpos.copy()
-        Jphi = surf.constraint_jacobian(dyn.tip_position(q), dyn.tip_jacobian(q))
-        d.ctrl[:] = dyn.gravity(q) - Jphi * force_of_t(d.time)
-        mujoco.mj_step(m, d)
-        if every and k % every == 0:
-            yield d
-    mujoco.mj_forward(m, d)
-    yield d
-
-
 @pytest.mark.parametrize("angle", [60.0, 90.0, 130.0])
 @pytest.mark.parametrize("force", [5.0, 20.0, 60.0])
 def test_press_force_and_penetration(paper: Robot, angle: float, force: float) -> None:
     q0 = two_link_ik(surface_point(paper.surface.centre, paper.surface.radius, angle))
-    *_, d = _press(paper, q0, lambda t: force, seconds=0.5)
+    *_, d = press(paper, q0, lambda t: force, seconds=0.5)
     c = read_contact(paper.mj, d, paper.surface_geom, paper.tip_geom)
     assert c.active
     assert c.normal_force_N == pytest.approx(force, rel=0.01)
@@ -54,12 +37,12 @@ def test_tip_point_touches_the_circle_exactly(paper: Robot) -> None:
     assert d.ncon == 1 and abs(d.contact.dist[0]) < 1e-12
 
 
-def test_rigid_multiplier_in_a_quasi_static_press(paper: Robot) -> None:
+def test_rigid_multiplier_in_a_quasi_staticpress(paper: Robot) -> None:
     """Ramp the press 5 -> 60 N over 2 s; MuJoCo's force follows the multiplier of eq. (1)."""
     q0 = two_link_ik(surface_point(paper.surface.centre, paper.surface.radius, 110.0))
     ramp = lambda t: 5.0 + 55.0 * min(t / 2.0, 1.0)  # noqa: E731
     checked = 0
-    for d in _press(paper, q0, ramp, seconds=2.0, every=1000):
+    for d in press(paper, q0, ramp, seconds=2.0, every=1000):
         if d.time < 0.1:
             continue
         c = read_contact(paper.mj, d, paper.surface_geom, paper.tip_geom)
@@ -80,7 +63,7 @@ def test_rigid_multiplier_under_random_torques() -> None:
 
     robot = load_mjcf(PAPER_MODEL, edit=no_coulomb)
     q0 = two_link_ik(surface_point(robot.surface.centre, robot.surface.radius, 80.0))
-    *_, d = _press(robot, q0, lambda t: 30.0, seconds=0.3)
+    *_, d = press(robot, q0, lambda t: 30.0, seconds=0.3)
     tau0 = d.ctrl.copy()
     rng = np.random.default_rng(5)
     checked = 0
@@ -143,26 +126,33 @@ def test_sliding_friction_is_coulomb_plus_viscous(paper: Robot) -> None:
     assert np.all(dyn.coulomb > 0) and np.all(np.diag(dyn.D) > 0)
 
 
+def _in_and_out(robot: Robot, steps: int = 3000, sideways: np.ndarray | None = None):
+    """The tip pressed on the surface at 90 degrees, pulled away and back every 500 steps (in and
+    out of contact); yields MuJoCo's data after each step, forward-computed."""
+    m, dyn = robot.mj, robot.dynamics
+    d = mujoco.MjData(m)
+    q0 = two_link_ik(surface_point(robot.surface.centre, robot.surface.radius, 90.0))
+    d.qpos[:] = q0
+    Jphi = robot.surface.constraint_jacobian(dyn.tip_position(q0), dyn.tip_jacobian(q0))
+    extra = np.zeros(m.nu) if sideways is None else sideways
+    for k in range(steps):
+        push = 20.0 if (k // 500) % 2 == 0 else -5.0
+        d.ctrl[:] = dyn.gravity(d.qpos) - Jphi * push - 2.0 * d.qvel + extra
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        yield d
+
+
 def test_the_only_pair_shortcut_reads_the_same_contact(paper) -> None:
     """The paper's model can only make tip-surface contacts, so the loop skips the search."""
-    import mujoco
 
     from mjforce.sensors import contact_force, only_pair_collides
 
     m, g = paper.mj, (paper.surface_geom, paper.tip_geom)
     assert only_pair_collides(m, *g)
     assert not only_pair_collides(m, g[0], g[0])
-    d = mujoco.MjData(m)
-    q0 = two_link_ik(surface_point(paper.surface.centre, paper.surface.radius, 90.0))
-    d.qpos[:] = q0
-    dyn = paper.dynamics
-    Jphi = paper.surface.constraint_jacobian(dyn.tip_position(q0), dyn.tip_jacobian(q0))
     seen = 0
-    for k in range(3000):  # pressed, then pulled away and back: in and out of contact
-        push = 20.0 if (k // 500) % 2 == 0 else -5.0
-        d.ctrl[:] = dyn.gravity(d.qpos) - Jphi * push - 2.0 * d.qvel
-        mujoco.mj_step(m, d)
-        mujoco.mj_forward(m, d)
+    for d in _in_and_out(paper):
         assert contact_force(m, d, *g, only_pair=True) == contact_force(m, d, *g)
         seen += d.ncon > 0
     assert 0 < seen < 3000
@@ -184,17 +174,8 @@ def test_the_contact_sensor_reads_what_the_contact_list_does(friction: float) ->
     m, g, adr = robot.mj, (robot.surface_geom, robot.tip_geom), robot.contact_sensor
     assert adr >= 0 and sensor_reads_pair(m, adr, *g)
     assert not sensor_reads_pair(m, -1, *g)
-    d = mujoco.MjData(m)
-    q0 = two_link_ik(surface_point(robot.surface.centre, robot.surface.radius, 90.0))
-    d.qpos[:] = q0
-    dyn = robot.dynamics
-    Jphi = robot.surface.constraint_jacobian(dyn.tip_position(q0), dyn.tip_jacobian(q0))
     seen = 0
-    for k in range(3000):
-        push = 20.0 if (k // 500) % 2 == 0 else -5.0
-        d.ctrl[:] = dyn.gravity(d.qpos) - Jphi * push - 2.0 * d.qvel + np.array([0.5, -0.3])
-        mujoco.mj_step(m, d)
-        mujoco.mj_forward(m, d)
+    for d in _in_and_out(robot, sideways=np.array([0.5, -0.3])):  # sliding too, for the friction
         active, force, depth = contact_force(m, d, *g)
         s = d.sensordata[adr : adr + 5]
         assert (s[0] > 0) == active

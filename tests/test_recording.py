@@ -148,3 +148,26 @@ def test_connect_without_a_viewer_is_refused_before_anything_is_written(tmp_path
     out = tmp_path / "o"
     code = main(["run", "paper-levant", "--out", str(out), "--connect", f"rerun+http://127.0.0.1:{port}/proxy"])
     assert code == 2 and not out.exists()
+
+
+def test_a_ur5_run_records_in_3d(tmp_path: Path) -> None:
+    """A robot on a 3-D surface: the tip in world coordinates, the z error, the surface's
+    wireframe, the robot's links; the time series per joint (six)."""
+    sc = load("ur5-sphere-gpi", SHORT)
+    sim = build(sc)
+    rrd = tmp_path / "recording.rrd"
+    recorder = Recorder(RecordingOptions(path=rrd), [sc.name], sim.robot.n, "test", sim.surface.dim)
+    s = run_scenario(sc, tmp_path / "run", recorder=recorder, sim=sim).result.series
+    recorder.close()
+    data = _read(rrd)
+    p = f"/{sc.name}"
+    n = len(s["t_s"])
+    got = np.array([v[0] for v in data[f"{p}/position_error/z"]["Scalars:scalars"]])
+    assert np.array_equal(got, s["x_m"][:, 2] - s["xd_m"][:, 2])
+    tips = np.array([v[0] for v in data[f"{p}/world/tip"]["Points3D:positions"]])
+    assert np.array_equal(tips, s["x_m"].astype(np.float32))
+    assert len(data[f"{p}/velocity/joint6/estimated"]["t"]) == n
+    strips = data[f"{p}/world/arm"]["LineStrips3D:strips"][0]
+    assert len(strips[0]) == 7  # six joint origins and the tip
+    static = {c.entity_path for c in rc.RrdReader(rrd).stream() if c.is_static}
+    assert {f"{p}/world/surface", f"{p}/world/tip_path/desired"} <= static

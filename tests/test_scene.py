@@ -8,6 +8,7 @@ from functools import cache
 import mujoco
 import numpy as np
 import pytest
+from helpers import press
 
 from mjforce.build import build
 from mjforce.ik import PathIK, frame_along, solve_pose
@@ -104,16 +105,8 @@ def _on_surface(kind: str, robot, along: float = 0.5) -> np.ndarray:
 
 
 def _press(robot, q0: np.ndarray, force: float, seconds: float) -> mujoco.MjData:
-    """Hold the tip on the surface with tau = g(q) - J_phi^T F."""
-    m, dyn, surf = robot.mj, robot.dynamics, robot.surface
-    d = mujoco.MjData(m)
-    d.qpos[:] = q0
-    for _ in range(round(seconds / m.opt.timestep)):
-        q = d.qpos.copy()
-        Jphi = surf.constraint_jacobian(dyn.tip_position(q), dyn.tip_jacobian(q))
-        d.ctrl[:] = dyn.gravity(q) - Jphi * force
-        mujoco.mj_step(m, d)
-    mujoco.mj_forward(m, d)
+    """Hold the tip on the surface with tau = g(q) - J_phi^T F (helpers.press); the last state."""
+    *_, d = press(robot, q0, lambda t: force, seconds)
     return d
 
 
