@@ -275,6 +275,23 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from mjforce import sweep
+
+    workers = args.workers or os.cpu_count() or 1
+    # the local workers start (and import MuJoCo, Pinocchio, numba) while the study is checked
+    pool = sweep.LocalPool(workers, args.keep_series) if args.ray is None else None
+    try:
+        code = _sweep(args, pool, workers)
+    except BaseException:
+        if pool is not None:
+            pool.terminate()  # a bad study, or Ctrl-C: nothing to wait for
+        raise
+    if pool is not None:
+        pool.close()
+    return code
+
+
+def _sweep(args: argparse.Namespace, pool, workers: int) -> int:
     from mjforce import study as studies
     from mjforce import sweep
     from mjforce.figures import study_figures
@@ -291,7 +308,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     sweep.write_study(st, out / "study.toml")
     done = sweep.done_points(st, out) if args.resume else set()
     todo = [p.index for p in st.points if p.index not in done]
-    workers = args.workers or os.cpu_count() or 1
     print(f"{st.source.name}: {len(st.points)} points ({len(done)} already done), {workers} workers -> {out}")
     bar, close = _progress(args.quiet, "points")
     finished = [0]
@@ -306,7 +322,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             if args.ray is not None:
                 sweep.run_ray(st, out, args.ray, args.keep_series, todo, tick, interrupt)
             else:
-                sweep.run_local(st, out, workers, args.keep_series, todo, tick, interrupt)
+                sweep.run_local(st, out, pool, todo, tick, interrupt)
         finally:
             close()
     rows = sweep.results(st, out)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-from scipy.interpolate import CubicSpline
 
 from mjforce.dynamics import Dynamics
 from mjforce.surface import Curve, Surface
@@ -112,6 +111,8 @@ class PathIK:
             self.residual = max(self.residual, err)
             qs.append(q.copy())
         self.q_samples = np.array(qs)
+        from scipy.interpolate import CubicSpline  # here: a planar run never pays its import
+
         self.spline = CubicSpline(s, self.q_samples, axis=0) if self.length > 0 else None
 
     def along(self, s: np.ndarray, sd: np.ndarray, sdd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

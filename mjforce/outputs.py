@@ -23,19 +23,23 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mjforce import __version__
 from mjforce.build import build
 from mjforce.errors import InputError
-from mjforce.figures import comparison_figures, run_figures
 from mjforce.mujoco_warnings import MuJoCoWarning
-from mjforce.recording import Recorder
 from mjforce.scenario import Scenario
 from mjforce.simulation import Result, Simulation
-from mjforce.surface import Circle
+from mjforce.surface import Surface
+
+if TYPE_CHECKING:
+    from mjforce.recording import Recorder
+
+# matplotlib and Rerun are imported where figures are drawn: a sweep's points draw none, and
+# their workers start faster without them
 
 
 def prepare_folder(out: Path, force: bool) -> None:
@@ -101,7 +105,7 @@ class RunOutcome:
     result: Result
     metrics: dict[str, Any]
     folder: Path
-    surface: Circle | None = None
+    surface: Surface | None = None
 
 
 def run_scenario(
@@ -150,6 +154,8 @@ def run_scenario(
         write_series(result.series, out, csv_too=sc["outputs.csv"])
     write_json({"name": sc.name, "source": str(sc.source), **sc.values}, out / "scenario.json")
     if sc["outputs.figures"]:
+        from mjforce.figures import run_figures
+
         run_figures(result.series, sc.name, sim.surface, out / "figures")
     cfg = sim.config
     sim_time = result.t_end_s
@@ -233,5 +239,7 @@ def write_comparison(outcomes: dict[str, RunOutcome | dict[str, Any]], out: Path
     runs = {n: o.result.series for n, o in outcomes.items() if isinstance(o, RunOutcome)}
     if runs:
         first = next(o for o in outcomes.values() if isinstance(o, RunOutcome))
+        from mjforce.figures import comparison_figures
+
         comparison_figures(runs, first.surface, out / "figures")
     return md

@@ -320,6 +320,11 @@ def resolve_file(name_or_path: str, package: str = _BUILT_IN, what: str = "scena
     """A built-in name (a .toml file of ``package``) or a .toml path -> the file; InputError
     saying why a path is not one (a folder, a dangling link, not a regular file, missing)."""
     p = Path(name_or_path)
+    names = built_ins(package)
+    if name_or_path in names and p.suffix != ".toml" and os.sep not in name_or_path:
+        # a built-in's name is the built-in, even where the working folder has a file or
+        # folder of that name (a run's output folder is often named for its scenario)
+        return Path(str(resources.files(package) / f"{name_or_path}.toml"))
     if p.suffix == ".toml" or p.exists() or p.is_symlink():
         if p.is_dir():
             raise InputError(f"{p}: is a folder, not a {what} file")
@@ -330,9 +335,6 @@ def resolve_file(name_or_path: str, package: str = _BUILT_IN, what: str = "scena
         if not p.is_file():
             raise InputError(f"{p}: {what} file not found")
         return p
-    names = built_ins(package)
-    if name_or_path in names:
-        return Path(str(resources.files(package) / f"{name_or_path}.toml"))
     raise InputError(f"{name_or_path}: not a {what} file nor a built-in {what} ({', '.join(names)})")
 
 

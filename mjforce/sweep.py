@@ -27,12 +27,23 @@ import queue
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjforce.outputs import write_json
-from mjforce.study import Study, _literal
+if TYPE_CHECKING:
+    from mjforce.study import Study
+
+# This module imports nothing heavy at its top (MuJoCo, Pinocchio, numba come with mjforce.outputs
+# and mjforce.study), so that ``LocalPool`` can start its workers, which import them, while the
+# parent is still checking the study.
+
+
+def write_json(data: dict[str, Any], path: Path) -> None:
+    from mjforce.outputs import write_json as write
+
+    write(data, path)
+
 
 MAIN_METRICS = ("rms_position_error_m", "rms_force_error_N", "rms_velocity_error_rad_s", "contact_lost_s")
 
@@ -59,6 +70,8 @@ def _worker(tasks: Any, results: Any, keep_series: bool) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
+    import mjforce.outputs  # noqa: F401  (the heavy imports, before the first task arrives)
+
     while True:
         task = tasks.get()
         if task is None:
@@ -76,23 +89,55 @@ def _fail(folder: Path, reason: str) -> None:
     write_json({"status": "failed", "reason": reason}, folder / "metrics.json")
 
 
+class LocalPool:
+    """Worker processes on this machine, each with its own task queue (so the parent always
+    knows which point a worker holds: if it dies, that point is a failed row). Started before
+    the study is checked, so that their start-up overlaps the parent's; ``close()`` always."""
+
+    def __init__(self, workers: int, keep_series: bool) -> None:
+        self.ctx = mp.get_context("spawn")  # a clean interpreter per worker: MuJoCo and numba are not fork-safe
+        self.results = self.ctx.Queue()
+        self.keep_series = keep_series
+        self.procs: dict[int, tuple[Any, Any]] = {}  # pid -> (process, its task queue)
+        for _ in range(workers):
+            self.spawn()
+
+    def spawn(self) -> int:
+        tasks = self.ctx.SimpleQueue()
+        proc = self.ctx.Process(target=_worker, args=(tasks, self.results, self.keep_series), daemon=True)
+        proc.start()
+        self.procs[proc.pid] = (proc, tasks)
+        return proc.pid
+
+    def terminate(self) -> None:
+        for proc, _ in self.procs.values():
+            proc.terminate()
+        for proc, _ in self.procs.values():
+            proc.join(timeout=5)
+        self.procs.clear()
+
+    def close(self) -> None:
+        for proc, tasks in self.procs.values():
+            if proc.is_alive():
+                tasks.put(None)
+        for proc, _ in self.procs.values():
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+        self.procs.clear()
+
+
 def run_local(
     study: Study,
     out: Path,
-    workers: int,
-    keep_series: bool,
+    pool: LocalPool,
     todo: list[int],
     tick: Callable[[int, str], None],
     stop: Callable[[], bool],
 ) -> None:
-    """The points ``todo`` on a pool of worker processes; ``tick(index, status)`` after each.
-
-    Each worker has its own task queue, so the parent always knows which point a worker
-    holds: if the worker dies, that point is a failed row and a fresh worker goes on."""
-    ctx = mp.get_context("spawn")  # a clean interpreter per worker: MuJoCo and numba are not fork-safe
-    results = ctx.Queue()
+    """The points ``todo`` on the pool's workers; ``tick(index, status)`` after each. A worker
+    that dies costs its point (a failed row); a fresh worker takes its place."""
     pending = list(reversed(todo))  # popped from the end: in order
-    pool: dict[int, tuple[Any, Any]] = {}  # pid -> (process, its task queue)
     holding: dict[int, int] = {}  # pid -> the point it runs
     stopping = False
 
@@ -100,7 +145,7 @@ def run_local(
         return out / "points" / study.points[i].name
 
     def feed(pid: int) -> None:
-        tasks = pool[pid][1]
+        tasks = pool.procs[pid][1]
         if pending and not stopping:
             i = pending.pop()
             holding[pid] = i
@@ -108,24 +153,17 @@ def run_local(
         else:
             tasks.put(None)
 
-    def start() -> None:
-        tasks = ctx.SimpleQueue()
-        proc = ctx.Process(target=_worker, args=(tasks, results, keep_series), daemon=True)
-        proc.start()
-        pool[proc.pid] = (proc, tasks)
-        feed(proc.pid)
-
-    for _ in range(min(workers, len(todo))):
-        start()
+    for pid in list(pool.procs):
+        feed(pid)
     while holding:
         stopping = stopping or stop()
         try:
-            pid, i, kind, payload = results.get(timeout=0.2)
+            pid, i, kind, payload = pool.results.get(timeout=0.2)
         except queue.Empty:
-            for pid, (proc, _) in list(pool.items()):
+            for pid, (proc, _) in list(pool.procs.items()):
                 if proc.is_alive():
                     continue
-                del pool[pid]
+                del pool.procs[pid]
                 if pid in holding:  # it died with a point (a segfault, a kill): that point failed
                     i = holding.pop(pid)
                     f = folder(i) / "metrics.json"
@@ -135,7 +173,7 @@ def run_local(
                         _fail(folder(i), f"the worker died (exit code {proc.exitcode})")
                         tick(i, "failed")
                     if pending and not stopping:
-                        start()
+                        feed(pool.spawn())
             continue
         holding.pop(pid, None)
         if kind == "failed":
@@ -143,15 +181,8 @@ def run_local(
             tick(i, "failed")
         else:
             tick(i, payload["status"])
-        if pid in pool:
+        if pid in pool.procs:
             feed(pid)
-    for proc, tasks in pool.values():
-        if proc.is_alive():
-            tasks.put(None)
-    for proc, _ in pool.values():
-        proc.join(timeout=5)
-        if proc.is_alive():
-            proc.terminate()
 
 
 def done_points(study: Study, out: Path) -> set[int]:
@@ -235,6 +266,8 @@ def theory_summary(table: list[dict[str, Any]]) -> str:
 
 def write_study(study: Study, path: Path) -> None:
     """study.toml: the study as run, with every point (an array of tables)."""
+    from mjforce.study import _literal
+
     r = study.resolved()
     lines = [f"description = {_literal(r['description'])}", f"scenario = {_literal(r['scenario'])}"]
     if r.get("theory"):

@@ -44,6 +44,19 @@ def test_list_shows_scenarios_and_plugins() -> None:
     assert "hybrid" in r.stdout and "pd" in r.stdout
 
 
+def test_a_built_in_name_wins_over_a_folder_of_that_name(tmp_path: Path) -> None:
+    """Output folders are often named for their scenario or study: in such a working folder the
+    built-in names still mean the built-ins (a path needs .toml or a folder in it)."""
+    for name in ("paper-levant-1khz", "gpi-rate"):
+        (tmp_path / name).mkdir()
+    (tmp_path / "paper-gpi").write_text("not toml")
+    assert mjforce("list", cwd=tmp_path).returncode == 0
+    r = mjforce("run", "paper-levant-1khz", "--out", "o", "--no-rrd", *SHORT, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = mjforce("run", "./paper-levant-1khz", "--out", "o2", *SHORT, cwd=tmp_path)
+    assert r.returncode == 2 and "is a folder" in r.stderr
+
+
 def test_run_writes_metrics_series_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "run"
     r = mjforce("run", "paper-gpi", "--out", str(out), *SHORT)
