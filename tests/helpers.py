@@ -61,3 +61,28 @@ def press(robot, q0: np.ndarray, force_of_t, seconds: float, every: int = 0):
             yield d
     mujoco.mj_forward(m, d)
     yield d
+
+
+def multiplier_matches_mujoco(robot, d, tries: int, seed: int) -> int:
+    """From a pressed rest state d, add random torques (+-3 N m) and check MuJoCo's contact force
+    against the rigid multiplier of eq. (1) within 2 %; the number of tries checked (a torque
+    that would lift the tip off leaves nothing to compare)."""
+    import pytest
+
+    from mjforce.rigid import contact_multiplier
+    from mjforce.sensors import read_contact
+
+    tau0 = d.ctrl.copy()
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for _ in range(tries):
+        tau = tau0 + rng.uniform(-3.0, 3.0, robot.n)
+        d.ctrl[:] = tau
+        mujoco.mj_forward(robot.mj, d)
+        lam = contact_multiplier(robot.dynamics, robot.surface, d.qpos, d.qvel, tau)
+        if lam < 5.0:
+            continue
+        c = read_contact(robot.mj, d, robot.surface_geom, robot.tip_geom)
+        assert c.normal_force_N == pytest.approx(lam, rel=0.02)
+        checked += 1
+    return checked

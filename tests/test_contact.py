@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from helpers import press, surface_point, two_link_ik
+from helpers import multiplier_matches_mujoco, press, surface_point, two_link_ik
 
 from mjforce.model import PAPER_MODEL, Robot, load_mjcf
 from mjforce.rigid import contact_multiplier
@@ -64,20 +64,7 @@ def test_rigid_multiplier_under_random_torques() -> None:
     robot = load_mjcf(PAPER_MODEL, edit=no_coulomb)
     q0 = two_link_ik(surface_point(robot.surface.centre, robot.surface.radius, 80.0))
     *_, d = press(robot, q0, lambda t: 30.0, seconds=0.3)
-    tau0 = d.ctrl.copy()
-    rng = np.random.default_rng(5)
-    checked = 0
-    for _ in range(50):
-        tau = tau0 + rng.uniform(-3.0, 3.0, 2)
-        d.ctrl[:] = tau
-        mujoco.mj_forward(robot.mj, d)
-        lam = contact_multiplier(robot.dynamics, robot.surface, d.qpos, d.qvel, tau)
-        if lam < 5.0:  # the torque would lift the tip off: no contact force to compare
-            continue
-        c = read_contact(robot.mj, d, robot.surface_geom, robot.tip_geom)
-        assert c.normal_force_N == pytest.approx(lam, rel=0.02)
-        checked += 1
-    assert checked >= 20
+    assert multiplier_matches_mujoco(robot, d, tries=50, seed=5) >= 20
 
 
 def _free_state(robot: Robot) -> mujoco.MjData:

@@ -8,11 +8,10 @@ from functools import cache
 import mujoco
 import numpy as np
 import pytest
-from helpers import press
+from helpers import multiplier_matches_mujoco, press
 
 from mjforce.build import build
 from mjforce.ik import PathIK, frame_along, solve_pose
-from mjforce.rigid import contact_multiplier
 from mjforce.scenario import load
 from mjforce.scene import Tool, compose
 from mjforce.sensors import read_contact
@@ -132,20 +131,7 @@ def test_rigid_multiplier_under_random_torques(kind: str) -> None:
     robot = _scene(kind, coulomb=False)
     robot.mj.opt.timestep = 1e-4
     d = _press(robot, _on_surface(kind, robot, 0.3), 30.0, 0.3)
-    tau0 = d.ctrl.copy()
-    rng = np.random.default_rng(7)
-    checked = 0
-    for _ in range(40):
-        tau = tau0 + rng.uniform(-3.0, 3.0, 6)
-        d.ctrl[:] = tau
-        mujoco.mj_forward(robot.mj, d)
-        lam = contact_multiplier(robot.dynamics, robot.surface, d.qpos, d.qvel, tau)
-        if lam < 5.0:
-            continue
-        c = read_contact(robot.mj, d, robot.surface_geom, robot.tip_geom)
-        assert c.normal_force_N == pytest.approx(lam, rel=0.02)
-        checked += 1
-    assert checked >= 20
+    assert multiplier_matches_mujoco(robot, d, tries=40, seed=7) >= 20
 
 
 def test_general_ik_matches_the_two_link_closed_form() -> None:
