@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -59,8 +60,12 @@ def load_scene(sc: Scenario) -> Robot:
     if sc["robot.tool_link"] is None:
         raise InputError(f"{sc.where('robot.tool_link')}: robot.tool_link: missing (the link that carries the tip)")
     tool = Tool(sc["robot.tool_link"], sc["robot.tool_offset"], sc["robot.tip_radius"])
+    name = sc["robot.name"]
+    beside = sc.source.parent / name if sc.source is not None else None
+    if beside is not None and not Path(name).is_absolute() and beside.is_file():
+        name = str(beside)  # a robot file beside the scenario
     try:
-        return compose(sc["robot.name"], tool, _surface3(sc), sc["model.joint_damping"], sc["model.joint_coulomb"],
+        return compose(name, tool, _surface3(sc), sc["model.joint_damping"], sc["model.joint_coulomb"],
                        sc["surface.friction"])  # fmt: skip
     except InputError as e:
         msg = str(e)

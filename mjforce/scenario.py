@@ -104,7 +104,8 @@ SCHEMA: dict[str, Field] = {
     "robot.name": Field(
         "str",
         None,
-        help="a URDF robot (example-robot-data name, e.g. ur5, or a .urdf file); unset: the MJCF model.file",
+        help="a robot for a 3-D surface: an example-robot-data name (e.g. ur5), a .urdf or an MJCF .xml file "
+        "(relative to the scenario); unset: the planar arm of model.file",
     ),
     "robot.tool_link": Field("str", None, help="the link that carries the tool tip (URDF robots)"),
     "robot.tool_offset": Field("vec3", (0.0, 0.0, 0.0), help="the tip's position in the tool link's frame, m"),

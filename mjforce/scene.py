@@ -2,7 +2,8 @@
 
 The robot is a URDF file (an example-robot-data robot by name, e.g. ``ur5``),
 loaded by each engine's own parser with its meshes dropped (only inertial data
-matter; ``mjforce.model``). Onto it this module puts what the paper's MJCF
+matter; ``mjforce.model``), or an MJCF file, which Pinocchio reads as MuJoCo
+wrote it back. Onto it this module puts what the paper's MJCF
 model carries by hand:
 
 - the tool: a site and a tip sphere on a link, at an offset in the link's frame,
@@ -32,7 +33,14 @@ import pinocchio as pin
 
 from mjforce.dynamics import Dynamics
 from mjforce.errors import InputError
-from mjforce.model import EXAMPLE_ROBOTS, Robot, _add_contact_sensor, _check_hinges, _urdf_without_meshes
+from mjforce.model import (
+    EXAMPLE_ROBOTS,
+    Robot,
+    _add_contact_sensor,
+    _check_hinges,
+    _pinocchio_from_mjcf_text,
+    _urdf_without_meshes,
+)
 from mjforce.model import example_robot_data_dir as _erd
 from mjforce.surface import Surface3
 
@@ -58,16 +66,30 @@ class Tool:
     radius_m: float = 0.005
 
 
-def urdf_path(name: str) -> Path:
-    """An example-robot-data robot by name, or a URDF file."""
+def robot_path(name: str) -> Path:
+    """An example-robot-data robot by name, or a URDF (.urdf) or MJCF (.xml) file."""
     if name in EXAMPLE_ROBOTS:
         return _erd() / EXAMPLE_ROBOTS[name][0]
     path = Path(name)
-    if path.suffix.lower() != ".urdf" or not path.is_file():
+    if path.suffix.lower() not in (".urdf", ".xml") or not path.is_file():
         raise InputError(
-            f"{name}: not a URDF file nor an example-robot-data robot ({', '.join(sorted(EXAMPLE_ROBOTS))})"
+            f"{name}: not a URDF or MJCF file nor an example-robot-data robot ({', '.join(sorted(EXAMPLE_ROBOTS))})"
         )
     return path
+
+
+def _load(path: Path) -> tuple[mujoco.MjSpec, pin.Model]:
+    """The robot in MuJoCo's spec (to add to) and in Pinocchio, from the same text: a URDF's
+    with its meshes dropped, or an MJCF's as MuJoCo reads it (every body needs an <inertial>:
+    Pinocchio counts only those, NOTES.md)."""
+    if path.suffix.lower() == ".urdf":
+        text = _urdf_without_meshes(path)
+        return mujoco.MjSpec.from_string(text), pin.buildModelFromXML(text)
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as e:  # MuJoCo raises ValueError with its parser's message
+        raise InputError(f"{path}: MuJoCo cannot read it: {str(e).splitlines()[0]}") from None
+    return spec, _pinocchio_from_mjcf_text(spec.to_xml(), path.parent)
 
 
 def _per_joint(name: str, values: Sequence[float] | None, n: int) -> np.ndarray:
@@ -89,10 +111,9 @@ def compose(
     joint_coulomb: Sequence[float] | None = None,
     friction: float = 0.0,
 ) -> Robot:
-    """The robot (``urdf_path``) with the tool and the surface, in both engines."""
-    path = urdf_path(robot)
-    text = _urdf_without_meshes(path)
-    spec = mujoco.MjSpec.from_string(text)
+    """The robot (``robot_path``) with the tool and the surface, in both engines."""
+    path = robot_path(robot)
+    spec, pm = _load(path)
     link = spec.body(tool.link)
     if link is None:
         raise InputError(f"{path}: no link named {tool.link!r} (the tool's)")
@@ -128,7 +149,8 @@ def compose(
     except Exception as e:
         raise InputError(f"{path}: MuJoCo cannot compile the scene: {str(e).splitlines()[0]}") from None
     _check_hinges(mj, path)
-    pm = pin.buildModelFromXML(text)
+    if pm.nv != mj.nv:
+        raise InputError(f"{path}: Pinocchio sees {pm.nv} joints, MuJoCo {mj.nv}")
     pm.gravity.linear = np.array(mj.opt.gravity)
     if not pm.existFrame(tool.link):
         raise InputError(f"{path}: Pinocchio has no frame {tool.link!r}")

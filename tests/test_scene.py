@@ -191,6 +191,7 @@ def test_bad_scene_keys_are_one_line_errors(tmp_path, capsys) -> None:
     bad = {
         "surface.centre=[0.4, 0.0]": "surface.centre: only for the MJCF planar arm",
         'robot.tool_link="nope"': "robot.name",
+        'robot.name="nope.xml"': "robot.name: nope.xml: not a URDF or MJCF file",
         "surface.radius=0.001": "surface.radius",
         "task.q_guess=[0.0, 1.0]": "task.q_guess",
         "task.start=[0.5, 0.0]": "task.start",
@@ -202,6 +203,96 @@ def test_bad_scene_keys_are_one_line_errors(tmp_path, capsys) -> None:
         with pytest.raises(Exception) as e:
             build(load("ur5-sphere-gpi", [override]))
         assert key in str(e.value) and "\n" not in str(e.value), (override, str(e.value))
+
+
+ARM3 = """<mujoco model="arm3">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="1e-4"/>
+  <default><geom contype="0" conaffinity="0"/></default>
+  <worldbody>
+    <body name="base" pos="0 0 0.1">
+      <joint name="yaw" type="hinge" axis="0 0 1"/>
+      <inertial pos="0 0 0.05" mass="2.0" diaginertia="0.01 0.01 0.005"/>
+      <body name="upper" pos="0 0 0.1">
+        <joint name="shoulder" type="hinge" axis="0 1 0"/>
+        <inertial pos="0.15 0 0" mass="1.5" diaginertia="0.002 0.012 0.012"/>
+        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02"/>
+        <body name="fore" pos="0.3 0 0">
+          <joint name="elbow" type="hinge" axis="0 1 0"/>
+          <inertial pos="0.125 0 0" mass="0.8" diaginertia="0.001 0.005 0.005"/>
+          <geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.015"/>
+          <body name="hand" pos="0.25 0 0">
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.0001 0.0001 0.0001"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+ARM3_PLANE = """description = "A 3-joint MJCF arm on a plane"
+[robot]
+name = "arm3.xml"
+tool_link = "hand"
+tool_offset = [0.0, 0.0, -0.05]
+[model]
+joint_damping = [0.5, 0.5, 0.3]
+joint_coulomb = [0.1, 0.1, 0.05]
+[surface]
+kind = "plane"
+position = [0.4, 0.0, 0.05]
+normal = [0.0, 0.0, 1.0]
+[simulation]
+physics_dt_s = 1e-4
+control_dt_s = 1e-4
+record_every = 10
+duration_s = 1.5
+[task]
+start = [0.35, -0.1, 0.05]
+end = [0.35, 0.1, 0.05]
+tf_s = 1.5
+orientation = "free"
+q_guess = [0.0, 0.8, 1.2]
+[force]
+profile = "constant"
+value_N = 10.0
+[sensors]
+force_sensor = false
+[estimator]
+name = "gpi"
+[estimator.params]
+Lambda = 50.0
+initial_normal = [0.0, 0.0, 1.0]
+[controller]
+name = "hybrid"
+force_source = "estimator"
+normal_source = "estimator"
+[controller.params]
+Kp = 1000.0
+Kv = 10.0
+Ki = 990.0
+kFi = 0.5
+"""
+
+
+def test_an_mjcf_robot_on_a_plane(tmp_path) -> None:
+    """Any MJCF robot: a 3-joint arm (3 joints for 3 task coordinates: eq. (18) with the square
+    Jacobian), composed with a tool and a plane, checked against Pinocchio, run on both paths."""
+    (tmp_path / "arm3.xml").write_text(ARM3)
+    (tmp_path / "arm3-plane.toml").write_text(ARM3_PLANE)
+    sc = load(str(tmp_path / "arm3-plane.toml"))
+    sim = build(sc)
+    assert sim.robot.n == 3 and sim.surface.dim == 3
+    assert compare(sim.robot, states=20).ok(TOLERANCE)
+    fast = sim.run()
+    python = build(load(str(tmp_path / "arm3-plane.toml"), ['simulation.loop="python"'])).run()
+    assert fast.fast_path and not python.fast_path
+    assert fast.status == python.status == "ok"
+    for key in fast.series:
+        assert np.array_equal(fast.series[key], python.series[key], equal_nan=True), key
+    m = fast.metrics
+    assert m["contact_lost_s"] == 0.0 and m["rms_force_error_N"] < 2.0 and m["rms_position_error_m"] < 1e-3, m
 
 
 UR5 = ["ur5-sphere-gpi", "ur5-sphere-levant", "ur5-plane-gpi", "ur5-plane-levant"]
