@@ -72,8 +72,10 @@ def write_series(series: dict[str, np.ndarray], out: Path, csv_too: bool = True)
     for name, a in series.items():
         if a.ndim == 1:
             columns.append((name, a))
-        else:
-            columns.extend((f"{name}[{i}]", a[:, i]) for i in range(a.shape[1]))
+            continue
+        # one column per component: name[i], or name[i][j] for a series of matrices (the joints)
+        for index in np.ndindex(*a.shape[1:]):
+            columns.append((name + "".join(f"[{i}]" for i in index), a[(slice(None), *index)]))
 
     def write_csv(p: Path) -> None:
         with open(p, "w", newline="") as f:

@@ -67,8 +67,15 @@ def test_run_writes_metrics_series_and_figures(tmp_path: Path) -> None:
     assert m["rms_force_estimate_error_N"] is not None  # GPI estimates the force
     z = np.load(out / "timeseries.npz")
     assert len(z["t_s"]) == 301 and z["qdot_hat_rad_s"].shape == (301, 2)
-    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert "t_s" in header and "qdot_hat_rad_s[1]" in header
+    lines = (out / "timeseries.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert "t_s" in header and "qdot_hat_rad_s[1]" in header and "joints_m[1][2]" in header
+    # one number per cell, one column per component of every series (the joints' n x 3 too)
+    assert len(header) == sum(int(np.prod(z[k].shape[1:])) for k in z.files)
+    assert all(float(v) == float(v) or v == "nan" for v in lines[1].split(","))
+    assert np.allclose(
+        [float(v) for v in lines[-1].split(",")][header.index("joints_m[1][2]")], z["joints_m"][-1, 1, 2]
+    )
     assert {p.stem for p in (out / "figures").glob("*.png")} == FIGURES
     assert json.loads((out / "scenario.json").read_text())["simulation.duration_s"] == 0.3
     assert (out / "recording.rrd").stat().st_size > 0  # every run writes a recording by default
