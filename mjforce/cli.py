@@ -402,6 +402,63 @@ def _count(minimum: int):
     return parse
 
 
+def _positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
+def _cmd_stability(args: argparse.Namespace) -> int:
+    """The GPI scheme's loop in contact, linearised along the scenario's plan (mjforce.stability)."""
+    import numpy as np
+
+    from mjforce.build import build
+    from mjforce.scenario import load
+    from mjforce.stability import critical_Lambda, normal_gain, plan_postures, predict, scheme
+
+    sc = load(args.scenario, args.set)
+    sim = build(sc)
+    try:
+        gpi, hybrid, source = scheme(sim)
+    except ValueError as e:
+        key = "estimator.name" if sc["estimator.name"] != "gpi" else "controller.name"
+        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
+    dyn, surf, dt = sim.robot.dynamics, sim.surface, sim.config.control_dt_s
+    cfg = sim.config
+    times = np.arange(cfg.t_eval_s, cfg.duration_s + 1e-9, args.every)
+    postures = sim.task.table(times).qd
+    kv = float(np.mean(np.atleast_1d(hybrid.Kv)))
+    print(f"{sc.name}: GPI p = {gpi.p}, Lambda = {gpi.Lambda}, Kp = {hybrid.Kp}, Kv = {hybrid.Kv}, Ki = {hybrid.Ki}, "
+          f"kFi = {hybrid.kFi}, force from the {source}; control period {dt:g} s")  # fmt: skip
+    print(f"{'t [s]':>6} {'a [1/s]':>8} {'slowest mode s [1/s]':>24} {'least damped':>22} {'stable':>7}")
+    worst = None
+    for t, q in zip(times, postures, strict=True):
+        p = predict(dyn, surf, q, gpi, hybrid, dt, source)
+        ld = p.least_damped
+        a = normal_gain(dyn, surf, q, kv)
+        s0 = p.slowest.s
+        print(f"{t:6.2f} {a:8.1f} {s0.real:+11.4f} {s0.imag:+11.4f}j {ld.frequency_hz:8.3f} Hz, {ld.damping:+7.3f} "
+              f"{'yes' if p.stable else 'NO':>7}")  # fmt: skip
+        if worst is None or ld.damping < worst[1]:
+            worst = (t, ld.damping, ld.frequency_hz, p.stable)
+    qs = plan_postures(sim)
+    crit = critical_Lambda(dyn, surf, qs, gpi, hybrid, dt, source)
+    crit_c = critical_Lambda(dyn, surf, qs, gpi, hybrid, None, source)
+    t, z, f, _ = worst
+    print(f"least damped along the plan: {z:+.3f} at {f:.3f} Hz, t = {t:.2f} s")
+    print(f"critical Lambda (the same on every joint) along the plan: {crit:.4g} at {dt:g} s, {crit_c:.4g} in "
+          "continuous time")  # fmt: skip
+    stable = all(predict(dyn, surf, q, gpi, hybrid, dt, source).stable for q in qs)
+    print(f"predicted: {'stable' if stable else 'UNSTABLE'} along the plan (linearised; joint Coulomb friction, "
+          "eq. (20) and the clutch left out: README)")  # fmt: skip
+    return EXIT_OK
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with mjforce's one-line errors (exit 2), for the subcommands too."""
 
@@ -455,6 +512,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="write into an existing study folder, from scratch")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_sweep)
+
+    st = sub.add_parser("stability", help="the GPI scheme's loop in contact, linearised along a scenario's plan")
+    st.add_argument("scenario", help="a built-in scenario name or a .toml file (gpi with hybrid)")
+    st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key (repeatable)")
+    st.add_argument("--every", type=_positive_float, default=0.5, help="seconds between the postures shown")
+    st.set_defaults(func=_cmd_stability)
 
     ls = sub.add_parser("list", help="built-in scenarios, installed estimators and controllers")
     ls.set_defaults(func=_cmd_list)

@@ -39,7 +39,7 @@ from scipy.linalg import expm, null_space
 from mjforce.controllers.hybrid import HybridConfig
 from mjforce.dynamics import Dynamics
 from mjforce.estimators.gpi import GPIConfig, discretize, hurwitz_gains
-from mjforce.surface import Circle
+from mjforce.surface import Surface
 
 if TYPE_CHECKING:
     from mjforce.simulation import Simulation
@@ -124,16 +124,17 @@ class _Loop:
     gains: np.ndarray
 
 
-def _loop(dyn: Dynamics, surface: Circle, q: np.ndarray, gpi: GPIConfig, hybrid: HybridConfig) -> _Loop:
+def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid: HybridConfig) -> _Loop:
     n = dyn.n
-    H, J = dyn.mass_matrix(q), dyn.tip_jacobian(q)[:2]
-    normal = surface.normal(dyn.tip_position(q)[:2])  # J_phix, outward
+    d = surface.dim
+    H, J = dyn.mass_matrix(q), dyn.tip_jacobian(q)[:d]
+    normal = surface.normal(dyn.tip_position(q)[:d])  # J_phix, outward
     Jphi = J.T @ normal  # eq. (30)
     Jphi_pinv = Jphi / (Jphi @ Jphi)  # eq. (31)
     Q = np.eye(n) - np.outer(Jphi_pinv, Jphi)  # eq. (32)
     Ki = _per_joint(hybrid.Ki, n)
     # eq. (19) at rest in contact: w_x = J^-T H z_1 = J_phix^T lambda, so |w_x| ~ J_phix . w_x
-    if n == 2:
+    if n == d:
         force_row = normal @ np.linalg.solve(J.T, H)
     else:
         force_row = normal @ np.linalg.solve(J @ J.T, J @ H)
@@ -260,7 +261,7 @@ def _discrete(lp: _Loop, dt: float, force_source: str) -> np.ndarray:
 
 def predict(
     dyn: Dynamics,
-    surface: Circle,
+    surface: Surface,
     q: np.ndarray,
     gpi: GPIConfig,
     hybrid: HybridConfig,
@@ -293,16 +294,17 @@ def normal_polynomial(a: float, Lambda: float) -> np.ndarray:
     return np.array([1.0, a + 4 * L, 4 * a * L + 6 * L**2, 4 * L**3, L**4])
 
 
-def normal_gain(dyn: Dynamics, surface: Circle, q: np.ndarray, Kv: float) -> float:
+def normal_gain(dyn: Dynamics, surface: Surface, q: np.ndarray, Kv: float) -> float:
     """a = Kv J_phi H^-1 J_phi^T / J_phi J_phi^T (1/s) at posture q."""
-    J = dyn.tip_jacobian(q)[:2]
-    Jphi = J.T @ surface.normal(dyn.tip_position(q)[:2])
+    d = surface.dim
+    J = dyn.tip_jacobian(q)[:d]
+    Jphi = J.T @ surface.normal(dyn.tip_position(q)[:d])
     return float(Kv * Jphi @ np.linalg.solve(dyn.mass_matrix(q), Jphi) / (Jphi @ Jphi))
 
 
 def least_stable(
     dyn: Dynamics,
-    surface: Circle,
+    surface: Surface,
     postures: np.ndarray,
     gpi: GPIConfig,
     hybrid: HybridConfig,
@@ -318,7 +320,7 @@ def least_stable(
 
 def critical_Lambda(
     dyn: Dynamics,
-    surface: Circle,
+    surface: Surface,
     postures: np.ndarray,
     gpi: GPIConfig,
     hybrid: HybridConfig,

@@ -144,3 +144,20 @@ def test_gpi_rate_study_draws_the_boundary(tmp_path: Path) -> None:
         'scenario = "paper-levant-1khz"\ntheory = "gpi-stability"\n[axes]\n"simulation.duration_s" = [0.2]\n'
     )
     assert main(["sweep", str(bad), "--out", str(tmp_path / "o2")]) == 2
+
+
+def test_the_stability_command(capsys) -> None:
+    from mjforce.cli import main
+
+    assert main(["stability", "paper-gpi-1khz", "--every", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "predicted: UNSTABLE along the plan" in out
+    crit = float(out.split("along the plan: ")[2].split(" at ")[0])
+    assert 23.0 < crit < 24.0
+    assert main(["stability", "paper-gpi-1khz", "--set", "estimator.params.Lambda=50.0"]) == 0
+    assert "predicted: stable along the plan" in capsys.readouterr().out
+    assert main(["stability", "ur5-sphere-gpi", "--every", "5"]) == 0  # 6 joints, a 3-D surface
+    assert "predicted: stable" in capsys.readouterr().out
+    assert main(["stability", "paper-levant"]) == 2
+    err = capsys.readouterr().err
+    assert "estimator.name" in err and err.count("\n") == 1
