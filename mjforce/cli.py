@@ -15,8 +15,12 @@ import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mjforce.errors import InputError
+
+if TYPE_CHECKING:
+    from mjforce.sweep import LocalPool
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -291,7 +295,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return code
 
 
-def _sweep(args: argparse.Namespace, pool, workers: int) -> int:
+def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> int:
     from mjforce import study as studies
     from mjforce import sweep
     from mjforce.figures import study_figures

@@ -141,6 +141,7 @@ def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid
     # the constrained arm's multiplier: J_phi q'' = 0 in H q'' = tau - D q' + J_phi^T lambda
     Hinv = np.linalg.inv(H)
     c = -(Hinv @ Jphi) / (Jphi @ Hinv @ Jphi)
+    B = _range(Q)
     return _Loop(
         n=n,
         m=gpi.p + 2,
@@ -149,8 +150,8 @@ def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid
         D=dyn.D,
         Kp=_per_joint(hybrid.Kp, n),
         Kv=_per_joint(hybrid.Kv, n),
-        B=_range(Q),
-        BtQKi=_range(Q).T @ Q @ Ki,
+        B=B,
+        BtQKi=B.T @ Q @ Ki,
         kFi_dir=Jphi_pinv * hybrid.kFi,
         force_row=force_row,
         lam_sensor=(c, -(c @ dyn.D)),
