@@ -70,6 +70,14 @@ def clutch(t: float, clutch_time_s: float) -> float:
     return (s2 * s2) * (s2 * s2)  # products, not pow(): the same bits in compiled code
 
 
+def observer_gains(config: GPIConfig, n: int) -> np.ndarray:
+    """n x (p + 2): each joint's lambda_{p+1} .. lambda_0, the explicit gains or those of
+    (s + Lambda_j)^{p+2}."""
+    if config.gains is not None:
+        return np.tile(np.asarray(config.gains, dtype=float), (n, 1))
+    return np.array([hurwitz_gains(config.p, lam) for lam in per_joint("Lambda", config.Lambda, n)])
+
+
 def discretize(gains: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One joint's observer over one control period of dt s, exactly (the module's
     "Discretisation"): x_{k+1} = Phi x_k + g_u u_k + g_prev q_k + g_q q_{k+1}, with
@@ -148,12 +156,7 @@ class GPIObserver(Estimator):
             raise ValueError(
                 f"initial_normal must have {context.task_dim} entries (task space), got {len(config.initial_normal)}"
             )
-        if config.gains is not None:
-            gains = np.tile(np.asarray(config.gains, dtype=float), (n, 1))
-        else:
-            Lam = per_joint("Lambda", config.Lambda, n)
-            gains = np.array([hurwitz_gains(p, lam) for lam in Lam])
-        self.gains = gains  # n x (p+2): lambda_{p+1} .. lambda_0
+        self.gains = observer_gains(config, n)  # n x (p+2): lambda_{p+1} .. lambda_0
         m = p + 2
         self._m = m
         # one block per joint in a block-diagonal system: x_flat[j m + i] is state i of joint j,
@@ -161,7 +164,7 @@ class GPIObserver(Estimator):
         self._Phi = np.zeros((n * m, n * m))
         self._G = np.zeros((n * m, 3 * n))
         for j in range(n):
-            Phi, g_u, g_prev, g_q = discretize(gains[j], dt)
+            Phi, g_u, g_prev, g_q = discretize(self.gains[j], dt)
             rows = slice(j * m, (j + 1) * m)
             self._Phi[rows, rows] = Phi
             self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j] = g_u, g_prev, g_q

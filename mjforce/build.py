@@ -24,7 +24,7 @@ from mjforce.errors import InputError
 from mjforce.estimator import EstimatorContext
 from mjforce.ik import PathIK
 from mjforce.instruments import Actuators, Sensors
-from mjforce.model import MODELS_DIR, Robot, load_mjcf
+from mjforce.model import MODELS_DIR, Robot, load_mjcf, set_joint
 from mjforce.params import build_config
 from mjforce.scenario import Scenario
 from mjforce.simulation import SimConfig, Simulation
@@ -67,11 +67,16 @@ def load_scene(sc: Scenario) -> Robot:
     try:
         return compose(name, tool, _surface3(sc), sc["model.joint_damping"], sc["model.joint_coulomb"],
                        sc["surface.friction"])  # fmt: skip
-    except InputError as e:
+    except InputError as e:  # "<key>: <problem>" for the scenario's keys, else the robot file's problem
         msg = str(e)
         key = next((k for k in ("model.joint_damping", "model.joint_coulomb", "surface.radius") if msg.startswith(k)),
-                   "robot.name")  # fmt: skip
-        raise InputError(f"{sc.where(key)}: {key}: {msg}") from None
+                   None)  # fmt: skip
+        said = msg if key is not None else f"robot.name: {msg}"
+        raise InputError(f"{sc.where(key or 'robot.name')}: {said}") from None
+
+
+class _Said(InputError):
+    """A problem that already names its file and key (not to be put under model.file)."""
 
 
 #: keys that belong to one kind of robot: a URDF robot's scene, or the MJCF planar arm
@@ -112,13 +117,9 @@ def load_model(sc: Scenario) -> Robot:
             if vals is None:
                 continue
             if len(vals) != len(joints):
-                raise InputError(f"{sc.where(key)}: {key}: {len(vals)} values for {len(joints)} joints")
+                raise _Said(f"{sc.where(key)}: {key}: {len(vals)} values for {len(joints)} joints")
             for j, val in zip(joints, vals, strict=True):
-                current = getattr(j, attr)
-                if np.ndim(current):  # MuJoCo 4: damping is (linear, higher-order terms); set the linear one
-                    setattr(j, attr, [float(val), *np.asarray(current)[1:]])
-                else:
-                    setattr(j, attr, float(val))
+                set_joint(j, attr, val)
         geom = spec.geom("surface")
         tip = spec.geom("tip")
         tip_r = float(tip.size[0]) if tip is not None else 0.0
@@ -127,9 +128,7 @@ def load_model(sc: Scenario) -> Robot:
                 geom.pos = [*sc["surface.centre"], geom.pos[2]]
             if sc["surface.radius"] is not None:
                 if sc["surface.radius"] <= tip_r:
-                    raise InputError(
-                        f"{sc.where('surface.radius')}: surface.radius: must exceed the tip radius {tip_r:g} m"
-                    )
+                    raise _Said(f"{sc.where('surface.radius')}: surface.radius: must exceed the tip radius {tip_r:g} m")
                 geom.size = [sc["surface.radius"] - tip_r, *geom.size[1:]]
         mu = sc["surface.friction"]
         for pair in spec.pairs:
@@ -138,6 +137,8 @@ def load_model(sc: Scenario) -> Robot:
 
     try:
         return load_mjcf(path, edit=edit)
+    except _Said:
+        raise
     except InputError as e:
         raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
 

@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mjforce.metrics import failed_or_lost
 from mjforce.surface import Circle, Surface
 
 TRUTH, ESTIMATE, REFERENCE = "tab:blue", "tab:orange", "tab:green"
@@ -222,7 +223,7 @@ def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Surface 
     return paths
 
 
-def _categories(rows: list[dict], a: str, metrics: tuple[str, ...], out: Path, value, bad) -> list[Path]:
+def _categories(rows: list[dict], a: str, metrics: tuple[str, ...], out: Path, value) -> list[Path]:
     """One axis of names (the scenarios of a study): per metric, one panel per name with each
     seed's value, their mean and +- one standard deviation, each on its own scale so that the
     spread over seeds shows beside values that differ by decades between the names."""
@@ -236,7 +237,7 @@ def _categories(rows: list[dict], a: str, metrics: tuple[str, ...], out: Path, v
             vals = np.array([value(r, key) for r in mine])
             ax.plot(seeds, vals, "o", ms=4, color=ESTIMATE)
             for r in mine:
-                if bad(r):
+                if failed_or_lost(r):
                     ax.plot(r["seed"], np.nanmin(vals) if np.isfinite(vals).any() else 0, "rx", ms=8)
             if np.isfinite(vals).any():
                 mu, sd = np.nanmean(vals), np.nanstd(vals)
@@ -300,16 +301,12 @@ def study_figures(
         v = r.get(key)
         return float(v) if isinstance(v, int | float) and r["status"] == "ok" else np.nan
 
-    def bad(r: dict) -> bool:  # diverged, failed, or out of contact beyond the default limit (0.2 s)
-        lost = r.get("contact_lost_s")
-        return r["status"] != "ok" or (isinstance(lost, int | float) and lost > 0.2)
-
     def log_scale(vals: np.ndarray) -> bool:
         vals = vals[np.isfinite(vals) & (vals > 0)]
         return vals.size > 1 and vals.max() / vals.min() >= 10
 
     if len(axes) == 1 and not all(isinstance(r[axes[0]], int | float) for r in rows):
-        return _categories(rows, axes[0], metrics, out, value, bad)
+        return _categories(rows, axes[0], metrics, out, value)
     if len(axes) == 1:
         a = axes[0]
         xs = sorted({r[a] for r in rows})
@@ -317,7 +314,7 @@ def study_figures(
             by = {x: [value(r, key) for r in rows if r[a] == x] for x in xs}
             mean = np.array([np.nanmean(v) if np.isfinite(v).any() else np.nan for v in by.values()])
             spread = np.array([np.nanstd(v) if np.isfinite(v).any() else np.nan for v in by.values()])
-            marked = [x for x in xs if any(r[a] == x and bad(r) for r in rows)]
+            marked = [x for x in xs if any(r[a] == x and failed_or_lost(r) for r in rows)]
             fig, ax = plt.subplots(figsize=(7, 4))
             ax.errorbar(xs, mean, yerr=spread if np.nanmax(spread, initial=0) > 0 else None, marker="o", capsize=3)
             if marked:
@@ -351,7 +348,7 @@ def study_figures(
                 vals = [value(r, key) for r in cell]
                 if np.isfinite(vals).any():
                     grid[i, j] = np.nanmean(vals)
-                marks[i, j] = any(bad(r) for r in cell)
+                marks[i, j] = any(failed_or_lost(r) for r in cell)
         fig, ax = plt.subplots(figsize=(7, 5))
         finite = grid[np.isfinite(grid)]
         norm = None

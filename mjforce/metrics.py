@@ -23,6 +23,18 @@ TARGET_RMS_FORCE_ERROR_N = 2.0
 TARGET_RMS_POSITION_ERROR_M = 1e-3
 
 
+#: out of contact longer than this in all, a study point is drawn as failed (the default
+#: simulation.contact_loss_limit_s)
+STUDY_CONTACT_LOSS_S = 0.2
+
+
+def failed_or_lost(m: dict) -> bool:
+    """True if a run (its metrics.json, or a results.csv row) did not end ok, or was out of
+    contact for more than STUDY_CONTACT_LOSS_S: the points a study's maps mark."""
+    lost = m.get("contact_lost_s")
+    return m.get("status") != "ok" or (isinstance(lost, int | float) and lost > STUDY_CONTACT_LOSS_S)
+
+
 def meets_targets(m: dict) -> bool:
     """True if a run's metrics (metrics.json) meet the task's targets and it ended ok."""
 

@@ -114,6 +114,13 @@ class Robot:
         return self.dynamics.n
 
 
+def set_joint(joint: mujoco.MjsJoint, attr: str, value: float) -> None:
+    """Set a joint's damping or frictionloss in an MjSpec. MuJoCo 4's damping is a vector
+    (linear, higher-order terms): the value is its linear term, the others are kept."""
+    current = getattr(joint, attr)
+    setattr(joint, attr, [float(value), *np.asarray(current)[1:]] if np.ndim(current) else float(value))
+
+
 def _check_hinges(mj: mujoco.MjModel, source: Path) -> None:
     hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
     bad = [mj.joint(i).name for i in range(mj.njnt) if int(mj.jnt_type[i]) != hinge]

@@ -40,8 +40,10 @@ from mjforce.model import (
     _check_hinges,
     _pinocchio_from_mjcf_text,
     _urdf_without_meshes,
+    set_joint,
 )
 from mjforce.model import example_robot_data_dir as _erd
+from mjforce.params import per_joint
 from mjforce.surface import Surface3
 
 #: the paper model's contact and joint-friction tuning (models/two_link_surface.xml)
@@ -92,15 +94,12 @@ def _load(path: Path) -> tuple[mujoco.MjSpec, pin.Model]:
     return spec, _pinocchio_from_mjcf_text(spec.to_xml(), path.parent)
 
 
-def _per_joint(name: str, values: Sequence[float] | None, n: int) -> np.ndarray:
-    if values is None:
-        return np.zeros(n)
-    v = np.asarray(values, dtype=float)
-    if v.size == 1:
-        return np.full(n, float(v[0]))
-    if v.shape != (n,):
-        raise InputError(f"{name}: {v.size} values for {n} joints")
-    return v
+def _per_joint(key: str, values: Sequence[float] | None, n: int) -> np.ndarray:
+    """A scenario key's one number or one per joint (none: zero), as mjforce.params reads it."""
+    try:
+        return per_joint(key, 0.0 if values is None else list(values), n)
+    except ValueError as e:  # "<key> must be ...": said as "<key>: must be ..."
+        raise InputError(f"{key}: {str(e).removeprefix(key).strip()}") from None
 
 
 def compose(
@@ -137,9 +136,8 @@ def compose(
     D = _per_joint("model.joint_damping", joint_damping, n)
     Fc = _per_joint("model.joint_coulomb", joint_coulomb, n)
     for j, d, c in zip(joints, D, Fc, strict=True):
-        current = j.damping
-        j.damping = [float(d), *np.asarray(current)[1:]] if np.ndim(current) else float(d)
-        j.frictionloss = float(c)
+        set_joint(j, "damping", d)
+        set_joint(j, "frictionloss", c)
         j.solref_friction, j.solimp_friction = list(SOLREF_FRICTION), list(SOLIMP_FRICTION)
         spec.add_actuator(name=f"tau_{j.name}", target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
     spec.worldbody.add_light(pos=[0, 0, 2.5], dir=[0, 0, -1])

@@ -29,6 +29,7 @@ A discrete loop is stable when every eigenvalue z of its one-period map has
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -38,7 +39,8 @@ from scipy.linalg import expm, null_space
 
 from mjforce.controllers.hybrid import HybridConfig
 from mjforce.dynamics import Dynamics
-from mjforce.estimators.gpi import GPIConfig, discretize, hurwitz_gains
+from mjforce.estimators.gpi import GPIConfig, discretize, observer_gains
+from mjforce.params import per_joint
 from mjforce.surface import Surface
 
 if TYPE_CHECKING:
@@ -93,16 +95,14 @@ class Prediction:
         return min(oscillating, key=lambda m: m.damping) if oscillating else self.slowest
 
 
-def _gains(gpi: GPIConfig, n: int) -> np.ndarray:
-    """n x (p + 2): each joint's lambda_{p+1} .. lambda_0, as the observer takes them."""
-    if gpi.gains is not None:
-        return np.tile(np.asarray(gpi.gains, dtype=float), (n, 1))
-    lam = np.broadcast_to(np.asarray(gpi.Lambda, dtype=float), (n,))
-    return np.array([hurwitz_gains(gpi.p, float(v)) for v in lam])
+def _gain_matrix(name: str, v: float | tuple[float, ...], n: int) -> np.ndarray:
+    """A diagonal gain of eq. (29), from one number or one per joint."""
+    return np.diag(per_joint(name, v, n))
 
 
-def _per_joint(v: float | tuple[float, ...], n: int) -> np.ndarray:
-    return np.diag(np.broadcast_to(np.asarray(v, dtype=float), (n,)))
+def with_Lambda(gpi: GPIConfig, Lambda: float) -> GPIConfig:
+    """The observer's configuration with its pole set to Lambda on every joint (explicit gains dropped)."""
+    return dataclasses.replace(gpi, Lambda=Lambda, gains=None)
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid
     Jphi = J.T @ normal  # eq. (30)
     Jphi_pinv = Jphi / (Jphi @ Jphi)  # eq. (31)
     Q = np.eye(n) - np.outer(Jphi_pinv, Jphi)  # eq. (32)
-    Ki = _per_joint(hybrid.Ki, n)
+    Ki = _gain_matrix("Ki", hybrid.Ki, n)
     # eq. (19) at rest in contact: w_x = J^-T H z_1 = J_phix^T lambda, so |w_x| ~ J_phix . w_x
     if n == d:
         force_row = normal @ np.linalg.solve(J.T, H)
@@ -148,14 +148,14 @@ def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid
         N=null_space(Jphi[None, :]),
         H=H,
         D=dyn.D,
-        Kp=_per_joint(hybrid.Kp, n),
-        Kv=_per_joint(hybrid.Kv, n),
+        Kp=_gain_matrix("Kp", hybrid.Kp, n),
+        Kv=_gain_matrix("Kv", hybrid.Kv, n),
         B=B,
         BtQKi=B.T @ Q @ Ki,
         kFi_dir=Jphi_pinv * hybrid.kFi,
         force_row=force_row,
         lam_sensor=(c, -(c @ dyn.D)),
-        gains=_gains(gpi, n),
+        gains=observer_gains(gpi, n),
     )
 
 
@@ -335,8 +335,7 @@ def critical_Lambda(
     bracket. NaN if both ends are stable, inf if neither is."""
 
     def stable(lam: float) -> bool:
-        g = GPIConfig(p=gpi.p, Lambda=lam, clutch_time_s=gpi.clutch_time_s)
-        return least_stable(dyn, surface, postures, g, hybrid, dt, force_source)[0].stable
+        return least_stable(dyn, surface, postures, with_Lambda(gpi, lam), hybrid, dt, force_source)[0].stable
 
     lo, hi = bracket
     if stable(lo):
@@ -385,7 +384,7 @@ def least_damping(sim: Simulation, Lambda: float, postures: np.ndarray | None = 
     """The smallest damping ratio of any mode of the scenario's loop over its plan (or the
     postures given), with the observer pole set to Lambda; < 0: unstable somewhere."""
     gpi, hybrid, source = scheme(sim)
-    g = GPIConfig(p=gpi.p, Lambda=Lambda, clutch_time_s=gpi.clutch_time_s)
+    g = with_Lambda(gpi, Lambda)
     qs = plan_postures(sim) if postures is None else postures
     dyn, surf, dt = sim.robot.dynamics, sim.surface, sim.config.control_dt_s
     return min(min(m.damping for m in predict(dyn, surf, q, g, hybrid, dt, source).modes) for q in qs)
@@ -404,7 +403,7 @@ def study_theory(study: Study, rows: list[dict], fine: int = 60) -> tuple[list[d
     every larger one meets them). Returns (the rows of theory.csv, the figures' overlay:
     {"axis": LAMBDA_KEY, "lines": {label: {other value: Lambda}}})."""
     from mjforce.build import build
-    from mjforce.metrics import meets_targets
+    from mjforce.metrics import failed_or_lost, meets_targets
 
     others = [a.key for a in study.axes if a.key != LAMBDA_KEY and len(a.values) > 1]
     other = others[0] if len(others) == 1 else None
@@ -426,7 +425,7 @@ def study_theory(study: Study, rows: list[dict], fine: int = 60) -> tuple[list[d
             if z:
                 row[f"predicted_Lambda_damping_{z:g}"] = at
         mine = sorted((float(r[LAMBDA_KEY]), r) for r in rows if r.get(other) == value or other is None)
-        bad = [lam for lam, r in mine if r["status"] != "ok" or (r.get("contact_lost_s") or 0.0) > 0.2]
+        bad = [lam for lam, r in mine if failed_or_lost(r)]
         missing = [lam for lam, r in mine if not meets_targets(r)]
         row["simulated_largest_Lambda_failed"] = max(bad) if bad else math.nan
         row["simulated_largest_Lambda_missing_targets"] = max(missing) if missing else math.nan
