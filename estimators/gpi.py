@@ -294,9 +294,9 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
             x[j, :] = work[:m]
     q_prev[:] = q
     # for the next step's model term: C(q, q^2) q^2 + g(q) at this sample, computed by the loop
-    v_model = part(bus, L, S.V_MODEL, n)
+    q_model, v_model = part(bus, L, S.Q_MODEL, n), part(bus, L, S.V_MODEL, n)
     for j in range(n):
-        v_model[j] = x[j, 1]
+        q_model[j], v_model[j] = q[j], x[j, 1]
     H = part(bus, L, S.H, n * n).reshape(n, n)
     H_prev[:, :] = H
     s = _clutch(bus[L[S.T]], t_c)

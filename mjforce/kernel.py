@@ -17,8 +17,8 @@ no Python objects are made per step.
 computes once per control step with Pinocchio and shares: "H" (mass matrix),
 "J" (task rows of the tip Jacobian), "tip" (tip position), "g" (gravity) at
 the measured q, all before the estimator; and "bias", C(q, v) v + g(q) at the
-measured q and the velocity the estimator wrote to V_MODEL, computed after
-the estimator (for its next step).
+position and velocity the estimator wrote to Q_MODEL and V_MODEL in its last
+step, computed with the others, before its next step.
 
 Kernels are compiled with numba on first use and cached on disk
 (``cache=True``), so only the first run after an install pays the compilation.

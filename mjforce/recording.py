@@ -11,7 +11,7 @@ schemes of a ``compare`` sit side by side in one recording):
     world/surface                 the circle (static)
     world/tip_path/desired        the planned path (static)
     world/tip_path/actual         the path the tip took (static, at most 5000 points)
-    world/arm, world/joints       the links and joints at each step
+    world/arm, world/joints       the links and joints
     world/tip                     the tip point
     world/force/true|estimated    the contact force as an arrow (1 mm per N)
     world/normal/estimated        the estimated surface normal (3 cm long)
@@ -19,6 +19,11 @@ schemes of a ``compare`` sit side by side in one recording):
     velocity_error/joint<i>, torque/joint<i>
     force/desired|true|estimated|measured
     position_error/x|y|norm       tip minus desired, m
+
+The time series hold every recorded row; the 3-D scene (the world/ entities
+but the static ones) one row in every WORLD_PERIOD_S of simulated time (10 ms:
+a 100 Hz animation to scrub through), which halves the time a recording
+takes to write and shrinks its file, with nothing lost that a plot shows.
 
 A default blueprint is saved with the recording: the spatial view beside the
 time-series panels, truth and estimate in the same panel with fixed colours.
@@ -45,6 +50,7 @@ from mjforce.surface import Surface
 TIMELINE = "sim_time"
 SEND_BLOCK = 20_000  #: rows sent to Rerun at a time
 PATH_POINTS = 5_000  #: points at most in the drawn path of the tip
+WORLD_PERIOD_S = 0.01  #: the 3-D scene is sent at this period of simulated time (or every row, if sparser)
 LIVE_FLUSH_S = 10.0  #: the longest wait for a live viewer to take the data
 FORCE_SCALE_M_PER_N = 1e-3
 NORMAL_LENGTH_M = 0.03
@@ -216,6 +222,7 @@ class RunLogger:
         t0 = time.perf_counter()
         self.recorder, self.rec, self.p, self.dyn = recorder, recorder.rec, f"/{prefix}", dyn
         self.sent = 0
+        self.world_every = 0  # rows per 3-D scene row, known from the first two rows
         rec, p = self.rec, self.p
         # the planar arm's gravity is along -y; a 3-D robot's along -z
         up = (
@@ -279,7 +286,7 @@ class RunLogger:
     def _send_block(self, S: dict[str, np.ndarray], k1: int) -> None:
         k0 = self.sent
         t0 = time.perf_counter()
-        rec, p = self.rec, self.p
+        p = self.p
         sl = slice(k0, k1)
         times = rr.TimeColumn(TIMELINE, duration=S["t_s"][sl])
         for j in range(self.dyn.n):
@@ -299,9 +306,25 @@ class RunLogger:
             self._scalars(f"{p}/position_error/{c}", times, err[:, i])
         self._scalars(f"{p}/position_error/norm", times, np.linalg.norm(err, axis=1))
 
+        self._send_world(S, k0, k1)
+        self.sent = k1
+        self.recorder.seconds += time.perf_counter() - t0
+
+    def _send_world(self, S: dict[str, np.ndarray], k0: int, k1: int) -> None:
+        """The 3-D scene of rows [k0, k1): one row every WORLD_PERIOD_S (the rows k with
+        k % world_every == 0, so that blocks join up)."""
+        if self.world_every == 0:
+            t = S["t_s"]
+            self.world_every = max(1, round(WORLD_PERIOD_S / (t[1] - t[0]))) if k1 > 1 else 1
+        every = self.world_every
+        sl = slice(k0 + (-k0) % every, k1, every)
+        rec, p = self.rec, self.p
+        times = rr.TimeColumn(TIMELINE, duration=S["t_s"][sl])
         x = _3d(S["x_m"][sl])
         joints = S["joints_m"][sl]
-        rows = k1 - k0
+        rows = len(x)
+        if rows == 0:
+            return
         rec.send_columns(
             f"{p}/world/arm",
             indexes=[times],
@@ -317,8 +340,6 @@ class RunLogger:
         f_hat = S["force_hat_N"][sl, None] * FORCE_SCALE_M_PER_N
         self._arrow("force/estimated", times, x, _3d(S["normal_hat"][sl] * f_hat))
         self._arrow("normal/estimated", times, x, _3d(S["normal_hat"][sl] * NORMAL_LENGTH_M))
-        self.sent = k1
-        self.recorder.seconds += time.perf_counter() - t0
 
     def _arrow(self, leaf: str, times: rr.TimeColumn, origins: np.ndarray, vectors: np.ndarray) -> None:
         if np.all(np.isnan(vectors)):

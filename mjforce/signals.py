@@ -23,7 +23,7 @@ serves any number of joints n and task dimension d.
 | TAU_APPLIED | tau_applied_Nm | n | N m, what MuJoCo got at the period's first physics step |
 | TAU_PREV | - | n | the torque commanded for the last period |
 | H, J, TIP, G | - | n n, d n, d, n | model terms at Q_MEAS (Pinocchio; row-major) |
-| V_MODEL, BIAS | - | n | a velocity an estimator asks for; C(q, v) v + g(q) at (Q_MEAS, V_MODEL) |
+| Q_MODEL, V_MODEL, BIAS | - | n | (q, v) an estimator asks C(q, v) v + g(q) at; the loop's answer (next step) |
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ import numpy as np
 # signal indices into Layout.offsets (the recorded ones first, in this order)
 (T, Q, QDOT, X, JOINTS, F, PENETRATION, IN_CONTACT, NORMAL, Q_MEAS, F_MEAS, QD, QD_DOT, QD_DDOT, XD, F_D,
  QDOT_HAT, F_HAT, NORMAL_HAT, F_USED, NORMAL_USED, TAU, TAU_APPLIED,
- TAU_PREV, H, J, TIP, G, V_MODEL, BIAS) = range(30)  # fmt: skip
-N_SIGNALS = 30
+ TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS) = range(31)  # fmt: skip
+N_SIGNALS = 31
 #: Layout.offsets[N_JOINTS] is n, [DIM] is d, [RECORDED] the length of a recorded row
 N_JOINTS, DIM, RECORDED = N_SIGNALS, N_SIGNALS + 1, N_SIGNALS + 2
 
@@ -68,6 +68,7 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (J, "", lambda n, d: d * n),
     (TIP, "", lambda n, d: d),
     (G, "", lambda n, d: n),
+    (Q_MODEL, "", lambda n, d: n),
     (V_MODEL, "", lambda n, d: n),
     (BIAS, "", lambda n, d: n),
 )

@@ -14,17 +14,19 @@ Each control step k, at t_k = k * control_dt, runs the stages of
    uses are taken from their sources (sensor or estimator; the known surface
    or an estimator);
 5. the controller computes the torque;
-6. the run is checked (divergence, Ctrl-C, contact loss);
-7. the step is added to the metrics' sums and, one step in
-   ``record_every``, recorded, truth beside every estimate;
+6. record: the torque goes through the motor models to MuJoCo, the run is
+   checked (divergence, contact loss), the step is added to the metrics'
+   sums and, one step in ``record_every``, recorded, truth beside every
+   estimate;
+7. verdict: what the checks found, in words; Ctrl-C; whether the run ends;
 8. MuJoCo steps control_dt / physics_dt physics steps with the torque held.
 
 Every stage reads and writes one vector of the step's signals
 (``mjforce.signals``). The estimator and controller run either their
 ``update()`` (the Python path) or their compiled kernels (the fast path,
 ``mjforce.kernel``): the fast path is taken when both plugins offer a kernel,
-unless ``SimConfig.loop`` says otherwise. The other stages are the same on
-both paths.
+unless ``SimConfig.loop`` says otherwise; with two built-in kernels, stages
+3-6 run as one compiled call. The other stages are the same on both paths.
 """
 
 from __future__ import annotations
@@ -43,14 +45,15 @@ from mjforce.instruments import Actuators, Sensors
 from mjforce.metrics import CONTACT_GRACE_S, finish
 from mjforce.model import Robot
 from mjforce.signals import Layout
-from mjforce.stages import FORCE_SOURCES, NORMAL_SOURCES, Stages
+from mjforce.stages import FORCE_SOURCES, FUSED, NORMAL_SOURCES, Stages
 from mjforce.surface import Surface
 from mjforce.task import Task
 
 __all__ = ["CONTACT_GRACE_S", "FORCE_SOURCES", "LOOPS", "NORMAL_SOURCES", "Result", "SimConfig", "Simulation"]
 
 LOOPS = ("auto", "fast", "python")
-STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record")
+#: the stages a profile times, the fused one included (physics too)
+STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record", FUSED, "verdict")
 
 
 @dataclass(frozen=True)
@@ -179,12 +182,14 @@ class Simulation:
         self.controller.reset()
         st = Stages(self, fast, est_k, ctrl_k)
         st.stop = stop
-        stages = [st.sense, st.model_terms, st.estimate, st.sources, st.control, st.record]
+        named = st.stages()
+        stages = [f for _, f in named]
         physics = st.physics
         clock = time.perf_counter
-        spent = dict.fromkeys((*STAGES, "physics"), 0.0)
+        spent: dict[str, float] = {}
         if profile is not None:
-            stages = [_timed(f, spent, name) for f, name in zip(stages, STAGES, strict=True)]
+            spent = dict.fromkeys([*(name for name, _ in named), "physics"], 0.0)
+            stages = [_timed(f, spent, name) for name, f in named]
             physics = _timed(physics, spent, "physics")
         N, k_done = st.N, -1
         wall0 = clock()

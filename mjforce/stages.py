@@ -2,12 +2,21 @@
 
 Each stage reads the step vector (``mjforce.signals``) and writes its own
 signals into it; data flows one way: sensors, model terms, estimator,
-references, sources, controller, check, record, then physics. ``Stages``
-holds what one run needs (MuJoCo's data, the plugins or their kernels, the
-noise and references ahead of time, the record) and gives each stage as a
-method taking the control step k. The estimator and controller stages come
-in two forms, the plugin's ``update()`` (the Python path) or its compiled
-kernel (the fast path); every other stage is the same on both paths.
+sources, controller, record, verdict, then physics. ``Stages`` holds what one
+run needs (MuJoCo's data, the plugins or their kernels, the noise and
+references ahead of time, the record) and gives each stage as a method
+taking the control step k.
+
+The estimator and controller stages come in two forms, the plugin's
+``update()`` (the Python path) or its compiled kernel (the fast path); every
+other stage is the same on both paths. The compiled stages take the run's
+memory as two vectors (``mjforce.arena``: the arena of the run's own arrays,
+and one view of MuJoCo's), because each array handed to a compiled function
+costs about 0.09 us a call. When both plugins are built-ins
+(``mjforce.dispatch``), the fast path goes one step further: the estimator,
+sources, controller and record stages run as one compiled call (``step``),
+the same compiled stages in the same order, so the result is the same to the
+bit (tests/test_fast_path.py).
 
 Only this module and ``mjforce.sensors`` touch MuJoCo.
 """
@@ -15,13 +24,16 @@ Only this module and ``mjforce.sensors`` touch MuJoCo.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
+from mjforce import dispatch
 from mjforce import signals as S
+from mjforce.arena import mujoco_view, pack, piece
 from mjforce.controller import ControlInput, Reference
 from mjforce.estimator import GroundTruth, Measurement
 from mjforce.instruments import apply, command, measure
@@ -46,73 +58,54 @@ _BAD_STATE_NAMES = (
 )
 _BAD_STATE = np.array([int(w) for w in _BAD_STATE_NAMES])
 
+# the arena's parts (``mjforce.arena``), in this order
+(BUS, SURFACE, SENSORS, SENSOR_STATE, ACTUATORS, ACTUATOR_STATE, ACC, LOSS, COUNTS, CONTACT, SETTINGS,
+ EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE) = range(15)  # fmt: skip
+N_PARTS = 15
+#: the name of the fused stage, in a profile
+FUSED = "estimator..record (one call)"
+#: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
+MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_SENSOR = range(N_PARTS + 1, N_PARTS + 7)
+#: the SETTINGS part: the run's numbers the compiled stages read (numbers of kinds as floats)
+DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, EST_KIND, CTRL_KIND = range(10)
+
 
 @jit
-def _sense(
-    bus: np.ndarray,
-    L: np.ndarray,
-    qpos: np.ndarray,
-    qvel: np.ndarray,
-    tip: np.ndarray,
-    anchors: np.ndarray,
-    k: int,
-    contact: np.ndarray,
-    noise: np.ndarray,
-    i: int,
-    dt: float,
-    sensors: np.ndarray,
-    sensor_state: np.ndarray,
-    surface: np.ndarray,
-) -> None:
+def _sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise: np.ndarray, k: int, i: int) -> None:
     """MuJoCo's truth into the step vector and the true normal at MuJoCo's tip point; then
-    what the estimator sees, through the sensor models (``mjforce.instruments.measure``).
-    contact = MuJoCo's contact sensor's data (``mjforce.model.CONTACT_SENSOR_DATA``: found,
-    the contact-frame force, dist), or the same filled in from the contact list."""
+    what the estimator sees, through the sensor models (``mjforce.instruments.measure``). The
+    contact is MuJoCo's contact sensor's data (``mjforce.model.CONTACT_SENSOR_DATA``: found,
+    the contact-frame force, dist), or the same filled in from the contact list (CONTACT)."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
     n, d = L[S.N_JOINTS], L[S.DIM]
-    bus[L[S.T]] = k * dt
+    contact = mj[A[MJ_SENSOR] : A[MJ_SENSOR] + 5] if s[FROM_SENSOR] != 0.0 else piece(arena, A, CONTACT)
+    bus[L[S.T]] = k * s[DT]
     active = contact[0] > 0.0
     bus[L[S.F]] = contact[1] if active else 0.0
     bus[L[S.PENETRATION]] = -contact[4] if active else 0.0
     bus[L[S.IN_CONTACT]] = 1.0 if active else 0.0
     q, qdot = part(bus, L, S.Q, n), part(bus, L, S.QDOT, n)
     for j in range(n):
-        q[j], qdot[j] = qpos[j], qvel[j]
+        q[j], qdot[j] = mj[A[MJ_QPOS] + j], mj[A[MJ_QVEL] + j]
     x = part(bus, L, S.X, d)
     for a in range(d):
-        x[a] = tip[a]
+        x[a] = mj[A[MJ_TIP] + a]
     joints = part(bus, L, S.JOINTS, 3 * n)
-    for j in range(n):
-        for a in range(3):
-            joints[3 * j + a] = anchors[j, a]
+    for j in range(3 * n):
+        joints[j] = mj[A[MJ_ANCHORS] + j]
+    surface = piece(arena, A, SURFACE)
     unit_normal(surface, x, part(bus, L, S.NORMAL, d))
-    measure(bus, L, sensors, sensor_state, noise, i)
+    measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
 
 
 @jit
-def _sources(bus: np.ndarray, L: np.ndarray, refs: np.ndarray, i: int, modes: np.ndarray, surface: np.ndarray) -> None:
-    """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
-    force and normal the controller uses, from the source the scenario names:
-    modes = [force: 0 sensor, 1 estimator, 2 none; normal: 0 surface (at the model's tip), 1 estimator, 2 none]."""
-    d = L[S.DIM]
-    a = L[S.QD]
-    for c in range(refs.shape[1]):
-        bus[a + c] = refs[i, c]
-    fm = modes[0]
-    bus[L[S.F_USED]] = bus[L[S.F_MEAS]] if fm == 0 else bus[L[S.F_HAT]] if fm == 1 else np.nan
-    out = part(bus, L, S.NORMAL_USED, d)
-    if modes[1] == 0:
-        unit_normal(surface, part(bus, L, S.TIP, d), out)
-    elif modes[1] == 1:
-        out[:] = part(bus, L, S.NORMAL_HAT, d)
-    else:
-        out[:] = np.nan
-
-
-@jit
-def _terms(bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np.ndarray, g: np.ndarray) -> None:
+def _terms(
+    bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np.ndarray, g: np.ndarray, bias: np.ndarray
+) -> None:
     """Pinocchio's terms into the step vector (those given: an empty array is a term not asked
     for): H with its lower triangle from the upper (as Dynamics.mass_matrix), the tip
-    Jacobian's d task rows, the tip's d coordinates, g."""
+    Jacobian's d task rows, the tip's d coordinates, g, and C(q, v) v + g(q) at the estimator's
+    (Q_MODEL, V_MODEL)."""
     n, d = L[S.N_JOINTS], L[S.DIM]
     if H.size:
         out = part(bus, L, S.H, n * n).reshape(n, n)
@@ -128,6 +121,43 @@ def _terms(bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np
         part(bus, L, S.TIP, d)[:] = tip[:d]
     if g.size:
         part(bus, L, S.G, n)[:] = g
+    if bias.size:
+        part(bus, L, S.BIAS, n)[:] = bias
+
+
+@jit
+def _terms_in(
+    arena: np.ndarray,
+    A: np.ndarray,
+    L: np.ndarray,
+    H: np.ndarray,
+    J: np.ndarray,
+    tip: np.ndarray,
+    g: np.ndarray,
+    bias: np.ndarray,
+) -> None:
+    _terms(piece(arena, A, BUS), L, H, J, tip, g, bias)
+
+
+@jit
+def _sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i: int) -> None:
+    """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
+    force and normal the controller uses, from the source the scenario names: force 0 sensor,
+    1 estimator, 2 none; normal 0 surface (at the model's tip), 1 estimator, 2 none."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    d = L[S.DIM]
+    a = L[S.QD]
+    for c in range(refs.shape[1]):
+        bus[a + c] = refs[i, c]
+    fm = s[FORCE_MODE]
+    bus[L[S.F_USED]] = bus[L[S.F_MEAS]] if fm == 0.0 else bus[L[S.F_HAT]] if fm == 1.0 else np.nan
+    out = part(bus, L, S.NORMAL_USED, d)
+    if s[NORMAL_MODE] == 0.0:
+        unit_normal(piece(arena, A, SURFACE), part(bus, L, S.TIP, d), out)
+    elif s[NORMAL_MODE] == 1.0:
+        out[:] = part(bus, L, S.NORMAL_HAT, d)
+    else:
+        out[:] = np.nan
 
 
 #: what _post returns: nothing to say, a state or estimate not finite, a joint too fast, the
@@ -190,6 +220,49 @@ def _post(
     return code
 
 
+@jit
+def _record(
+    arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, rec: np.ndarray, mujoco_time: float
+) -> int:
+    """After the controller: the torque through the motor models (unless ideal), then ``_post``."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    n = L[S.N_JOINTS]
+    ctrl = mj[A[MJ_CTRL] : A[MJ_CTRL] + n]
+    ideal = s[IDEAL] != 0.0
+    if not ideal:
+        act, act_state = piece(arena, A, ACTUATORS), piece(arena, A, ACTUATOR_STATE)
+        command(bus, L, act, act_state)
+        apply(bus, L, act, act_state, ctrl, True)
+    return _post(bus, L, piece(arena, A, ACC), s[T_EVAL], s[VMAX], piece(arena, A, LOSS), ctrl, ideal, rec,
+                 piece(arena, A, COUNTS), mujoco_time, s[PHYSICS_DT])  # fmt: skip
+
+
+@jit
+def _step(
+    arena: np.ndarray,
+    A: np.ndarray,
+    L: np.ndarray,
+    mj: np.ndarray,
+    refs: np.ndarray,
+    rec: np.ndarray,
+    H: np.ndarray,
+    J: np.ndarray,
+    tip: np.ndarray,
+    g: np.ndarray,
+    bias: np.ndarray,
+    i: int,
+    mujoco_time: float,
+) -> int:
+    """The fused stages of two built-in plugins, in the loop's order: the model terms into the
+    step vector, the estimator, the sources, the controller, the record; returns _post's code."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    _terms(bus, L, H, J, tip, g, bias)
+    dispatch.call(int(s[EST_KIND]), bus, L, piece(arena, A, EST_PARAMS), piece(arena, A, EST_STATE))
+    _sources(arena, A, L, refs, i)
+    dispatch.call(int(s[CTRL_KIND]), bus, L, piece(arena, A, CTRL_PARAMS), piece(arena, A, CTRL_STATE))
+    return _record(arena, A, L, mj, rec, mujoco_time)
+
+
 class Stages:
     """One run's stages over the step vector; ``Simulation.run`` calls them in order."""
 
@@ -199,15 +272,11 @@ class Stages:
         self.m, self.d = robot.mj, sim.data
         self.lay = sim.layout
         self.L = self.lay.offsets
-        self.bus = self.lay.new()
         n = robot.n
         self.n, self.dt, self.N = n, cfg.control_dt_s, cfg.steps + 1
         self.rec = np.full((sim.record_rows, self.lay.recorded), np.nan)
-        self.acc = accumulator(n)
         self.status, self.reason, self.last = "ok", "", False
         self.warnings: list[str] = []
-        self.loss = np.array([0.0, cfg.contact_loss_limit_s, float(sim.task.in_contact), cfg.control_dt_s, 0.0])
-        self.surface = sim.surface.kernel_params() if sim.surface is not None else np.array([-1.0])
         self.modes = np.array([FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source)])
         # the model terms to compute each step: what the kernels read, and the tip for a known surface
         terms: set[str] = set()
@@ -216,60 +285,92 @@ class Stages:
         if cfg.normal_source == "surface":
             terms.add("tip")
         self.bias = "bias" in terms
-        self.terms = terms - {"bias"}
+        self.terms = terms
         self.want = tuple(name in terms for name in ("H", "J", "tip", "g"))
         self.none, self.none1 = np.zeros((0, 0)), np.zeros(0)  # a term not asked for
+        self.model_out = (self.none, self.none, self.none1, self.none1, self.none1)
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
-        # MuJoCo's arrays, taken once (views stay valid: the data is never reallocated)
         self.qpos, self.qvel, self.ctrl = self.d.qpos, self.d.qvel, self.d.ctrl
-        self.tip_xpos, self.xanchor = self.d.site_xpos[robot.tip_site], self.d.xanchor
         self.geoms = (
             robot.surface_geom,
             robot.tip_geom,
             only_pair_collides(self.m, robot.surface_geom, robot.tip_geom),
         )
-        # the contact as MuJoCo's sensor writes it (a view: read in the compiled stage, no Python
-        # per step), or, where that sensor would miss contacts, filled from the contact list
+        # the contact as MuJoCo's sensor writes it (read in the compiled stage, no Python per
+        # step), or, where that sensor would miss contacts, filled from the contact list
         self.from_sensor = sensor_reads_pair(self.m, robot.contact_sensor, robot.surface_geom, robot.tip_geom)
+        mj_arrays = [self.d.qpos, self.d.qvel, self.d.site_xpos[robot.tip_site], self.d.xanchor[:n], self.d.ctrl]
         if self.from_sensor:
-            self.contact = self.d.sensordata[robot.contact_sensor : robot.contact_sensor + 5]
-        else:
-            self.contact = np.zeros(5)
+            mj_arrays.append(self.d.sensordata[robot.contact_sensor : robot.contact_sensor + 5])
+        self.mj, mj_at = mujoco_view(self.d, mj_arrays)
         # noise: one seeded stream per signal, drawn a block at a time
         self.rng_q = np.random.default_rng([cfg.seed, 1])
         self.rng_f = np.random.default_rng([cfg.seed, 2])
-        self.sensors, self.sensor_state = cfg.sensors.params(n, self.dt), cfg.sensors.state(n)
         self.gaussian = cfg.sensors.noise == "gaussian"
-        self.actuators, self.actuator_state = cfg.actuators.params(n, cfg.physics_dt_s), cfg.actuators.state(n)
         self.ideal_actuators = cfg.actuators.ideal
         self.lag = cfg.actuators.bandwidth_hz > 0
         self.block_from = -BLOCK
-        # slices of the step vector the Python code writes
+        # the run's own arrays as parts of one vector (mjforce.arena); the names below are views
+        est_kind = dispatch.number(estimator_kernel.step) if fast else dispatch.NOT_LISTED
+        ctrl_kind = dispatch.number(controller_kernel.step) if fast else dispatch.NOT_LISTED
+        settings = np.zeros(10)
+        settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, EST_KIND, CTRL_KIND]] = (
+            self.dt, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(self.ideal_actuators), cfg.physics_dt_s,
+            float(self.from_sensor), *self.modes, est_kind, ctrl_kind,
+        )  # fmt: skip
+        none = np.zeros(0)
+        arena = pack(
+            [
+                self.lay.new(),
+                sim.surface.kernel_params() if sim.surface is not None else np.array([-1.0]),
+                cfg.sensors.params(n, self.dt),
+                cfg.sensors.state(n),
+                cfg.actuators.params(n, cfg.physics_dt_s),
+                cfg.actuators.state(n),
+                accumulator(n),
+                [0.0, cfg.contact_loss_limit_s, float(sim.task.in_contact), cfg.control_dt_s, 0.0],
+                [0.0, cfg.record_every, 0.0],  # rows recorded, record_every, steps
+                np.zeros(5),
+                settings,
+                estimator_kernel.params if fast else none,
+                estimator_kernel.state if fast else none,
+                controller_kernel.params if fast else none,
+                controller_kernel.state if fast else none,
+            ]
+        )
+        self.arena = arena.data
+        self.A = np.concatenate([arena.where, mj_at])
+        (self.bus, self.surface, self.sensors, self.sensor_state, self.actuators, self.actuator_state, self.acc,
+         self.loss, self.counts, self.contact) = (arena.view(i) for i in range(SETTINGS))  # fmt: skip
+        # slices of the step vector the Python code reads and writes
         o, sz = self.L, self.lay.sizes
         self.sl = {sig: slice(int(o[sig]), int(o[sig]) + sz[sig]) for sig in sz}
         self.bus[self.sl[S.TAU_PREV]] = 0.0  # nothing was applied before t = 0
-        # views of the step vector that Pinocchio reads or writes each step (the vector is never reallocated)
-        self.v_qmeas, self.v_vmodel, self.v_bias = (self.bus[self.sl[s]] for s in (S.Q_MEAS, S.V_MODEL, S.BIAS))
+        # views of the step vector that Pinocchio reads (the vector is never reallocated)
+        self.v_qmeas, self.v_qmodel, self.v_vmodel = (self.bus[self.sl[s]] for s in (S.Q_MEAS, S.Q_MODEL, S.V_MODEL))
         self.uses_truth = type(sim.estimator).uses_truth
         # the arguments of the per-step calls that stay the same all run, bound once
         self.contact_args = (self.m, self.d, *self.geoms)
-        self.sense_head = (self.bus, self.L, self.qpos, self.qvel, self.tip_xpos, self.xanchor)
-        self.sense_tail = (self.dt, self.sensors, self.sensor_state, self.surface)
+        self.head = (self.arena, self.A, self.L)
         self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
-        self.counts = np.array([0.0, cfg.record_every, 0.0])  # rows recorded, record_every, steps
-        self.post_args = (self.bus, self.L, self.acc, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, self.loss, self.ctrl,
-                          self.ideal_actuators, self.rec, self.counts)  # fmt: skip
+        self.fused = fast and est_kind != dispatch.NOT_LISTED and ctrl_kind != dispatch.NOT_LISTED
         if fast:
-            self.est_step, self.est_args = (
-                estimator_kernel.step,
-                (self.bus, self.L, estimator_kernel.params, estimator_kernel.state),
-            )
-            self.ctrl_step, self.ctrl_args = (
-                controller_kernel.step,
-                (self.bus, self.L, controller_kernel.params, controller_kernel.state),
-            )
+            self.est_step, self.est_args = estimator_kernel.step, (self.bus, self.L, arena.view(EST_PARAMS),
+                                                                   arena.view(EST_STATE))  # fmt: skip
+            self.ctrl_step, self.ctrl_args = controller_kernel.step, (self.bus, self.L, arena.view(CTRL_PARAMS),
+                                                                      arena.view(CTRL_STATE))  # fmt: skip
+
+    def stages(self) -> list[tuple[str, Callable[[int], None]]]:
+        """(name, stage) in the order a control step runs them, physics excepted: with two
+        built-in kernels, the estimator to the record in one compiled call."""
+        if self.fused:
+            return [("sensors", self.sense), ("model terms", self.model_terms), (FUSED, self.step),
+                    ("verdict", self.verdict)]  # fmt: skip
+        return [("sensors", self.sense), ("model terms", self.model_terms), ("estimator", self.estimate),
+                ("sources", self.sources), ("controller", self.control), ("record", self.record),
+                ("verdict", self.verdict)]  # fmt: skip
 
     # -- 1. sensors ------------------------------------------------------------------------------
     def sense(self, k: int) -> None:
@@ -280,14 +381,7 @@ class Stages:
         if not self.from_sensor:
             active, f, penetration = contact_force(*self.contact_args)
             self.contact[0], self.contact[1], self.contact[4] = float(active), f, -penetration
-        _sense(
-            *self.sense_head,
-            k,
-            self.contact,
-            self.noise_block,
-            k - self.block_from,
-            *self.sense_tail,
-        )
+        _sense(*self.head, self.mj, self.noise_block, k, k - self.block_from)
 
     def _next_block(self, k: int) -> None:
         """References and noise for the next BLOCK steps, vectorised."""
@@ -303,7 +397,9 @@ class Stages:
 
     # -- 2. model terms --------------------------------------------------------------------------
     def model_terms(self, k: int) -> None:
-        """H, J, the tip and g at the measured q (Pinocchio), once, for every stage that reads them."""
+        """H, J, the tip and g at the measured q, and the bias the estimator asked for in its last
+        step (Pinocchio), once, for every stage that reads them; into the step vector at once,
+        or by the fused step."""
         if not self.terms:
             return
         pm, pd, want, none = self.pm, self.pd, self.want, self.none
@@ -317,14 +413,22 @@ class Stages:
                 pin.framesForwardKinematics(pm, pd, q)
         tip = self.tip_placement.translation if want[2] else self.none1
         g = pin.computeGeneralizedGravity(pm, pd, q) if want[3] else self.none1
-        _terms(self.bus, self.L, H, J, tip, g)
+        # C(q, v) v + g(q) at the (q, v) the estimator wrote in its last step (none before the first)
+        bias = pin.nonLinearEffects(pm, pd, self.v_qmodel, self.v_vmodel) if self.bias and k > 0 else self.none1
+        if self.fused:
+            self.model_out = (H, J, tip, g, bias)
+        else:
+            _terms_in(*self.head, H, J, tip, g, bias)
+
+    # -- 3.-6. the estimator to the record, one compiled call ------------------------------------
+    def step(self, k: int) -> None:
+        self.code = _step(*self.head, self.mj, self.ref_block, self.rec, *self.model_out, k - self.block_from,
+                          self.d.time)  # fmt: skip
 
     # -- 3. estimator ----------------------------------------------------------------------------
     def estimate(self, k: int) -> None:
         if self.fast:
             self.est_step(*self.est_args)
-            if self.bias:  # C(q, v) v + g(q) at the velocity the estimator asked for, for its next step
-                self.v_bias[:] = pin.nonLinearEffects(self.pm, self.pd, self.v_qmeas, self.v_vmodel)
             return
         b, sl, L = self.bus, self.sl, self.L
         truth = None
@@ -343,7 +447,7 @@ class Stages:
 
     # -- 4. references and sources ---------------------------------------------------------------
     def sources(self, k: int) -> None:
-        _sources(self.bus, self.L, self.ref_block, k - self.block_from, self.modes, self.surface)
+        _sources(*self.head, self.ref_block, k - self.block_from)
 
     # -- 5. controller ---------------------------------------------------------------------------
     def control(self, k: int) -> None:
@@ -365,22 +469,25 @@ class Stages:
         )
         b[sl[S.TAU]] = self.sim.controller.update(u)
 
-    # -- 6. check and record ---------------------------------------------------------------------
+    # -- 6. record -----------------------------------------------------------------------------
     def record(self, k: int) -> None:
-        """Whether this step ends the run (divergence, Ctrl-C, contact loss); the step into the
-        metrics' sums (every step) and into the record (one in record_every, and the last)."""
-        cfg, b = self.cfg, self.bus
-        if not self.ideal_actuators:  # the torque through the motor models, into MuJoCo's ctrl
-            command(b, self.L, self.actuators, self.actuator_state)
-            apply(b, self.L, self.actuators, self.actuator_state, self.ctrl, True)
-        code = _post(*self.post_args, self.d.time, cfg.physics_dt_s)
+        """The torque through the motor models into MuJoCo's ctrl; the checks (divergence, contact
+        loss); the step into the metrics' sums (every step) and into the record (one in
+        record_every)."""
+        self.code = _record(*self.head, self.mj, self.rec, self.d.time)
+
+    # -- 7. verdict ------------------------------------------------------------------------------
+    def verdict(self, k: int) -> None:
+        """Whether this step ends the run (divergence, Ctrl-C, contact loss): the compiled checks'
+        code, in words; the step that ends a run is always recorded."""
+        code = self.code
         if code != OK or k % 50 == 0:  # the rare cases, and MuJoCo's warnings now and then
             self._verdict(k, code)
         if self.stop is not None and not self.reason and self.stop():
             self.status, self.reason = "interrupted", "stopped by the user"
         self.last = bool(self.reason) or k == self.N - 1
-        if self.last and k % cfg.record_every != 0:  # the step that ends a run is always recorded
-            self.rec[int(self.counts[0])] = b[: self.lay.recorded]
+        if self.last and k % self.cfg.record_every != 0:
+            self.rec[int(self.counts[0])] = self.bus[: self.lay.recorded]
             self.counts[0] += 1
 
     @property
@@ -422,7 +529,7 @@ class Stages:
             return f"MuJoCo warning {what} (the physics became unstable)"
         return ""
 
-    # -- 7. physics ------------------------------------------------------------------------------
+    # -- 8. physics ------------------------------------------------------------------------------
     def physics(self, k: int) -> None:
         """MuJoCo to t_(k+1) with the new torque held. mj_forward in ``sense`` did this step's
         position and velocity stages, so mj_step2 finishes the first physics step."""
@@ -436,3 +543,4 @@ class Stages:
             mujoco.mj_step(*self.mjd)
 
     stop = None  # set by the loop: a callable that asks the run to stop
+    code = OK  # what the record stage's checks found this step

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mjforce.stages import FUSED
+
 
 @pytest.mark.slow
 def test_bench_quick_writes_json(tmp_path: Path) -> None:
@@ -30,7 +32,11 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
         assert c["raw_case"] == ("(a) raw MuJoCo, UR5 scene" if "ur5" in c["case"].lower() else "(a) raw MuJoCo")
     for c in report["cases"][2:]:
         b = c["breakdown_us_per_control_step"]
-        assert {"physics", "sensors", "estimator", "controller", "model terms", "record", "recording"} <= set(b)
+        # built-in plugins on the fast path: the estimator to the record as one compiled call
+        middle = {"estimator", "sources", "controller", "record"} if "Python path" in c["case"] else {FUSED}
+        assert {"physics", "sensors", "model terms", *middle, "verdict", "recording"} == set(b)
+        assert all(v > 0 for k, v in b.items() if k != "recording") and b["recording"] >= 0
+        assert (b["recording"] > 0) == ("+rrd" in c["case"])
         assert c["peak_memory_MB"] > 0
         assert c["fast_path"] is ("Python path" not in c["case"])
     assert set(report["compile_s"]) == {"paper-gpi", "paper-levant", "ur5-sphere-gpi", "ur5-sphere-levant"}

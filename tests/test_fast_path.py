@@ -274,3 +274,35 @@ def test_the_contact_sensor_and_the_contact_list_give_the_same_run(name: str, mo
     assert fast.status == listed.status == "ok"
     for key in fast.series:
         assert np.array_equal(fast.series[key], listed.series[key], equal_nan=True), key
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        ("paper-gpi", []),
+        ("paper-levant-1khz", []),
+        ("realistic-gpi", []),
+        ("free-motion", []),
+        ("ur5-sphere-gpi", []),
+    ],
+)
+def test_the_fused_step_is_the_split_one(name: str, overrides: list[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two built-in kernels run the estimator to the record as one compiled call; a kernel not
+    in mjforce.dispatch (a third party's) runs them one call each. The same bits either way."""
+    from mjforce import dispatch
+    from mjforce.stages import FUSED
+
+    runs = {}
+    for label in ("fused", "split"):
+        if label == "split":
+            monkeypatch.setattr(dispatch, "number", lambda step: dispatch.NOT_LISTED)
+        sim = build(load(name, ["simulation.duration_s=0.3", *overrides]))
+        profile: dict[str, float] = {}
+        runs[label] = sim.run(profile=profile)
+        assert (FUSED in profile) == (label == "fused")
+        assert "estimator" in profile or label == "fused"
+    a, b = runs["fused"], runs["split"]
+    assert a.fast_path and b.fast_path and a.status == b.status == "ok"
+    for key in a.series:
+        assert np.array_equal(a.series[key], b.series[key], equal_nan=True), key
+    assert a.metrics == b.metrics

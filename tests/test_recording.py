@@ -11,7 +11,7 @@ import rerun.chunk as rc
 
 from mjforce.build import build
 from mjforce.outputs import run_scenario
-from mjforce.recording import Recorder, RecordingOptions
+from mjforce.recording import WORLD_PERIOD_S, Recorder, RecordingOptions
 from mjforce.scenario import load
 
 SHORT = ["simulation.duration_s=0.4", "simulation.t_eval_s=0.1", "outputs.figures=false"]
@@ -84,6 +84,9 @@ def test_recording_holds_every_step_exactly(tmp_path: Path) -> None:
         assert np.allclose(data[ent]["t"], s["t_s"], rtol=0, atol=1e-9)  # sim_time is kept in ns
         got = np.array([v[0] for v in data[ent]["Scalars:scalars"]])
         assert np.array_equal(got, values), ent  # the run's own numbers, exactly
+    # the 3-D scene: one row every WORLD_PERIOD_S (10 ms: every 10th of these 1 ms rows)
+    every = round(WORLD_PERIOD_S / (s["t_s"][1] - s["t_s"][0]))
+    assert every == 10
     for ent in (
         "world/arm",
         "world/joints",
@@ -92,12 +95,35 @@ def test_recording_holds_every_step_exactly(tmp_path: Path) -> None:
         "world/force/estimated",
         "world/normal/estimated",
     ):
-        assert len(data[f"{p}/{ent}"]["t"]) == n, ent
+        assert np.allclose(data[f"{p}/{ent}"]["t"], s["t_s"][::every], rtol=0, atol=1e-9), ent
     tips = np.array([v[0] for v in data[f"{p}/world/tip"]["Points3D:positions"]])
-    assert np.array_equal(tips[:, :2], s["x_m"].astype(np.float32)) and np.all(tips[:, 2] == 0)
+    assert np.array_equal(tips[:, :2], s["x_m"][::every].astype(np.float32)) and np.all(tips[:, 2] == 0)
     assert rc.RrdReader(rrd).blueprints(), "the default blueprint is in the file"
     static = {c.entity_path for c in rc.RrdReader(rrd).stream() if c.is_static}
     assert {f"{p}/world/surface", f"{p}/world/tip_path/desired", f"{p}/world/tip_path/actual"} <= static
+
+
+def test_blocks_sent_while_running_join_up(tmp_path: Path) -> None:
+    """A live run sends its rows in blocks: the 3-D scene keeps the same 10 ms grid across
+    them, and the time series every row, as if sent at once."""
+    sc = load("paper-gpi", SHORT)
+    sim = build(sc)
+    s = sim.run().series
+    got = {}
+    for label, cuts in (("once", [len(s["t_s"])]), ("blocks", [7, 33, 34, 250, len(s["t_s"])])):
+        rrd = tmp_path / f"{label}.rrd"
+        recorder = Recorder(RecordingOptions(path=rrd), [sc.name], 2, "test")
+        logger = recorder.run_logger(sc.name, sim.robot.dynamics, sim.surface, sim.task.path())
+        for k1 in cuts:
+            logger.send(s, k1)
+        recorder.close()
+        got[label] = _read(rrd)
+    p = f"/{sc.name}"
+    for ent in ("world/tip", "world/arm", "velocity/joint1/estimated"):
+        a, b = got["once"][f"{p}/{ent}"], got["blocks"][f"{p}/{ent}"]
+        assert np.array_equal(a["t"], b["t"]), ent
+    assert len(got["blocks"][f"{p}/world/tip"]["t"]) == len(range(0, len(s["t_s"]), 10))
+    assert len(got["blocks"][f"{p}/velocity/joint1/estimated"]["t"]) == len(s["t_s"])
 
 
 def test_compare_puts_both_schemes_in_one_recording(tmp_path: Path) -> None:
@@ -164,8 +190,9 @@ def test_a_ur5_run_records_in_3d(tmp_path: Path) -> None:
     n = len(s["t_s"])
     got = np.array([v[0] for v in data[f"{p}/position_error/z"]["Scalars:scalars"]])
     assert np.array_equal(got, s["x_m"][:, 2] - s["xd_m"][:, 2])
+    every = round(WORLD_PERIOD_S / (s["t_s"][1] - s["t_s"][0]))
     tips = np.array([v[0] for v in data[f"{p}/world/tip"]["Points3D:positions"]])
-    assert np.array_equal(tips, s["x_m"].astype(np.float32))
+    assert np.array_equal(tips, s["x_m"][::every].astype(np.float32))
     assert len(data[f"{p}/velocity/joint6/estimated"]["t"]) == n
     strips = data[f"{p}/world/arm"]["LineStrips3D:strips"][0]
     assert len(strips[0]) == 7  # six joint origins and the tip
