@@ -28,6 +28,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import mujoco
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -66,8 +67,8 @@ N_PARTS = 15
 FUSED = "estimator..record (one call)"
 #: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
 MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_SENSOR = range(N_PARTS + 1, N_PARTS + 7)
-#: the SETTINGS part: the run's numbers the compiled stages read (numbers of kinds as floats)
-DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, EST_KIND, CTRL_KIND = range(10)
+#: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
+DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE = range(8)
 
 
 @jit
@@ -239,6 +240,8 @@ def _record(
 
 @jit
 def _step(
+    est_kind: int,
+    ctrl_kind: int,
     arena: np.ndarray,
     A: np.ndarray,
     L: np.ndarray,
@@ -253,14 +256,24 @@ def _step(
     i: int,
     mujoco_time: float,
 ) -> int:
-    """The fused stages of two built-in plugins, in the loop's order: the model terms into the
-    step vector, the estimator, the sources, the controller, the record; returns _post's code."""
-    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    """The fused stages of two built-in plugins (their numbers in ``dispatch.KERNELS``, compiled
+    in as constants: ``fused_step``), in the loop's order: the model terms into the step vector,
+    the estimator, the sources, the controller, the record; returns _post's code."""
+    bus = piece(arena, A, BUS)
     _terms(bus, L, H, J, tip, g, bias)
-    dispatch.call(int(s[EST_KIND]), bus, L, piece(arena, A, EST_PARAMS), piece(arena, A, EST_STATE))
+    dispatch.run(est_kind, bus, L, piece(arena, A, EST_PARAMS), piece(arena, A, EST_STATE))
     _sources(arena, A, L, refs, i)
-    dispatch.call(int(s[CTRL_KIND]), bus, L, piece(arena, A, CTRL_PARAMS), piece(arena, A, CTRL_STATE))
+    dispatch.run(ctrl_kind, bus, L, piece(arena, A, CTRL_PARAMS), piece(arena, A, CTRL_STATE))
     return _record(arena, A, L, mj, rec, mujoco_time)
+
+
+def fused_step(est_kind: int, ctrl_kind: int, args: tuple) -> Callable[..., int]:
+    """``_step`` compiled for this pair of kernels and these arguments' exact types (loaded from
+    numba's cache if it was compiled before), as the compiled function itself: called with
+    (est_kind, ctrl_kind, *args) and arguments of the same types, it skips numba's dispatch."""
+    sig = (numba.types.literal(est_kind), numba.types.literal(ctrl_kind), *(numba.typeof(a) for a in args))
+    _step.compile(sig)
+    return _step.overloads[sig].entry_point
 
 
 class Stages:
@@ -315,10 +328,10 @@ class Stages:
         # the run's own arrays as parts of one vector (mjforce.arena); the names below are views
         est_kind = dispatch.number(estimator_kernel.step) if fast else dispatch.NOT_LISTED
         ctrl_kind = dispatch.number(controller_kernel.step) if fast else dispatch.NOT_LISTED
-        settings = np.zeros(10)
-        settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, EST_KIND, CTRL_KIND]] = (
+        settings = np.zeros(8)
+        settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE]] = (
             self.dt, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(self.ideal_actuators), cfg.physics_dt_s,
-            float(self.from_sensor), *self.modes, est_kind, ctrl_kind,
+            float(self.from_sensor), *self.modes,
         )  # fmt: skip
         none = np.zeros(0)
         arena = pack(
@@ -356,6 +369,7 @@ class Stages:
         self.head = (self.arena, self.A, self.L)
         self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
         self.fused = fast and est_kind != dispatch.NOT_LISTED and ctrl_kind != dispatch.NOT_LISTED
+        self.kinds = (est_kind, ctrl_kind)
         if fast:
             self.est_step, self.est_args = estimator_kernel.step, (self.bus, self.L, arena.view(EST_PARAMS),
                                                                    arena.view(EST_STATE))  # fmt: skip
@@ -422,8 +436,10 @@ class Stages:
 
     # -- 3.-6. the estimator to the record, one compiled call ------------------------------------
     def step(self, k: int) -> None:
-        self.code = _step(*self.head, self.mj, self.ref_block, self.rec, *self.model_out, k - self.block_from,
-                          self.d.time)  # fmt: skip
+        args = (*self.head, self.mj, self.ref_block, self.rec, *self.model_out, k - self.block_from, self.d.time)
+        if k < 2:  # the arguments' types are settled once the bias is there (k = 1): check them then
+            self.fused_call = fused_step(*self.kinds, args)
+        self.code = self.fused_call(*self.kinds, *args)
 
     # -- 3. estimator ----------------------------------------------------------------------------
     def estimate(self, k: int) -> None:
