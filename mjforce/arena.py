@@ -1,6 +1,6 @@
 """A run's compiled memory: its small arrays as parts of one vector, and one view of MuJoCo's.
 
-Calling a numba function from Python costs about 0.2 us, plus about 0.09 us
+Calling a numba function from Python costs 0.15-0.2 us, plus 0.06-0.09 us
 for every array it is handed (numba checks and unpacks each one; measured on
 this machine), which at control = physics was a third of a control step. So
 the loop hands its compiled stages two vectors instead of twenty arrays:
@@ -62,7 +62,11 @@ def mujoco_view(d: mujoco.MjData, arrays: Sequence[np.ndarray]) -> tuple[np.ndar
     starts = [a.ctypes.data for a in arrays]
     base = min(starts)
     end = max(a.ctypes.data + a.nbytes for a in arrays)
-    if end - base > d.nbuffer or any((s - base) % 8 for s in starts) or any(a.dtype != np.float64 for a in arrays):
+    if (
+        end - base > d.nbuffer
+        or any((s - base) % 8 for s in starts)
+        or any(a.dtype != np.float64 or not a.flags.c_contiguous for a in arrays)
+    ):
         raise RuntimeError("MuJoCo's arrays are not in one float64 buffer: cannot view them as one")
     view = np.ctypeslib.as_array((ctypes.c_double * ((end - base) // 8)).from_address(base))
     offsets = np.array([(s - base) // 8 for s in starts], dtype=np.int64)
