@@ -178,6 +178,7 @@ def run_scenario(
         "loop": "fast" if result.fast_path else "python",
         "force_measured": sc["controller.force_source"] == "sensor",
         "wall_time_s": result.wall_time_s,
+        "compile_s": result.compile_s,  # numba compiling or loading the kernels, before the run's clock
         "logging_s": recorder.seconds - logged_before if recorder is not None else None,
         "realtime_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
         "mjforce_version": __version__,

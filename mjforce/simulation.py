@@ -110,10 +110,11 @@ class Result:
     status: str = "ok"  #: "ok", "diverged", "contact_lost", "failed" or "interrupted"
     reason: str = ""
     t_end_s: float = 0.0
-    wall_time_s: float = 0.0
+    wall_time_s: float = 0.0  #: the loop's wall time, compilation excepted
     warnings: list[str] = field(default_factory=list)
     metrics: dict[str, Any] = field(default_factory=dict)  #: from every control step (mjforce.metrics)
     fast_path: bool = False  #: the plugins ran as compiled kernels
+    compile_s: float = 0.0  #: compiling (or loading) the run's kernels, before the clock of wall_time_s
 
 
 class Simulation:
@@ -191,6 +192,7 @@ class Simulation:
             spent = dict.fromkeys([*(name for name, _ in named), "physics"], 0.0)
             stages = [_timed(f, spent, name) for name, f in named]
             physics = _timed(physics, spent, "physics")
+        compile_s = st.compile()
         N, k_done = st.N, -1
         wall0 = clock()
         for k in range(N):
@@ -217,7 +219,9 @@ class Simulation:
         if profile is not None:
             profile.update(spent)
         metrics = finish(st.acc, self.robot.n, cfg.t_eval_s, cfg.control_dt_s, self.task.in_contact)
-        return Result(series, st.status, st.reason, k_done * cfg.control_dt_s, wall, st.warnings, metrics, fast)
+        return Result(
+            series, st.status, st.reason, k_done * cfg.control_dt_s, wall, st.warnings, metrics, fast, compile_s
+        )
 
     def _series(self, st: Stages, rows: int) -> dict[str, np.ndarray]:
         """The first ``rows`` recorded rows as named series (views), with the surface distance."""

@@ -24,6 +24,7 @@ Only this module and ``mjforce.sensors`` touch MuJoCo.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -375,6 +376,36 @@ class Stages:
                                                                    arena.view(EST_STATE))  # fmt: skip
             self.ctrl_step, self.ctrl_args = controller_kernel.step, (self.bus, self.L, arena.view(CTRL_PARAMS),
                                                                       arena.view(CTRL_STATE))  # fmt: skip
+
+    def compile(self) -> float:
+        """Compile (or load from numba's cache) every compiled stage this run will call, for its
+        arguments' types, so that the run's clock times the run alone; returns the seconds."""
+        t0 = time.perf_counter()
+        self._next_block(0)  # what sense(0) would do first: the same draws
+        n, want = self.n, self.want
+
+        def types(*args: object) -> tuple:
+            return tuple(numba.typeof(a) for a in args)
+
+        _sense.compile(types(*self.head, self.mj, self.noise_block, 0, 0))
+        # Pinocchio's terms as they will come (C-ordered float64), or the empty "not asked for"
+        terms = (
+            np.zeros((n, n)) if want[0] else self.none,
+            np.zeros((6, n)) if want[1] else self.none,
+            np.zeros(3) if want[2] else self.none1,
+            np.zeros(n) if want[3] else self.none1,
+            np.zeros(n) if self.bias else self.none1,
+        )
+        if self.fused:
+            self.fused_call = fused_step(*self.kinds, (*self.head, self.mj, self.ref_block, self.rec, *terms, 0, 0.0))
+        else:
+            _terms_in.compile(types(*self.head, *terms))
+            _sources.compile(types(*self.head, self.ref_block, 0))
+            _record.compile(types(*self.head, self.mj, self.rec, 0.0))
+            for step, args in ((self.est_step, self.est_args), (self.ctrl_step, self.ctrl_args)) if self.fast else ():
+                if hasattr(step, "compile"):  # a numba dispatcher, as the kernel contract asks
+                    step.compile(types(*args))
+        return time.perf_counter() - t0
 
     def stages(self) -> list[tuple[str, Callable[[int], None]]]:
         """(name, stage) in the order a control step runs them, physics excepted: with two

@@ -306,3 +306,63 @@ def test_the_fused_step_is_the_split_one(name: str, overrides: list[str], monkey
     for key in a.series:
         assert np.array_equal(a.series[key], b.series[key], equal_nan=True), key
     assert a.metrics == b.metrics
+
+
+_NOTHING_COMPILED_IN_THE_LOOP = """
+import json
+import sys
+from numba.core.dispatcher import Dispatcher
+from mjforce import dispatch, stages
+from mjforce.build import build
+from mjforce.scenario import load
+
+loop = sys.argv[1]
+if loop == "split":
+    dispatch.number = lambda step: dispatch.NOT_LISTED
+late = []  # numba compiling, or loading from its cache, once the run's clock is going
+compile_for_args = Dispatcher._compile_for_args
+prepare = stages.Stages.compile
+
+def watched(self, *args, **kws):
+    if running:
+        late.append(f"{self.py_func.__module__}.{self.py_func.__name__}")
+    return compile_for_args(self, *args, **kws)
+
+def prepared(self):
+    global running
+    seconds = prepare(self)
+    running = True
+    return seconds
+
+running = False
+Dispatcher._compile_for_args = watched
+stages.Stages.compile = prepared
+for name in ("paper-gpi", "realistic-levant"):
+    running = False
+    key = "python" if loop == "python" else "fast"
+    result = build(load(name, ["simulation.duration_s=0.05", f'simulation.loop="{key}"'])).run()
+    assert result.status == "ok", result.reason
+print(json.dumps(sorted(set(late))))
+"""
+
+
+@pytest.mark.parametrize("loop", ["fast", "python", "split"])
+def test_everything_is_compiled_before_the_clock_starts(loop: str) -> None:
+    """Stages.compile() compiles (or loads) every compiled stage for the run's argument types
+    before the run's clock starts, so the run itself compiles nothing and its wall time (and
+    real-time factor) is the loop's. In a fresh process, where every first call would
+    otherwise compile or load from numba's cache. (On the Python path the plugins' own
+    update() may still compile the helpers it calls, mjforce.linalg's and the shared solve,
+    on first use.)"""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", _NOTHING_COMPILED_IN_THE_LOOP, loop], capture_output=True, text=True, timeout=600
+    )
+    assert r.returncode == 0, r.stderr
+    late = json.loads(r.stdout)
+    if loop == "python":  # the plugins' update() may compile their own helpers on first use
+        late = [f for f in late if not f.startswith(("mjforce.linalg.", "mjforce.kernel.solve_into"))]
+    assert late == [], late
