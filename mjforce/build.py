@@ -69,8 +69,8 @@ def load_scene(sc: Scenario) -> Robot:
                        sc["surface.friction"])  # fmt: skip
     except InputError as e:  # "<key>: <problem>" for the scenario's keys, else the robot file's problem
         msg = str(e)
-        key = next((k for k in ("model.joint_damping", "model.joint_coulomb", "surface.radius") if msg.startswith(k)),
-                   None)  # fmt: skip
+        keys = ("model.joint_damping", "model.joint_coulomb", "surface.radius", "robot.tool_link", "robot.tip_radius")
+        key = next((k for k in keys if msg.startswith(k)), None)
         said = msg if key is not None else f"robot.name: {msg}"
         raise InputError(f"{sc.where(key or 'robot.name')}: {said}") from None
 

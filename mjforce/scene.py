@@ -115,9 +115,9 @@ def compose(
     spec, pm = _load(path)
     link = spec.body(tool.link)
     if link is None:
-        raise InputError(f"{path}: no link named {tool.link!r} (the tool's)")
+        raise InputError(f"robot.tool_link: {path} has no link named {tool.link!r}")
     if not tool.radius_m > 0:
-        raise InputError(f"{path}: the tip radius must be > 0 m, got {tool.radius_m}")
+        raise InputError(f"robot.tip_radius: must be > 0 m, got {tool.radius_m}")
     offset = [float(c) for c in tool.offset_m]
     link.add_site(name="tip", pos=offset, size=[0.004, 0, 0])
     link.add_geom(name="tip", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[tool.radius_m, 0, 0], pos=offset,
@@ -151,7 +151,7 @@ def compose(
         raise InputError(f"{path}: Pinocchio sees {pm.nv} joints, MuJoCo {mj.nv}")
     pm.gravity.linear = np.array(mj.opt.gravity)
     if not pm.existFrame(tool.link):
-        raise InputError(f"{path}: Pinocchio has no frame {tool.link!r}")
+        raise InputError(f"robot.tool_link: Pinocchio's model of {path} has no frame {tool.link!r}")
     parent = pm.getFrameId(tool.link)
     frame = pm.frames[parent]
     placement = frame.placement * pin.SE3(np.eye(3), np.asarray(offset))

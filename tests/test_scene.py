@@ -190,7 +190,8 @@ def test_bad_scene_keys_are_one_line_errors(tmp_path, capsys) -> None:
         assert not out.exists()
     bad = {
         "surface.centre=[0.4, 0.0]": "surface.centre: only for the MJCF planar arm",
-        'robot.tool_link="nope"': "robot.name",
+        'robot.tool_link="nope"': "robot.tool_link: ",
+        "robot.tip_radius=0.0": "robot.tip_radius: ",
         'robot.name="nope.xml"': "robot.name: nope.xml: not a URDF or MJCF file",
         "surface.radius=0.001": "surface.radius",
         "task.q_guess=[0.0, 1.0]": "task.q_guess",
