@@ -35,7 +35,7 @@ from mjforce.errors import InputError
 from mjforce.scenario import Scenario, built_in_names, built_ins, read_toml, resolve_file
 
 _BUILT_IN = "mjforce.studies"
-_TOP = {"description", "scenario", "set", "axes", "combine", "theory"}
+_TOP = {"description", "scenario", "set", "axes", "combine", "theory", "points"}
 #: the axis a list of scenarios makes (scenario = ["a", "b"]): its values are the names
 SCENARIO_AXIS = "scenario"
 #: what a study's ``theory`` key can draw on its maps (mjforce.stability)
@@ -82,7 +82,11 @@ class Study:
         """The study as run: every point listed (study.toml in the study folder)."""
         return {
             "description": self.description,
-            "scenario": self.scenario,
+            "scenario": (
+                [locate(self.source, n) for n in self.scenario]
+                if isinstance(self.scenario, list)
+                else locate(self.source, self.scenario)
+            ),
             "set": self.fixed,
             "axes": {a.key: list(a.values) for a in self.axes if a.key != SCENARIO_AXIS},
             "combine": {
@@ -146,6 +150,32 @@ def _axis(path: Path, key: str, spec: Any) -> Axis:
     )
 
 
+def locate(study: Path, name: str) -> str:
+    """A scenario a study names: a built-in name, or a file, found beside the study first (as an
+    absolute path, so that the study as run names it from anywhere)."""
+    if name not in built_in_names() and not Path(name).is_absolute():
+        beside = study.parent / name
+        return str(beside.resolve()) if beside.exists() else name
+    return name
+
+
+def _listed_points(path: Path, listed: Any, axes: tuple[Axis, ...]) -> list[tuple[tuple[Any, ...], int]]:
+    """The [[points]] of a saved study (``mjforce.sweep.write_study``), as (axis values, seed):
+    they, not a new draw from the axes, are the points, so a sampled study runs again as it ran."""
+    keys = [a.key for a in axes]
+    if not isinstance(listed, list) or not all(isinstance(p, dict) for p in listed):
+        raise InputError(f"{path}: points: must be an array of tables ([[points]])")
+    specs = []
+    for i, p in enumerate(listed):
+        if set(p) != {"index", "seed", *keys}:
+            raise InputError(f"{path}: points[{i}]: needs index, seed and the axes' keys ({', '.join(keys)})")
+        seed = p["seed"]
+        if p["index"] != i or isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InputError(f"{path}: points[{i}]: index must be {i} and seed a whole number >= 0")
+        specs.append((tuple(p[k] for k in keys), seed))
+    return specs
+
+
 def load(name_or_path: str) -> Study:
     """Read and check a study and every point's scenario; InputError on the first problem."""
     from mjforce import scenario as scenarios
@@ -163,11 +193,6 @@ def load(name_or_path: str) -> Study:
         raise InputError(f"{path}: scenario: missing (a built-in name or a scenario file, or a list of them)")
     if len(set(names)) != len(names):
         raise InputError(f"{path}: scenario: names a scenario twice")
-
-    def locate(name: str) -> str:
-        if name not in built_in_names() and not Path(name).is_absolute():
-            return str(path.parent / name) if (path.parent / name).exists() else name
-        return name
 
     fixed = raw.get("set", {})
     axes_raw = raw.get("axes", {})
@@ -201,7 +226,9 @@ def load(name_or_path: str) -> Study:
     if comb["mode"] == "zip" and len({len(a.values) for a in axes}) > 1:
         lengths = ", ".join(f"{a.key}: {len(a.values)}" for a in axes)
         raise InputError(f"{path}: combine.mode: 'zip' needs axes of one length, got {lengths}")
-    if comb["samples"] > 0:
+    if "points" in raw:  # a study folder's study.toml: its points as they ran
+        specs = _listed_points(path, raw["points"], axes)
+    elif comb["samples"] > 0:
         rng = np.random.default_rng(comb["sample_seed"])
         combos = []
         for _ in range(comb["samples"]):
@@ -219,21 +246,22 @@ def load(name_or_path: str) -> Study:
         combos = list(zip(*(a.values for a in axes), strict=True))
     else:
         combos = list(itertools.product(*(a.values for a in axes)))
+    if "points" not in raw:
+        specs = [(combo, seed) for combo in combos for seed in range(comb["seeds"])]
     base = [f"{k}={_literal(v)}" for k, v in fixed.items()]
     points = []
-    for combo in combos:
-        for seed in range(comb["seeds"]):
-            values = {a.key: v for a, v in zip(axes, combo, strict=True)}
-            keys = {k: v for k, v in values.items() if k != SCENARIO_AXIS}
-            overrides = [*base, *(f"{k}={_literal(v)}" for k, v in keys.items()), f"seed={seed}"]
-            try:
-                sc = scenarios.load(locate(values.get(SCENARIO_AXIS, names[0])), overrides)
-                build(sc)  # the model and the plugins' parameters, checked like a run's
-            except InputError as e:
-                axis = next((k for k in values if k in str(e)), None)
-                at = f"axes.{axis} = {values[axis]!r}: " if axis else ""
-                raise InputError(f"{path}: {at}{str(e).replace('--set: ', '')}") from None
-            points.append(Point(len(points), values, seed, sc))
+    for combo, seed in specs:
+        values = {a.key: v for a, v in zip(axes, combo, strict=True)}
+        keys = {k: v for k, v in values.items() if k != SCENARIO_AXIS}
+        overrides = [*base, *(f"{k}={_literal(v)}" for k, v in keys.items()), f"seed={seed}"]
+        try:
+            sc = scenarios.load(locate(path, values.get(SCENARIO_AXIS, names[0])), overrides)
+            build(sc)  # the model and the plugins' parameters, checked like a run's
+        except InputError as e:
+            axis = next((k for k in values if k in str(e)), None)
+            at = f"axes.{axis} = {values[axis]!r}: " if axis else ""
+            raise InputError(f"{path}: {at}{str(e).replace('--set: ', '')}") from None
+        points.append(Point(len(points), values, seed, sc))
     if not points:
         raise InputError(f"{path}: axes: the study has no points")
     if theory == "gpi-stability":

@@ -209,3 +209,32 @@ def test_a_study_file_is_checked_like_a_scenario(tmp_path: Path) -> None:
     p.write_text('scenario = "nope"\n')
     with pytest.raises(InputError, match="nope"):
         load(str(p))
+
+
+def test_a_study_folder_runs_again_as_it_ran(tmp_path: Path) -> None:
+    """study.toml in a study's folder is a study: its [[points]] (a random draw included) are
+    the points, and a scenario file beside the original study is named from anywhere."""
+    (tmp_path / "mine").mkdir()
+    scenario = tmp_path / "mine" / "lev.toml"
+    from mjforce.scenario import resolve
+
+    text = resolve("paper-levant-1khz").read_text()
+    scenario.write_text(text.replace('description = "Paper, Levant scheme', 'description = "mine', 1))
+    axes = '"estimator.params.lipschitz" = { logspace = [1, 100, 3] }\n"controller.params.Kv" = [3.0, 9.0]'
+    study = tmp_path / "mine" / "s.toml"
+    study.write_text(
+        STUDY.format(axes=axes, combine="samples = 4\nsample_seed = 2\nseeds = 2", duration=0.05).replace(
+            '"paper-levant-1khz"', '"lev.toml"', 1
+        )
+    )
+    first = load(str(study))
+    out = tmp_path / "out"
+    assert main(["sweep", str(study), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    again = load(str(out / "study.toml"))
+    assert [(p.values, p.seed) for p in again.points] == [(p.values, p.seed) for p in first.points]
+    assert len(again.points) == 8 and again.points[3].scenario["description"].startswith("mine")
+    # edited points that no longer fit the axes are refused, naming the point
+    text = (out / "study.toml").read_text().replace('"index" = 1\n', '"index" = 7\n', 1)
+    (out / "edited.toml").write_text(text)
+    with pytest.raises(InputError, match=r"points\[1\]"):
+        load(str(out / "edited.toml"))
