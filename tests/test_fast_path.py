@@ -366,3 +366,29 @@ def test_everything_is_compiled_before_the_clock_starts(loop: str) -> None:
     if loop == "python":  # the plugins' update() may compile their own helpers on first use
         late = [f for f in late if not f.startswith(("mjforce.linalg.", "mjforce.kernel.solve_into"))]
     assert late == [], late
+
+
+_EVERY_BUILT_IN = """
+from mjforce.build import build
+from mjforce.scenario import built_in_names, load
+
+for name in built_in_names():
+    for loop in ("fast", "python"):
+        r = build(load(name, ["simulation.duration_s=0.02", f'simulation.loop="{loop}"'])).run()
+        assert r.status == "ok", (name, loop, r.status, r.reason)
+print("ok")
+"""
+
+
+@pytest.mark.slow
+def test_no_compiled_stage_reads_or_writes_out_of_bounds(tmp_path) -> None:
+    """The kernels and the loop's compiled stages index the arena, MuJoCo's view and the step
+    vector by offsets, which numba does not check by default: every built-in, on both paths,
+    compiled with numba's bounds checks on (its own cache: the checks change the code)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    r = subprocess.run([sys.executable, "-c", _EVERY_BUILT_IN], capture_output=True, text=True, env=env, timeout=900)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
