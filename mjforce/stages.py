@@ -268,13 +268,24 @@ def _step(
     return _record(arena, A, L, mj, rec, mujoco_time)
 
 
+def types_of(*args: object) -> tuple:
+    """numba's types of the arguments."""
+    return tuple(numba.typeof(a) for a in args)
+
+
+def entry_point(f: numba.core.registry.CPUDispatcher, types: tuple) -> Callable[..., object]:
+    """f compiled for exactly these argument types (or loaded from numba's cache), as the compiled
+    function itself: called with arguments of those types, it skips numba's dispatch (~0.2 us a
+    call), and checks nothing, so the caller keeps the types (``Stages.step`` checks them twice)."""
+    f.compile(types)
+    return f.overloads[types].entry_point
+
+
 def fused_step(est_kind: int, ctrl_kind: int, args: tuple) -> Callable[..., int]:
-    """``_step`` compiled for this pair of kernels and these arguments' exact types (loaded from
-    numba's cache if it was compiled before), as the compiled function itself: called with
-    (est_kind, ctrl_kind, *args) and arguments of the same types, it skips numba's dispatch."""
-    sig = (numba.types.literal(est_kind), numba.types.literal(ctrl_kind), *(numba.typeof(a) for a in args))
-    _step.compile(sig)
-    return _step.overloads[sig].entry_point
+    """``_step`` for this pair of kernels (compile-time constants) and these arguments: called
+    with (est_kind, ctrl_kind, *args)."""
+    literals = (numba.types.literal(est_kind), numba.types.literal(ctrl_kind))
+    return entry_point(_step, (*literals, *types_of(*args)))
 
 
 class Stages:
@@ -306,7 +317,7 @@ class Stages:
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
-        self.qpos, self.qvel, self.ctrl = self.d.qpos, self.d.qvel, self.d.ctrl
+        self.ctrl = self.d.ctrl  # a lagging motor sets it at every physics step (physics)
         self.geoms = (
             robot.surface_geom,
             robot.tip_geom,
@@ -383,11 +394,7 @@ class Stages:
         t0 = time.perf_counter()
         self._next_block(0)  # what sense(0) would do first: the same draws
         n, want = self.n, self.want
-
-        def types(*args: object) -> tuple:
-            return tuple(numba.typeof(a) for a in args)
-
-        _sense.compile(types(*self.head, self.mj, self.noise_block, 0, 0))
+        self.sense_call = entry_point(_sense, types_of(*self.head, self.mj, self.noise_block, 0, 0))
         # Pinocchio's terms as they will come (C-ordered float64), or the empty "not asked for"
         terms = (
             np.zeros((n, n)) if want[0] else self.none,
@@ -399,12 +406,12 @@ class Stages:
         if self.fused:
             self.fused_call = fused_step(*self.kinds, (*self.head, self.mj, self.ref_block, self.rec, *terms, 0, 0.0))
         else:
-            _terms_in.compile(types(*self.head, *terms))
-            _sources.compile(types(*self.head, self.ref_block, 0))
-            _record.compile(types(*self.head, self.mj, self.rec, 0.0))
+            _terms_in.compile(types_of(*self.head, *terms))
+            _sources.compile(types_of(*self.head, self.ref_block, 0))
+            _record.compile(types_of(*self.head, self.mj, self.rec, 0.0))
             for step, args in ((self.est_step, self.est_args), (self.ctrl_step, self.ctrl_args)) if self.fast else ():
                 if hasattr(step, "compile"):  # a numba dispatcher, as the kernel contract asks
-                    step.compile(types(*args))
+                    step.compile(types_of(*args))
         return time.perf_counter() - t0
 
     def stages(self) -> list[tuple[str, Callable[[int], None]]]:
@@ -426,7 +433,7 @@ class Stages:
         if not self.from_sensor:
             active, f, penetration = contact_force(*self.contact_args)
             self.contact[0], self.contact[1], self.contact[4] = float(active), f, -penetration
-        _sense(*self.head, self.mj, self.noise_block, k, k - self.block_from)
+        self.sense_call(*self.head, self.mj, self.noise_block, k, k - self.block_from)  # _sense
 
     def _next_block(self, k: int) -> None:
         """References and noise for the next BLOCK steps, vectorised."""
