@@ -192,6 +192,10 @@ def run_scenario(
     return RunOutcome(sc, result, metrics, out, sim.surface)
 
 
+#: the metrics that time the run (the machine's, not the simulation's: they differ run to run);
+#: a study's metrics.json adds point_wall_s
+TIMINGS = ("wall_time_s", "compile_s", "logging_s", "realtime_factor")
+
 #: the rows of the comparison table: (metrics key, label, scale, format)
 TABLE_ROWS = [
     ("status", "status", None, "{}"),

@@ -16,6 +16,7 @@ import pytest
 
 from mjforce.cli import main
 from mjforce.errors import InputError
+from mjforce.outputs import TIMINGS
 from mjforce.study import built_in_studies, load
 
 STUDY = """
@@ -116,7 +117,7 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path: Path) -> None:
         assert r.returncode == 0, r.stderr
     a, b = _rows(tmp_path / "1"), _rows(tmp_path / "2")
     assert len(a) == 6
-    skip = {"wall_time_s", "realtime_factor", "logging_s", "point_wall_s"}  # timings
+    skip = {*TIMINGS, "point_wall_s"}
     for ra, rb in zip(a, b, strict=True):
         assert {k: v for k, v in ra.items() if k not in skip} == {k: v for k, v in rb.items() if k not in skip}
     assert (tmp_path / "1" / "figures" / "rms_force_error_N.png").is_file()
@@ -194,7 +195,7 @@ def test_the_ray_engine_gives_the_same_results(tmp_path: Path) -> None:
     a = _sweep(str(path), "--out", str(tmp_path / "local"), "--workers", "2")
     b = _sweep(str(path), "--out", str(tmp_path / "ray"), "--ray", "local")
     assert a.returncode == 0 and b.returncode == 0, b.stderr
-    skip = {"wall_time_s", "realtime_factor", "logging_s", "point_wall_s"}  # timings
+    skip = {*TIMINGS, "point_wall_s"}
     for ra, rb in zip(_rows(tmp_path / "local"), _rows(tmp_path / "ray"), strict=True):
         assert {k: v for k, v in ra.items() if k not in skip} == {k: v for k, v in rb.items() if k not in skip}
     m = json.loads((tmp_path / "ray" / "points" / "point-0001" / "metrics.json").read_text())
