@@ -11,7 +11,9 @@ into it, at the offsets ``L`` of ``mjforce.signals.Layout`` (so one compiled
 function serves any n and d), with its parameters and its state in two more
 float64 arrays. When both plugins of a run offer one (and neither's
 ``update`` was replaced), the loop calls the kernels instead of ``update()``:
-no Python objects are made per step.
+no Python objects are made per step. The built-in kernels, listed in
+``mjforce.dispatch``, are also fused with the loop's own compiled stages into
+one call a step; any other kernel is called on its own, with the same result.
 
 ``terms`` names the model terms the kernel reads from the bus, which the loop
 computes once per control step with Pinocchio and shares: "H" (mass matrix),
