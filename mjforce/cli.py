@@ -184,6 +184,7 @@ def _status_code(status: str) -> int:
 
 def _summary(o) -> str:
     m = o.metrics
+    compiled = m.get("compile_s") or 0.0  # worth a word only the first time
 
     def f(key: str, scale: float, fmt: str, unit: str) -> str:
         return "n/a" if m.get(key) is None else fmt.format(m[key] * scale) + " " + unit
@@ -194,7 +195,9 @@ def _summary(o) -> str:
         + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}', 'mm')}"
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
         + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"
-        + f", out of contact {f('contact_lost_s', 1, '{:.3f}', 's')} -> {o.folder}"
+        + f", out of contact {f('contact_lost_s', 1, '{:.3f}', 's')}"
+        + (f"; kernels compiled in {m['compile_s']:.1f} s (once: numba caches them)" if compiled >= 1.0 else "")
+        + f" -> {o.folder}"
     )
 
 

@@ -123,3 +123,20 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path: Path) -> None:
     assert not out.exists()
     r = mjforce("run", "no-such-scenario")
     assert r.returncode == 2 and "no-such-scenario" in r.stderr
+
+
+def test_the_summary_says_when_the_kernels_were_compiled() -> None:
+    """A first run spends ~10 s compiling: its one-line summary says so (and that it is once)."""
+    from types import SimpleNamespace
+
+    from mjforce.cli import _summary
+
+    metrics = {"status": "ok", "rms_position_error_m": 1e-4, "rms_force_error_N": 0.4,
+               "rms_velocity_error_rad_s": 1e-5, "contact_lost_s": 0.0}  # fmt: skip
+    o = SimpleNamespace(scenario=SimpleNamespace(name="x"), folder=Path("runs/x"), metrics=metrics)
+    assert "compiled" not in _summary(o)
+    metrics["compile_s"] = 0.2  # loaded from the cache
+    assert "compiled" not in _summary(o)
+    metrics["compile_s"] = 10.94
+    line = _summary(o)
+    assert "kernels compiled in 10.9 s (once" in line and line.endswith("-> runs/x")
