@@ -440,12 +440,14 @@ class Stages:
         self.block_from = k
         ks = np.arange(k, min(k + BLOCK, self.N))
         refs = self.sim.task.table(ks * self.dt)
-        self.ref_block = np.column_stack([refs.qd, refs.qd_dot, refs.qd_ddot, refs.xd, refs.force_N])
+        # C-ordered float64 always: the compiled stages are called with the types of the first block
+        self.ref_block = np.ascontiguousarray(np.column_stack([refs.qd, refs.qd_dot, refs.qd_ddot, refs.xd,
+                                                               refs.force_N]), dtype=float)  # fmt: skip
         if self.gaussian:
             u_q, u_f = self.rng_q.standard_normal((len(ks), self.n)), self.rng_f.standard_normal(len(ks))
         else:
             u_q, u_f = self.rng_q.uniform(-1.0, 1.0, (len(ks), self.n)), self.rng_f.uniform(-1.0, 1.0, len(ks))
-        self.noise_block = np.column_stack([u_q, u_f])
+        self.noise_block = np.ascontiguousarray(np.column_stack([u_q, u_f]), dtype=float)
 
     # -- 2. model terms --------------------------------------------------------------------------
     def model_terms(self, k: int) -> None:

@@ -66,6 +66,17 @@ def test_the_paper_rate_runs_the_same_on_both_paths() -> None:
     assert_same(a, b)
 
 
+def test_a_run_across_blocks_of_references_and_noise_runs_the_same_on_both_paths() -> None:
+    """References and noise are drawn BLOCK control steps at a time: a new block, a new array,
+    handed to the compiled stages (by their entry points on the fast path)."""
+    from mjforce.stages import BLOCK
+
+    noisy = ['sensors.noise="gaussian"', "sensors.position_noise_rad=1e-6", "sensors.force_noise_N=0.05"]
+    a, b = _both("paper-levant", ["simulation.duration_s=1.25", *noisy])
+    assert len(a.series["t_s"]) * 10 > BLOCK  # recorded one step in ten: the run crossed a block
+    assert_same(a, b)
+
+
 REALISTIC = [
     "sensors.encoder_counts_per_rev=131072",
     'sensors.noise="gaussian"',
