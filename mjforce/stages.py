@@ -345,7 +345,7 @@ class Stages:
             self.dt, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(self.ideal_actuators), cfg.physics_dt_s,
             float(self.from_sensor), *self.modes,
         )  # fmt: skip
-        none = np.zeros(0)
+        none = self.none1  # a plugin without a kernel: no parameters or state in the arena
         arena = pack(
             [
                 self.lay.new(),

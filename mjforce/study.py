@@ -159,6 +159,29 @@ def locate(study: Path, name: str) -> str:
     return name
 
 
+def _combinations(axes: tuple[Axis, ...], comb: dict[str, Any]) -> list[tuple[Any, ...]]:
+    """The axes' value combinations: ``samples`` random draws (log-uniform on a logspace axis,
+    uniform on a linspace one, one of a list's values), else zipped or the full grid."""
+    if comb["samples"] > 0:
+        rng = np.random.default_rng(comb["sample_seed"])
+        combos = []
+        for _ in range(comb["samples"]):
+            row = []
+            for a in axes:
+                if a.kind == "logspace":
+                    lo, hi = math.log(a.values[0]), math.log(a.values[-1])
+                    row.append(float(np.exp(rng.uniform(min(lo, hi), max(lo, hi)))))
+                elif a.kind == "linspace":
+                    row.append(float(rng.uniform(min(a.values), max(a.values))))
+                else:  # a list: one of its values (a control period must stay a multiple, say)
+                    row.append(a.values[int(rng.integers(len(a.values)))])
+            combos.append(tuple(row))
+        return combos
+    if comb["mode"] == "zip":
+        return list(zip(*(a.values for a in axes), strict=True))
+    return list(itertools.product(*(a.values for a in axes)))
+
+
 def _listed_points(path: Path, listed: Any, axes: tuple[Axis, ...]) -> list[tuple[tuple[Any, ...], int]]:
     """The [[points]] of a saved study (``mjforce.sweep.write_study``), as (axis values, seed):
     they, not a new draw from the axes, are the points, so a sampled study runs again as it ran."""
@@ -228,26 +251,8 @@ def load(name_or_path: str) -> Study:
         raise InputError(f"{path}: combine.mode: 'zip' needs axes of one length, got {lengths}")
     if "points" in raw:  # a study folder's study.toml: its points as they ran
         specs = _listed_points(path, raw["points"], axes)
-    elif comb["samples"] > 0:
-        rng = np.random.default_rng(comb["sample_seed"])
-        combos = []
-        for _ in range(comb["samples"]):
-            row = []
-            for a in axes:
-                if a.kind == "logspace":
-                    lo, hi = math.log(a.values[0]), math.log(a.values[-1])
-                    row.append(float(np.exp(rng.uniform(min(lo, hi), max(lo, hi)))))
-                elif a.kind == "linspace":
-                    row.append(float(rng.uniform(min(a.values), max(a.values))))
-                else:  # a list: one of its values (a control period must stay a multiple, say)
-                    row.append(a.values[int(rng.integers(len(a.values)))])
-            combos.append(tuple(row))
-    elif comb["mode"] == "zip":
-        combos = list(zip(*(a.values for a in axes), strict=True))
     else:
-        combos = list(itertools.product(*(a.values for a in axes)))
-    if "points" not in raw:
-        specs = [(combo, seed) for combo in combos for seed in range(comb["seeds"])]
+        specs = [(combo, seed) for combo in _combinations(axes, comb) for seed in range(comb["seeds"])]
     base = [f"{k}={_literal(v)}" for k, v in fixed.items()]
     points = []
     for combo, seed in specs:
