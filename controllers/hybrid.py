@@ -15,10 +15,22 @@ and too much force (Delta lambda > 0) adds +J_phi^+ kFi DeltaF, outward.
 
 The integrals are accumulated by the rectangle rule at the control period,
 with the current sample (backward Euler).
+
+Friction feed-forward (an option, not the paper's; off by default): with
+surface friction the tip is held back by mu lambda along its sliding
+direction, which the law's integral only learns slowly. With mu_hat > 0 the
+law adds the torque that pushes the tip along the planned tip velocity
+v_d = J(q) qd_dot with mu_hat lambda_d,
+
+    tau_F = J(q)^T v_d mu_hat lambda_d / max(|v_d|, v_eps)
+
+(v_eps = friction_speed_m_s makes it fade smoothly to zero where the plan
+stops, instead of switching sign).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,17 +48,24 @@ class HybridConfig:
 
     Attributes:
         Kp: N m/rad.  Kv: N m s/rad.  Ki: N m/(rad s).  kFi: the force integral gain, 1/s.
+        mu_hat: the surface friction coefficient the feed-forward assumes (0 = none; module docstring).
+        friction_speed_m_s: v_eps, the tip speed below which the feed-forward fades out, m/s.
     """
 
     Kp: float | tuple[float, ...] = 1000.0
     Kv: float | tuple[float, ...] = 10.0
     Ki: float | tuple[float, ...] = 990.0
     kFi: float = 0.5
+    mu_hat: float = 0.0
+    friction_speed_m_s: float = 1e-3
 
     def __post_init__(self) -> None:
         for name in ("Kp", "Kv", "Ki"):
             positive(name, getattr(self, name))
         positive_number("kFi", self.kFi)
+        if isinstance(self.mu_hat, bool) or not isinstance(self.mu_hat, int | float) or not 0 <= self.mu_hat < 10:
+            raise ValueError(f"mu_hat must be >= 0 and < 10, got {self.mu_hat!r}")
+        positive_number("friction_speed_m_s", self.friction_speed_m_s)
 
 
 class HybridController(Controller):
@@ -89,17 +108,26 @@ class HybridController(Controller):
         Jphi, Jphi_pinv = self.constraint_row(u.q, u.normal)
         integral = self.Ki * self.int_e1
         projected = integral - Jphi_pinv * dot(Jphi, integral)  # Q^ v = v - J^+ (J_phi v), eq. (32)
-        return (
+        tau = (
             -self.Kp * e1
             - self.Kv * (u.qdot - ref.qd_dot)
             - projected
             - Jphi * ref.force_N
             + Jphi_pinv * (self.config.kFi * self.delta_F)
         )
+        if self.config.mu_hat > 0.0:  # the friction feed-forward (module docstring)
+            J = np.ascontiguousarray(self.context.dynamics.tip_jacobian(u.q)[: self.context.task_dim])
+            v_d = matvec(J, ref.qd_dot)
+            scale = (
+                self.config.mu_hat * ref.force_N / max(float(np.sqrt(dot(v_d, v_d))), self.config.friction_speed_m_s)
+            )
+            tau = tau + matvec(np.ascontiguousarray(J.T), v_d) * scale
+        return tau
 
     def kernel(self) -> Kernel:
-        """params: [dt, kFi, Kp (n), Kv (n), Ki (n)]; state: [delta_F, int_e1 (n)]."""
-        params = np.concatenate([[self.context.dt, self.config.kFi], self.Kp, self.Kv, self.Ki])
+        """params: [dt, kFi, mu_hat, v_eps, Kp (n), Kv (n), Ki (n)]; state: [delta_F, int_e1 (n)]."""
+        c = self.config
+        params = np.concatenate([[self.context.dt, c.kFi, c.mu_hat, c.friction_speed_m_s], self.Kp, self.Kv, self.Ki])
         return Kernel(_hybrid_step, params, np.zeros(1 + self.context.n), frozenset({"J"}))
 
 
@@ -107,8 +135,8 @@ class HybridController(Controller):
 def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
     """``HybridController.update``: eq. (29) with eqs. (30)-(34)."""
     n, d = L[S.N_JOINTS], L[S.DIM]
-    dt, kFi = params[0], params[1]
-    Kp, Kv, Ki = params[2 : 2 + n], params[2 + n : 2 + 2 * n], params[2 + 2 * n : 2 + 3 * n]
+    dt, kFi, mu_hat, v_eps = params[0], params[1], params[2], params[3]
+    Kp, Kv, Ki = params[4 : 4 + n], params[4 + n : 4 + 2 * n], params[4 + 2 * n : 4 + 3 * n]
     int_e1 = state[1 : 1 + n]
     q, qdot, tau = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n), part(bus, L, S.TAU, n)
     qd, qd_dot = part(bus, L, S.QD, n), part(bus, L, S.QD_DOT, n)
@@ -134,3 +162,19 @@ def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
         tau[j] = (
             -Kp[j] * (q[j] - qd[j]) - Kv[j] * (qdot[j] - qd_dot[j]) - projected - Jphi * f_d + pinv * (kFi * state[0])
         )
+    if mu_hat > 0.0:  # the friction feed-forward: tau += J^T v_d mu_hat f_d / max(|v_d|, v_eps)
+        speed2 = 0.0
+        for a in range(d):
+            acc = 0.0
+            for j in range(n):
+                acc += Jx[a, j] * qd_dot[j]
+            speed2 += acc * acc
+        scale = mu_hat * f_d / max(math.sqrt(speed2), v_eps)
+        for j in range(n):
+            acc = 0.0
+            for a in range(d):
+                v_a = 0.0
+                for i in range(n):
+                    v_a += Jx[a, i] * qd_dot[i]
+                acc += Jx[a, j] * v_a
+            tau[j] = tau[j] + acc * scale

@@ -10,12 +10,18 @@ model leaves out, e.g. Coulomb friction),
     z^_p'  = lambda_0 q~_1                                           (17)
 
 with N^ = C(q_1, q^_2) q^_2 + D q^_2 + g(q_1) (eq. 13 uses the estimated
-velocity, NOTES.md). The gains are the coefficients of a Hurwitz polynomial
+velocity; README, "Choices where the paper is silent"). The gains are the coefficients of a Hurwitz polynomial
 s^{p+2} + lambda_{p+1} s^{p+1} + ... + lambda_0, by default (s + Lambda)^{p+2}.
 
 Force (eq. 19): lambda^ = || J^-T(q_1) H(q_1) z^_1 ||.
 Surface gradient (eq. 20): d/dt J^_phix^T = gamma / (lambda^ + epsilon) Q^_x J^-T H z^_1,
 Q^_x = I - J^_phix^T J^_phix, kept unit length.
+Friction-aware force (an option, not the paper's): with surface friction the
+estimated force J^-T H z^_1 holds the friction force too, so its direction
+tilts from the normal by atan(mu) and its norm is lambda sqrt(1 + mu^2).
+With ``friction_aware`` the part along the estimated tip velocity
+v^ = J q^_2 (the sliding direction, where Coulomb friction acts) is removed
+before eqs. (19)-(20), when |v^| exceeds ``sliding_speed_m_s``.
 Clutch (eqs. 21-22): the outputs q^_2 and z^_i are multiplied by
 sin^8(pi t / (2 t_c)) for t <= t_c (the internal states are not).
 
@@ -108,6 +114,9 @@ class GPIConfig:
         epsilon_N: the small constant of eq. (20), N.
         initial_normal: J^_phix at t = 0, a task-space vector (normalised here).
         estimate_normal: run eq. (20); if False the normal stays at initial_normal.
+        friction_aware: remove the estimated force's part along the tip's estimated velocity
+            (the friction) before eqs. (19)-(20).
+        sliding_speed_m_s: below this tip speed, m/s, the force is taken whole (no direction).
     """
 
     p: int = 2
@@ -118,6 +127,8 @@ class GPIConfig:
     epsilon_N: float = 1.0
     initial_normal: tuple[float, ...] = (0.0, 1.0)
     estimate_normal: bool = True
+    friction_aware: bool = False
+    sliding_speed_m_s: float = 1e-3
 
     def __post_init__(self) -> None:
         if isinstance(self.p, bool) or not isinstance(self.p, int) or not 1 <= self.p <= MAX_P:
@@ -137,6 +148,8 @@ class GPIConfig:
         positive_number("gamma", self.gamma)
         positive_number("epsilon_N", self.epsilon_N)
         flag("estimate_normal", self.estimate_normal)
+        flag("friction_aware", self.friction_aware)
+        positive_number("sliding_speed_m_s", self.sliding_speed_m_s)
         v = floats("initial_normal", self.initial_normal)
         if v.ndim != 1 or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
             raise ValueError(f"initial_normal must be a non-zero vector, got {self.initial_normal!r}")
@@ -210,6 +223,12 @@ class GPIObserver(Estimator):
         else:  # summed in the kernel's order (mjforce.linalg), so both paths give the same bits
             JJ = np.array([[dot(J[a], J[b]) for b in range(dim)] for a in range(dim)])
             w_x = solve(JJ, matvec(J, Hz))
+        if self.config.friction_aware:
+            v = matvec(J, qdot_hat)
+            speed2 = dot(v, v)
+            if speed2 > self.config.sliding_speed_m_s * self.config.sliding_speed_m_s:
+                t_hat = v / np.sqrt(speed2)
+                w_x = w_x - t_hat * dot(t_hat, w_x)
         force = float(np.sqrt(dot(w_x, w_x)))
         if self.config.estimate_normal and not first:
             jn = self._normal
@@ -220,15 +239,17 @@ class GPIObserver(Estimator):
 
     def kernel(self) -> Kernel:
         """The same update, compiled. params: [p, dt, gamma, epsilon, estimate_normal, clutch time,
-        D (n x n), then per joint its block of Phi (m x m) and the input columns of u, q_prev and q
-        (m each)]; state: [started, x (n m), q_prev (n), normal (d), H at q_prev (n n), scratch]."""
+        friction_aware, sliding speed, D (n x n), then per joint its block of Phi (m x m) and the
+        input columns of u, q_prev and q (m each)]; state: [started, x (n m), q_prev (n), normal (d),
+        H at q_prev (n n), scratch]."""
         n, m, d = self.context.n, self._m, self.context.task_dim
         c = self.config
         blocks = []
         for j in range(n):
             rows = slice(j * m, (j + 1) * m)
             blocks += [self._Phi[rows, rows].ravel(), self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j]]
-        head = [c.p, self.context.dt, c.gamma, c.epsilon_N, float(c.estimate_normal), c.clutch_time_s]
+        head = [c.p, self.context.dt, c.gamma, c.epsilon_N, float(c.estimate_normal), c.clutch_time_s,
+                float(c.friction_aware), c.sliding_speed_m_s]  # fmt: skip
         params = np.concatenate([head, self.context.dynamics.D.ravel(), *blocks])
         state = np.zeros(1 + n * m + n + d + n * n + _scratch(n, d))
         state[1 + n * m + n : 1 + n * m + n + d] = self._normal
@@ -251,8 +272,9 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     n, d = L[S.N_JOINTS], L[S.DIM]
     m = int(params[0]) + 2
     dt, gamma, eps, estimate_normal, t_c = params[1], params[2], params[3], params[4], params[5]
-    D = params[6 : 6 + n * n].reshape(n, n)
-    blocks = params[6 + n * n :]
+    friction_aware, v_slide = params[6], params[7]
+    D = params[8 : 8 + n * n].reshape(n, n)
+    blocks = params[8 + n * n :]
     x = state[1 : 1 + n * m].reshape(n, m)
     q_prev = state[1 + n * m : 1 + n * m + n]
     normal = state[1 + n * m + n : 1 + n * m + n + d]
@@ -328,6 +350,22 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
                     acc += Jt[a, j] * Jt[b2, j]
                 JJ[a, b2] = acc
         solve_into(JJ, rhs[:d], wx[:d], work)
+    if friction_aware != 0.0:  # the friction-aware force (module docstring): v^ = J q^_2 into rhs
+        speed2 = 0.0
+        for a in range(d):
+            acc = 0.0
+            for j in range(n):
+                acc += Jt[a, j] * qdot_hat[j]
+            rhs[a] = acc
+            speed2 += acc * acc
+        if speed2 > v_slide * v_slide:
+            speed = math.sqrt(speed2)
+            along = 0.0
+            for a in range(d):
+                rhs[a] = rhs[a] / speed
+                along += rhs[a] * wx[a]
+            for a in range(d):
+                wx[a] = wx[a] - rhs[a] * along
     force = 0.0
     for a in range(d):
         force += wx[a] * wx[a]

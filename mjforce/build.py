@@ -18,7 +18,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjforce import registry
+from mjforce import contact, registry
+from mjforce.contact import ContactModel
 from mjforce.controller import ControllerContext
 from mjforce.errors import InputError
 from mjforce.estimator import EstimatorContext
@@ -250,6 +251,42 @@ def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
     return sensors, actuators
 
 
+def contact_model(sc: Scenario) -> ContactModel:
+    """The scenario's tip-surface contact (mjforce.contact)."""
+    return ContactModel(
+        friction=sc["surface.friction"],
+        cone=sc["contact.cone"],
+        impratio=sc["contact.impratio"],
+        noslip_iterations=sc["contact.noslip_iterations"],
+        friction_damping_per_s=sc["contact.friction_damping_per_s"],
+        stiffness_N_per_m=sc["surface.stiffness_N_per_m"],
+        damping_ratio=sc["surface.damping_ratio"],
+    )
+
+
+def _contact(sc: Scenario, robot: Robot, surface: Surface, task: Task) -> None:
+    """Write the scenario's contact model into the robot's MuJoCo model (a set stiffness needs the
+    tip's effective mass at the start posture, so this comes after the task)."""
+    pair = contact.pair_of(robot.mj, robot.surface_geom, robot.tip_geom)
+    if pair < 0:
+        return  # a model without the tip-surface pair: nothing to tune
+    cm = contact_model(sc)
+    inv_mass = None
+    if cm.stiffness_N_per_m is not None:
+        q0 = task.reference(0.0).qd
+        x0 = robot.dynamics.tip_position(q0)[: surface.dim]
+        inv_mass = contact.normal_inv_mass(robot.mj, q0, robot.tip_site, surface.normal(x0))
+        limit = contact.stiffness_limit_N_per_m(inv_mass, sc["simulation.physics_dt_s"])
+        if cm.stiffness_N_per_m > limit:
+            key = "surface.stiffness_N_per_m"
+            raise InputError(
+                f"{sc.where(key)}: {key}: {cm.stiffness_N_per_m:g} N/m is too stiff to integrate at "
+                f"simulation.physics_dt_s = {sc['simulation.physics_dt_s']:g} s (at most {limit:.3g} N/m); "
+                "leave it unset for the rigid contact"
+            )
+    contact.apply(robot.mj, pair, cm, inv_mass)
+
+
 def build(sc: Scenario) -> Simulation:
     """Everything a run needs, checked."""
     robot = load_model(sc)
@@ -279,6 +316,7 @@ def build(sc: Scenario) -> Simulation:
     if type(controller).needs_normal and sc["controller.normal_source"] == "none":
         where = sc.where("controller.normal_source")
         raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
+    _contact(sc, robot, surface, task)
     sensors, actuators = _instruments(sc, robot.n)
     cfg = SimConfig(
         physics_dt_s=sc["simulation.physics_dt_s"],

@@ -192,6 +192,7 @@ def _summary(o) -> str:
     return (
         f"{o.scenario.name}: {m['status']}"
         + (f" ({m['reason']})" if m.get("reason") else "")
+        + (f", BUT CONTACT LOST: {m['contact_lost_s']:.3f} s out of contact" if m.get("contact_lost") else "")
         + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}', 'mm')}"
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
         + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"

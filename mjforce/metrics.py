@@ -2,7 +2,9 @@
 
 Over the evaluation window [t_eval, t_end] (t_eval = 1 s by default), SI
 units in the names. Position error is the tip's Cartesian distance from its
-reference; force error is the true (MuJoCo) contact force minus lambda_d;
+reference (and its part along the true surface, orthogonal to the true normal
+at the tip: a path planned off the real surface cannot be followed across it);
+force error is the true (MuJoCo) contact force minus lambda_d;
 estimate errors compare each estimate with the ground truth recorded at
 the same instant.
 """
@@ -32,7 +34,8 @@ def failed_or_lost(m: dict) -> bool:
     """True if a run (its metrics.json, or a results.csv row) did not end ok, or was out of
     contact for more than STUDY_CONTACT_LOSS_S: the points a study's maps mark."""
     lost = m.get("contact_lost_s")
-    return m.get("status") != "ok" or (isinstance(lost, int | float) and lost > STUDY_CONTACT_LOSS_S)
+    flagged = m.get("contact_lost") in (True, "True", "true")  # metrics.json, or a results.csv cell
+    return m.get("status") != "ok" or flagged or (isinstance(lost, int | float) and lost > STUDY_CONTACT_LOSS_S)
 
 
 def meets_targets(m: dict) -> bool:
@@ -72,7 +75,10 @@ def compute(
     w = t >= t_eval_s
     if not np.any(w):  # a run that stopped before the window: use what there is
         w = np.ones_like(t, dtype=bool)
-    pos = np.linalg.norm(series["x_m"] - series["xd_m"], axis=1)
+    err = series["x_m"] - series["xd_m"]
+    pos = np.linalg.norm(err, axis=1)
+    along_n = np.sum(err * series["normal"], axis=1)
+    tangential = np.sqrt(np.maximum(pos * pos - along_n * along_n, 0.0))
     force = series["force_N"] - series["force_d_N"]
     vel = np.linalg.norm(series["qdot_hat_rad_s"] - series["qdot_rad_s"], axis=1)
     vel_joint = series["qdot_hat_rad_s"] - series["qdot_rad_s"]
@@ -84,6 +90,7 @@ def compute(
         "t_eval_s": t_eval_s,
         "rms_position_error_m": _rms(pos[w]),
         "max_position_error_m": _max_abs(pos[w]),
+        "rms_tangential_position_error_m": _rms(tangential[w]),
         "rms_force_error_N": _rms(force[w]),
         "max_force_error_N": _max_abs(force[w]),
         "rms_force_estimate_error_N": _rms(f_hat[w]),
@@ -103,13 +110,15 @@ def compute(
 
 # -- the same metrics from every control step, accumulated by the loop ---------------------------
 # per window (0: t >= t_eval, 1: the whole run) a block of sums, counts and maxima:
-(_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2, _QM2, _FM_N, _FM2, _TA2) = range(16)
-_BLOCK = 16  # then n per-joint sums of squared velocity errors
+(_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2, _QM2, _FM_N, _FM2, _TA2, _TP2) = (
+    range(17)
+)
+_BLOCK = 17  # then n per-joint sums of squared velocity errors
 _OUT, _PEN = 0, 1  # after both windows: steps out of contact after the grace time, max penetration
 
 
 def accumulator(n: int) -> np.ndarray:
-    """The zeroed sums for ``accumulate``: two windows of (16 + n), then 2."""
+    """The zeroed sums for ``accumulate``: two windows of (17 + n), then 2."""
     return np.zeros(2 * (_BLOCK + n) + 2)
 
 
@@ -121,9 +130,11 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
     x, xd = part(bus, L, S.X, d), part(bus, L, S.XD, d)
     qdot, qhat = part(bus, L, S.QDOT, n), part(bus, L, S.QDOT_HAT, n)
     nrm, nhat = part(bus, L, S.NORMAL, d), part(bus, L, S.NORMAL_HAT, d)
-    pos2 = 0.0
+    pos2, along_n = 0.0, 0.0
     for a in range(d):
         pos2 += (x[a] - xd[a]) ** 2
+        along_n += (x[a] - xd[a]) * nrm[a]
+    tpos2 = pos2 - along_n * along_n  # the error's part along the true surface (orthogonal to its normal)
     f_err = bus[L[S.F]] - bus[L[S.F_D]]
     fh_err = bus[L[S.F_HAT]] - bus[L[S.F]]
     v2 = 0.0
@@ -144,6 +155,8 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
             continue
         b = acc[w * (_BLOCK + n) : (w + 1) * (_BLOCK + n)]
         b[_N] += 1.0
+        if math.isfinite(tpos2):
+            b[_TP2] += max(tpos2, 0.0)
         if math.isfinite(pos2):
             b[_POS2] += pos2
             b[_POS_MAX] = max(b[_POS_MAX], math.sqrt(pos2))
@@ -187,6 +200,7 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "t_eval_s": t_eval_s,
         "rms_position_error_m": rms(win[_POS2], steps),
         "max_position_error_m": float(win[_POS_MAX]) if steps else None,
+        "rms_tangential_position_error_m": rms(win[_TP2], steps),
         "rms_force_error_N": rms(win[_F2], steps),
         "max_force_error_N": float(win[_F_MAX]) if steps else None,
         "rms_force_estimate_error_N": rms(win[_FH2], win[_FH_N]),

@@ -185,6 +185,10 @@ def run_scenario(
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+    lost = metrics.get("contact_lost_s")
+    # a flag of its own beside the status (which contact_loss_fails alone decides): the summary line,
+    # comparison.md, results.csv and the study maps all show it
+    metrics["contact_lost"] = None if lost is None else bool(lost > cfg.contact_loss_limit_s)
     if metrics["force_measured"]:
         metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
         metrics["max_force_estimate_error_N"] = None
@@ -199,8 +203,10 @@ TIMINGS = ("wall_time_s", "compile_s", "logging_s", "realtime_factor")
 #: the rows of the comparison table: (metrics key, label, scale, format)
 TABLE_ROWS = [
     ("status", "status", None, "{}"),
+    ("contact_lost", "contact lost", None, "{}"),
     ("rms_position_error_m", "RMS position error [mm]", 1e3, "{:.3f}"),
     ("max_position_error_m", "max position error [mm]", 1e3, "{:.3f}"),
+    ("rms_tangential_position_error_m", "RMS position error along the surface [mm]", 1e3, "{:.3f}"),
     ("rms_force_error_N", "RMS force error [N]", 1.0, "{:.3f}"),
     ("max_force_error_N", "max force error [N]", 1.0, "{:.3f}"),
     ("rms_velocity_error_rad_s", "RMS velocity estimate error [rad/s]", 1.0, "{:.2e}"),
@@ -217,6 +223,8 @@ def _cell(metrics: dict[str, Any], key: str, scale: float | None, fmt: str) -> s
     v = metrics.get(key)
     if v is None:
         return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     return fmt.format(v * scale if scale is not None else v)
 
 

@@ -29,6 +29,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mjforce.contact import CONES
 from mjforce.errors import InputError
 from mjforce.instruments import NOISES
 from mjforce.simulation import FORCE_SOURCES, LOOPS, NORMAL_SOURCES
@@ -69,6 +70,13 @@ def _all_nonneg(v: list[float]) -> str:
 
 def _all_positive(v: list[float]) -> str:
     return "" if all(x > 0 for x in v) else "every entry must be > 0"
+
+
+def _at_least(bound: float) -> Callable[[Any], str]:
+    def check(v: Any) -> str:
+        return "" if v >= bound else f"must be >= {bound:g}"
+
+    return check
 
 
 def _at_most(bound: float) -> Callable[[Any], str]:
@@ -126,6 +134,16 @@ SCHEMA: dict[str, Field] = {
     "surface.axis": Field("vec3", None, help="the cylinder's axis direction"),
     "surface.radius": Field("float", None, _positive, help="circle radius r, m (default: the model's)"),
     "surface.friction": Field("float", 0.0, _nonneg, help="tip-surface Coulomb friction coefficient"),
+    "surface.stiffness_N_per_m": Field(
+        "float", None, _positive, help="the surface as a spring of this stiffness, N/m; unset: rigid (mjforce.contact)"
+    ),
+    "surface.damping_ratio": Field("float", 1.0, _positive, help="the spring's damping ratio (with a stiffness)"),
+    "contact.cone": Field("str", "elliptic", _one_of(*CONES), help="MuJoCo's friction cone"),
+    "contact.impratio": Field("float", 1.0, _at_least(1.0), help="friction rows' impedance over the normal's"),
+    "contact.noslip_iterations": Field("int", 0, _nonneg, help="MuJoCo's no-slip post-solver iterations"),
+    "contact.friction_damping_per_s": Field(
+        "float", 1.0, _positive, help="the friction rows' reference damping b_f, 1/s (elliptic cone)"
+    ),
     "simulation.physics_dt_s": Field("float", 1e-4, _at_most(1e-2), help="MuJoCo's step, s; contact needs < 10 ms"),
     "simulation.control_dt_s": Field("float", 1e-3, _at_most(1.0), help="control period, s"),
     "simulation.duration_s": Field("float", 10.0, _positive),

@@ -11,8 +11,9 @@ model carries by hand:
 - the surface (``mjforce.surface``: plane, sphere or cylinder) as a worldbody
   geom one tip radius inside phi = 0, so the tip *point* touches phi = 0;
 - one explicit tip-surface contact pair with the paper model's stiff tuning
-  (solref 0.2 ms, impedance 0.99; condim 1, or 3 with friction), the only pair
-  that collides, and MuJoCo's contact sensor on it;
+  (solref 0.2 ms, impedance 0.99; condim 1, or 3 with friction, whose cone and
+  friction damping the scenario's contact keys set: ``mjforce.contact``), the
+  only pair that collides, and MuJoCo's contact sensor on it;
 - a motor per joint (torque in N m, unlimited), and the joints' viscous and
   Coulomb friction in both engines (MuJoCo's damping and frictionloss, made
   stiff as in the paper's model; Pinocchio's damping and friction vectors).
@@ -83,7 +84,7 @@ def robot_path(name: str) -> Path:
 def _load(path: Path) -> tuple[mujoco.MjSpec, pin.Model]:
     """The robot in MuJoCo's spec (to add to) and in Pinocchio, from the same text: a URDF's
     with its meshes dropped, or an MJCF's as MuJoCo reads it (every body needs an <inertial>:
-    Pinocchio counts only those, NOTES.md)."""
+    Pinocchio counts only those: README, "The model")."""
     if path.suffix.lower() == ".urdf":
         text = _urdf_without_meshes(path)
         return mujoco.MjSpec.from_string(text), pin.buildModelFromXML(text)

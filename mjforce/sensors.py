@@ -81,7 +81,7 @@ def contact_force(
 ) -> tuple[bool, float, float]:
     """(in contact, normal force N, penetration m) of the two geoms, summed over their contact
     points, from the last mj_forward/step. The normal force comes from mj_contactForce, as
-    MuJoCo's touch sensor's does (NOTES.md). The per-step fast path of ``read_contact``: the
+    MuJoCo's touch sensor's does. The per-step fast path of ``read_contact``: the
     contact list is read once (each access to ``d.contact`` builds a new view), and not
     searched at all when ``only_pair`` (``only_pair_collides``: every contact is theirs)."""
     ncon = d.ncon

@@ -24,12 +24,16 @@
   or with the scenario key surface.friction.
 
   Contact: solref time constant 0.2 ms (= 2 x timestep, MuJoCo's floor) and
-  impedance 0.99; at 60 N the steady penetration is ~1e-6 m (tests hold it
-  below 0.2 mm).
+  impedance 0.99; at 60 N the steady penetration is ~1e-8 m (tests hold it
+  below 0.2 mm). With friction: an elliptic cone and the friction rows'
+  own reference damping b_f = 1 1/s (solreffriction 2 / (0.99 b_f) s):
+  MuJoCo's default, the normal row's 1e4 1/s, pushes a sliding tip off the
+  surface (mjforce/contact.py; README, "Sliding with friction"). A scenario
+  sets these again from its contact.* keys.
 -->
 <mujoco model="paper_two_link_surface">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="1e-4" gravity="0 -9.81 0"/>
+  <option timestep="1e-4" gravity="0 -9.81 0" cone="elliptic"/>
 
   <default>
     <joint type="hinge" axis="0 0 1" solreffriction="0.0002 1" solimpfriction="0.99 0.99 0.001"/>
@@ -55,7 +59,7 @@
 
   <contact>
     <pair name="tip_surface" geom1="surface" geom2="tip" condim="1" friction="0 0 0.005 0.0001 0.0001"
-          solref="0.0002 1" solimp="0.99 0.99 0.001 0.5 2"/>
+          solref="0.0002 1" solimp="0.99 0.99 0.001 0.5 2" solreffriction="2.0202 1"/>
   </contact>
 
   <actuator>

@@ -1,0 +1,149 @@
+"""The tip-surface contact in MuJoCo: friction cone, friction damping, stiffness (scenario keys).
+
+Why sliding with friction chattered (README, "Sliding with friction")
+--------------------------------------------------------------------
+MuJoCo solves contacts as a convex, regularised problem: each constraint row
+asks for a reference acceleration aref = -b v - k d r and is met to the
+fraction set by its impedance d (its regulariser R = (1 - d) / d * A^, A^ =
+MuJoCo's diagonal estimate of the contact-space inverse inertia). A friction
+row's reference is a damper, aref_t = -b_f v_t. While the tip slides, the
+friction rows cannot meet it (the force is on the cone), and the convex
+problem sends the part of the cone's residual it cannot meet into the normal
+row: the tip is pushed away from the surface with an acceleration of about
+mu b_f |v_t| (the acceleration-level form of the separating velocity
+mu |v_t| of Anitescu's convex relaxation of Coulomb friction). The normal row
+absorbs what its regulariser allows, R_n f_n = (1 - d) / d A^ f_n; beyond
+that the tip lifts off, falls back under the pressing force, hits, and lifts
+off again (every 0.2-0.5 ms, the chatter). The ratio
+
+    rho = mu b_f |v_t| / ((1 - d) / d A^ f_n)                 (lift_ratio)
+
+predicts it: the contact holds for rho below about 1 and chatters above
+(tests/test_contact_model.py holds MuJoCo to rho <= 0.5 kept, rho >= 4 lost).
+With MuJoCo's defaults b_f is the normal row's b = 2 / (d t_c), 1e4 1/s at
+the stiffness floor t_c = 2 dt: mu = 0.02 at 2 cm/s and 20 N gives rho ~ 5,
+which is why friction as small as 0.02 chattered, and why neither the cone,
+impratio nor noslip moved it (none changes b_f with the pyramidal cone, whose
+edges mix the normal row's b into friction).
+
+What mjforce does by default: an elliptic cone, whose friction rows take
+their own reference (``solreffriction``), with b_f = 1 1/s
+(``contact.friction_damping_per_s``): rho ~ 0.06 at mu = 0.3 on the paper's
+path. The normal row is untouched (a frictionless run is bit-identical).
+The price is creep: a friction row that sticks lets the tip slip at a speed
+that grows as the tangential load nears the cone and falls with b_f and with
+impratio (``contact.impratio``; measured: 1e-3 m/s at half the cone with
+b_f = 10, 1e-5 with impratio 100).
+
+Surface stiffness (``surface.stiffness_N_per_m``): unset, the contact is the
+model's rigid one (MuJoCo's stiffness floor, impedance 0.99: ~1e-8 m of
+penetration at 20 N). Set, it is a spring-damper of K N/m with damping ratio
+zeta on the tip's effective normal mass m = 1 / A_nn at the task's start
+posture (A_nn = J_n H^-1 J_n^T, exact; it varies along the path, and with it
+the dynamic, not the static, behaviour): MuJoCo's blend
+a = a0 + beta (aref - a0) is made small (beta = 0.01) so that the constraint
+acts as a penalty force, K_mj and B_mj in MuJoCo's direct solref form chosen
+so that the static penetration is f / K and the damping is 2 zeta sqrt(K m).
+An explicit spring is stable only while omega dt < 2 (sqrt(2) - 1) with zeta
+= 1, omega = sqrt(K A_nn): stiffer values are refused with the bound.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+CONES = ("elliptic", "pyramidal")
+#: MuJoCo's blend of the reference into the acceleration for a set stiffness: small, a penalty force
+PENALTY_BLEND = 0.01
+#: the largest omega dt (omega = sqrt(K A_nn)) accepted for a set stiffness: within the explicit
+#: spring-damper's stability bound 2 (sqrt(2) - 1) = 0.83 at zeta = 1
+MAX_OMEGA_DT = 0.7
+
+
+@dataclass(frozen=True)
+class ContactModel:
+    """The tip-surface contact's parameters (scenario keys ``surface.*`` and ``contact.*``).
+
+    Attributes:
+        friction: Coulomb coefficient mu (dimensionless); 0 = frictionless (condim 1).
+        cone: "elliptic" (friction rows with their own damping) or "pyramidal" (MuJoCo's default).
+        impratio: the friction rows' impedance relative to the normal row's (elliptic cones), >= 1.
+        noslip_iterations: MuJoCo's no-slip post-solver iterations, 0 = off.
+        friction_damping_per_s: b_f, the friction rows' reference damping, 1/s (elliptic cones).
+        stiffness_N_per_m: the surface's stiffness K, N/m; None = the model's rigid contact.
+        damping_ratio: zeta of the spring-damper when a stiffness is set (dimensionless).
+    """
+
+    friction: float = 0.0
+    cone: str = "elliptic"
+    impratio: float = 1.0
+    noslip_iterations: int = 0
+    friction_damping_per_s: float = 1.0
+    stiffness_N_per_m: float | None = None
+    damping_ratio: float = 1.0
+
+
+def lift_ratio(mu: float, friction_damping_per_s: float, speed_m_s: float, impedance: float,
+               inv_mass: float, force_N: float) -> float:  # fmt: skip
+    """rho = mu b_f |v_t| / ((1 - d) / d A^ f_n): the friction's push off the surface over what the
+    normal row absorbs (the module's docstring). ``inv_mass`` is A^, 1/kg; contact holds for rho < ~1."""
+    budget = (1.0 - impedance) / impedance * inv_mass * force_N
+    return mu * friction_damping_per_s * abs(speed_m_s) / budget if budget > 0 else math.inf
+
+
+def normal_inv_mass(mj: mujoco.MjModel, q: np.ndarray, site: int, normal: np.ndarray) -> float:
+    """A_nn = J_n H^-1 J_n^T at posture q, 1/kg: the tip's inverse effective mass along ``normal``."""
+    d = mujoco.MjData(mj)
+    d.qpos[:] = q
+    mujoco.mj_forward(mj, d)
+    H = np.zeros((mj.nv, mj.nv))
+    mujoco.mj_fullM(mj, H, d.qM) if hasattr(d, "qM") else mujoco.mj_fullM(mj, d, H)  # MuJoCo 3 / 4
+    jac = np.zeros((3, mj.nv))
+    mujoco.mj_jacSite(mj, d, jac, None, site)
+    n3 = np.zeros(3)
+    n3[: len(normal)] = normal
+    Jn = n3 @ jac
+    return float(Jn @ np.linalg.solve(H, Jn))
+
+
+def pair_of(mj: mujoco.MjModel, geom_a: int, geom_b: int) -> int:
+    """The index of the explicit contact pair between two geoms, or -1."""
+    for i in range(mj.npair):
+        if {int(mj.pair_geom1[i]), int(mj.pair_geom2[i])} == {geom_a, geom_b}:
+            return i
+    return -1
+
+
+def stiffness_limit_N_per_m(inv_mass: float, physics_dt_s: float) -> float:
+    """The stiffest spring a set stiffness may be at this physics step (MAX_OMEGA_DT)."""
+    return (MAX_OMEGA_DT / physics_dt_s) ** 2 / inv_mass
+
+
+def apply(mj: mujoco.MjModel, pair: int, cm: ContactModel, inv_mass: float | None = None) -> None:
+    """Write the contact model into a compiled model: options, and the pair's friction rows and,
+    for a set stiffness, its normal row (``inv_mass`` = A_nn at the start posture, then needed).
+    The pair's condim (1 frictionless, 3 with friction) is the model's (set before compiling)."""
+    mj.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if cm.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    mj.opt.impratio = cm.impratio
+    mj.opt.noslip_iterations = cm.noslip_iterations
+    dmax = float(mj.pair_solimp[pair, 1])
+    # time-constant form, damping ratio 1: b = 2 / (dmax t_c) = b_f (the stiffness is unused in friction rows)
+    mj.pair_solreffriction[pair] = [2.0 / (dmax * cm.friction_damping_per_s), 1.0]
+    if cm.stiffness_N_per_m is None:
+        return
+    if inv_mass is None:
+        raise ValueError("a set stiffness needs the tip's inverse effective mass")
+    K, A = cm.stiffness_N_per_m, inv_mass
+    tip_body = int(mj.geom_bodyid[mj.pair_geom2[pair]])
+    A_hat = float(mj.body_invweight0[tip_body, 0])  # MuJoCo's diagonal estimate for the row's R
+    beta = PENALTY_BLEND
+    R = A * (1.0 - beta) / beta  # so that A / (A + R) = beta
+    d = A_hat / (A_hat + R)  # (1 - d) / d * A_hat = R
+    K_mj = (1.0 - beta) * A * K / (beta * d)  # static: beta d K_mj r = (1 - beta) A f, so r = f / K
+    B_mj = A * 2.0 * cm.damping_ratio * math.sqrt(K / A) / beta
+    mj.pair_solimp[pair, :2] = [d, d]
+    mj.pair_solref[pair] = [-K_mj * d * d, -B_mj * d]  # MuJoCo: K = -solref[0] / d^2, B = -solref[1] / d
