@@ -125,10 +125,11 @@ class HybridController(Controller):
         return tau
 
     def kernel(self) -> Kernel:
-        """params: [dt, kFi, mu_hat, v_eps, Kp (n), Kv (n), Ki (n)]; state: [delta_F, int_e1 (n)]."""
+        """params: [dt, kFi, mu_hat, v_eps, Kp (n), Kv (n), Ki (n)]; state: [delta_F, int_e1 (n),
+        scratch for v_d (d)]."""
         c = self.config
         params = np.concatenate([[self.context.dt, c.kFi, c.mu_hat, c.friction_speed_m_s], self.Kp, self.Kv, self.Ki])
-        return Kernel(_hybrid_step, params, np.zeros(1 + self.context.n), frozenset({"J"}))
+        return Kernel(_hybrid_step, params, np.zeros(1 + self.context.n + self.context.task_dim), frozenset({"J"}))
 
 
 @jit
@@ -163,18 +164,17 @@ def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
             -Kp[j] * (q[j] - qd[j]) - Kv[j] * (qdot[j] - qd_dot[j]) - projected - Jphi * f_d + pinv * (kFi * state[0])
         )
     if mu_hat > 0.0:  # the friction feed-forward: tau += J^T v_d mu_hat f_d / max(|v_d|, v_eps)
+        v_d = state[1 + n : 1 + n + d]
         speed2 = 0.0
         for a in range(d):
             acc = 0.0
             for j in range(n):
                 acc += Jx[a, j] * qd_dot[j]
+            v_d[a] = acc
             speed2 += acc * acc
         scale = mu_hat * f_d / max(math.sqrt(speed2), v_eps)
         for j in range(n):
             acc = 0.0
             for a in range(d):
-                v_a = 0.0
-                for i in range(n):
-                    v_a += Jx[a, i] * qd_dot[i]
-                acc += Jx[a, j] * v_a
+                acc += Jx[a, j] * v_d[a]
             tau[j] = tau[j] + acc * scale

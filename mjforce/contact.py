@@ -101,7 +101,7 @@ def normal_inv_mass(mj: mujoco.MjModel, q: np.ndarray, site: int, normal: np.nda
     d.qpos[:] = q
     mujoco.mj_forward(mj, d)
     H = np.zeros((mj.nv, mj.nv))
-    mujoco.mj_fullM(mj, H, d.qM) if hasattr(d, "qM") else mujoco.mj_fullM(mj, d, H)  # MuJoCo 3 / 4
+    mujoco.mj_fullM(mj, d, H)  # MuJoCo 4's signature, as mjforce.validate uses it
     jac = np.zeros((3, mj.nv))
     mujoco.mj_jacSite(mj, d, jac, None, site)
     n3 = np.zeros(3)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from helpers import press
 
 from mjforce import contact, scenario
 from mjforce.build import build
@@ -83,24 +84,11 @@ def test_frictionless_contact_ignores_the_friction_keys() -> None:
 
 
 @pytest.mark.parametrize("stiffness", [1e4, 1e6])
-def test_set_stiffness_gives_its_static_penetration(arm, stiffness: float) -> None:
+def test_set_stiffness_gives_its_static_penetration(stiffness: float) -> None:
     """A 20 N press into a K N/m surface sinks 20 / K m (within 5 %), and settles (zeta = 1)."""
-    sc = scenario.load("paper-levant", ["estimator.name=truth", f"surface.stiffness_N_per_m={stiffness}"])
-    sim = build(sc)
-    m = sim.robot.mj
-    d = mujoco.MjData(m)
-    d.qpos[:] = sim.q0
+    sim = build(scenario.load("paper-levant", ["estimator.name=truth", f"surface.stiffness_N_per_m={stiffness}"]))
     site, c = sim.robot.tip_site, np.asarray(sim.surface.centre)
-    jac = np.zeros((3, m.nv))
-    depth = []
-    for _ in range(round(1.0 / m.opt.timestep)):
-        mujoco.mj_forward(m, d)
-        x = d.site_xpos[site][:2]
-        n = (x - c) / np.linalg.norm(x - c)
-        mujoco.mj_jacSite(m, d, jac, None, site)
-        d.ctrl[:] = jac[:2].T @ (-20.0 * n) + d.qfrc_bias
-        mujoco.mj_step(m, d)
-        depth.append(0.1 - np.linalg.norm(d.site_xpos[site][:2] - c))
+    depth = [0.1 - np.linalg.norm(d.site_xpos[site][:2] - c) for d in press(sim.robot, sim.q0, lambda t: 20.0, 1.0, 1)]
     depth = np.asarray(depth)
     assert depth[-1] == pytest.approx(20.0 / stiffness, rel=0.05)
     assert depth.max() <= 1.05 * depth[-1]  # no overshoot: critically damped
