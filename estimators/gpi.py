@@ -16,12 +16,21 @@ s^{p+2} + lambda_{p+1} s^{p+1} + ... + lambda_0, by default (s + Lambda)^{p+2}.
 Force (eq. 19): lambda^ = || J^-T(q_1) H(q_1) z^_1 ||.
 Surface gradient (eq. 20): d/dt J^_phix^T = gamma / (lambda^ + epsilon) Q^_x J^-T H z^_1,
 Q^_x = I - J^_phix^T J^_phix, kept unit length.
-Friction-aware force (an option, not the paper's): with surface friction the
-estimated force J^-T H z^_1 holds the friction force too, so its direction
-tilts from the normal by atan(mu) and its norm is lambda sqrt(1 + mu^2).
-With ``friction_aware`` the part along the estimated tip velocity
-v^ = J q^_2 (the sliding direction, where Coulomb friction acts) is removed
-before eqs. (19)-(20), when |v^| exceeds ``sliding_speed_m_s``.
+Friction-aware force and gradient (an option, not the paper's): with surface
+friction the estimated force J^-T H z^_1 holds the friction force too. While
+the tip slides, Coulomb friction acts along the sliding direction, so the
+force tilts from the normal by atan(mu) and eq. (20) follows it; while the
+tip sticks, the friction takes any tangential load within the cone, and the
+force's direction says nothing about the normal (eq. 20 then drifts with the
+load, and the loop through the hybrid law can grow: README, "Sliding with
+friction"). With ``friction_aware`` the sliding direction comes from the
+tip's motion, not from the velocity estimate (whose error at a moderate pole
+is as large as a slow slide): t^ = x - x_f, x = the model's tip position at
+the measured q and x_f its first-order low-pass with time constant
+``sliding_window_s`` (x - x_f ~ v T_w while sliding, a chord of the path).
+When |x - x_f| / T_w exceeds ``sliding_speed_m_s``, the force's part along t^
+is removed before eqs. (19)-(20); below it (the tip sticks) the force is its
+part along the current gradient estimate and eq. (20) holds still.
 Clutch (eqs. 21-22): the outputs q^_2 and z^_i are multiplied by
 sin^8(pi t / (2 t_c)) for t <= t_c (the internal states are not).
 
@@ -114,9 +123,10 @@ class GPIConfig:
         epsilon_N: the small constant of eq. (20), N.
         initial_normal: J^_phix at t = 0, a task-space vector (normalised here).
         estimate_normal: run eq. (20); if False the normal stays at initial_normal.
-        friction_aware: remove the estimated force's part along the tip's estimated velocity
-            (the friction) before eqs. (19)-(20).
-        sliding_speed_m_s: below this tip speed, m/s, the force is taken whole (no direction).
+        friction_aware: remove the estimated force's part along the tip's sliding direction (the
+            friction) before eqs. (19)-(20), and hold eq. (20) while the tip sticks (module docstring).
+        sliding_speed_m_s: the tip speed, m/s, from which the tip counts as sliding.
+        sliding_window_s: time constant, s, of the low-pass whose lag gives the sliding direction.
     """
 
     p: int = 2
@@ -129,6 +139,7 @@ class GPIConfig:
     estimate_normal: bool = True
     friction_aware: bool = False
     sliding_speed_m_s: float = 1e-3
+    sliding_window_s: float = 0.02
 
     def __post_init__(self) -> None:
         if isinstance(self.p, bool) or not isinstance(self.p, int) or not 1 <= self.p <= MAX_P:
@@ -150,6 +161,7 @@ class GPIConfig:
         flag("estimate_normal", self.estimate_normal)
         flag("friction_aware", self.friction_aware)
         positive_number("sliding_speed_m_s", self.sliding_speed_m_s)
+        positive_number("sliding_window_s", self.sliding_window_s)
         v = floats("initial_normal", self.initial_normal)
         if v.ndim != 1 or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
             raise ValueError(f"initial_normal must be a non-zero vector, got {self.initial_normal!r}")
@@ -182,6 +194,9 @@ class GPIObserver(Estimator):
             self._Phi[rows, rows] = Phi
             self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j] = g_u, g_prev, g_q
         self._w = np.zeros(3 * n)
+        # friction_aware: the low-pass's factor per period, and |x - x_f|^2 at the sliding speed
+        self._decay = math.exp(-dt / config.sliding_window_s)
+        self._reach2 = (config.sliding_speed_m_s * config.sliding_window_s) ** 2
         self.reset()
 
     def reset(self) -> None:
@@ -189,6 +204,7 @@ class GPIObserver(Estimator):
         self._q_prev: np.ndarray | None = None
         v = np.asarray(self.config.initial_normal, dtype=float)
         self._normal = v / np.linalg.norm(v)
+        self._x_slow: np.ndarray | None = None  # the tip position's low-pass (friction_aware)
 
     def _model_term(self, q: np.ndarray, qdot_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13)."""
@@ -223,14 +239,22 @@ class GPIObserver(Estimator):
         else:  # summed in the kernel's order (mjforce.linalg), so both paths give the same bits
             JJ = np.array([[dot(J[a], J[b]) for b in range(dim)] for a in range(dim)])
             w_x = solve(JJ, matvec(J, Hz))
+        adapt = self.config.estimate_normal and not first
         if self.config.friction_aware:
-            v = matvec(J, qdot_hat)
-            speed2 = dot(v, v)
-            if speed2 > self.config.sliding_speed_m_s * self.config.sliding_speed_m_s:
-                t_hat = v / np.sqrt(speed2)
+            x = dyn.tip_position(q)[:dim]
+            if first:
+                self._x_slow = x.copy()
+            else:  # exact first-order low-pass of the tip position, x held over the period
+                self._x_slow = x + (self._x_slow - x) * self._decay
+            chord = x - self._x_slow
+            if dot(chord, chord) > self._reach2:  # sliding: friction lies along the chord
+                t_hat = chord / np.sqrt(dot(chord, chord))
                 w_x = w_x - t_hat * dot(t_hat, w_x)
+            else:  # sticking: the normal force is the part along the gradient estimate
+                w_x = self._normal * max(dot(self._normal, w_x), 0.0)
+                adapt = False
         force = float(np.sqrt(dot(w_x, w_x)))
-        if self.config.estimate_normal and not first:
+        if adapt:
             jn = self._normal
             step = self.config.gamma / (force + self.config.epsilon_N) * (w_x - jn * dot(jn, w_x))
             jn = jn + self.context.dt * step  # eq. (20), explicit Euler
@@ -239,9 +263,9 @@ class GPIObserver(Estimator):
 
     def kernel(self) -> Kernel:
         """The same update, compiled. params: [p, dt, gamma, epsilon, estimate_normal, clutch time,
-        friction_aware, sliding speed, D (n x n), then per joint its block of Phi (m x m) and the
-        input columns of u, q_prev and q (m each)]; state: [started, x (n m), q_prev (n), normal (d),
-        H at q_prev (n n), scratch]."""
+        friction_aware, the low-pass factor, its reach^2, D (n x n), then per joint its block of Phi
+        (m x m) and the input columns of u, q_prev and q (m each)]; state: [started, x (n m),
+        q_prev (n), normal (d), H at q_prev (n n), the tip's low-pass (d), scratch]."""
         n, m, d = self.context.n, self._m, self.context.task_dim
         c = self.config
         blocks = []
@@ -249,11 +273,12 @@ class GPIObserver(Estimator):
             rows = slice(j * m, (j + 1) * m)
             blocks += [self._Phi[rows, rows].ravel(), self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j]]
         head = [c.p, self.context.dt, c.gamma, c.epsilon_N, float(c.estimate_normal), c.clutch_time_s,
-                float(c.friction_aware), c.sliding_speed_m_s]  # fmt: skip
+                float(c.friction_aware), self._decay, self._reach2]  # fmt: skip
         params = np.concatenate([head, self.context.dynamics.D.ravel(), *blocks])
-        state = np.zeros(1 + n * m + n + d + n * n + _scratch(n, d))
+        state = np.zeros(1 + n * m + n + d + n * n + d + _scratch(n, d))
         state[1 + n * m + n : 1 + n * m + n + d] = self._normal
-        return Kernel(_gpi_step, params, state, frozenset({"H", "J", "bias"}))
+        terms = {"H", "J", "bias"} | ({"tip"} if c.friction_aware else set())
+        return Kernel(_gpi_step, params, state, frozenset(terms))
 
 
 def _scratch(n: int, d: int) -> int:
@@ -272,14 +297,16 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     n, d = L[S.N_JOINTS], L[S.DIM]
     m = int(params[0]) + 2
     dt, gamma, eps, estimate_normal, t_c = params[1], params[2], params[3], params[4], params[5]
-    friction_aware, v_slide = params[6], params[7]
-    D = params[8 : 8 + n * n].reshape(n, n)
-    blocks = params[8 + n * n :]
+    friction_aware, decay, reach2 = params[6], params[7], params[8]
+    D = params[9 : 9 + n * n].reshape(n, n)
+    blocks = params[9 + n * n :]
     x = state[1 : 1 + n * m].reshape(n, m)
     q_prev = state[1 + n * m : 1 + n * m + n]
     normal = state[1 + n * m + n : 1 + n * m + n + d]
-    H_prev = state[1 + n * m + n + d : 1 + n * m + n + d + n * n].reshape(n, n)
-    w = state[1 + n * m + n + d + n * n :]
+    at = 1 + n * m + n + d
+    H_prev = state[at : at + n * n].reshape(n, n)
+    x_slow = state[at + n * n : at + n * n + d]
+    w = state[at + n * n + d :]
     e = max(n, d)
     u, Hz, rhs, wx = w[:n], w[n : 2 * n], w[2 * n : 2 * n + e], w[2 * n + e : 2 * n + 2 * e]
     sq = w[2 * n + 2 * e : 2 * n + 2 * e + e * e].reshape(e, e)
@@ -350,27 +377,38 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
                     acc += Jt[a, j] * Jt[b2, j]
                 JJ[a, b2] = acc
         solve_into(JJ, rhs[:d], wx[:d], work)
-    if friction_aware != 0.0:  # the friction-aware force (module docstring): v^ = J q^_2 into rhs
-        speed2 = 0.0
+    adapt = estimate_normal != 0.0 and not first
+    if friction_aware != 0.0:  # the friction-aware force (module docstring): the chord x - x_f into rhs
+        tip = part(bus, L, S.TIP, d)
+        chord2 = 0.0
         for a in range(d):
-            acc = 0.0
-            for j in range(n):
-                acc += Jt[a, j] * qdot_hat[j]
-            rhs[a] = acc
-            speed2 += acc * acc
-        if speed2 > v_slide * v_slide:
-            speed = math.sqrt(speed2)
+            if first:
+                x_slow[a] = tip[a]
+            else:
+                x_slow[a] = tip[a] + (x_slow[a] - tip[a]) * decay
+            rhs[a] = tip[a] - x_slow[a]
+            chord2 += rhs[a] * rhs[a]
+        if chord2 > reach2:  # sliding
+            length = math.sqrt(chord2)
             along = 0.0
             for a in range(d):
-                rhs[a] = rhs[a] / speed
+                rhs[a] = rhs[a] / length
                 along += rhs[a] * wx[a]
             for a in range(d):
                 wx[a] = wx[a] - rhs[a] * along
+        else:  # sticking: the part along the gradient estimate, and eq. (20) holds still
+            along = 0.0
+            for a in range(d):
+                along += normal[a] * wx[a]
+            along = max(along, 0.0)
+            for a in range(d):
+                wx[a] = normal[a] * along
+            adapt = False
     force = 0.0
     for a in range(d):
         force += wx[a] * wx[a]
     force = math.sqrt(force)
-    if estimate_normal != 0.0 and not first:
+    if adapt:
         dot = 0.0
         for a in range(d):
             dot += normal[a] * wx[a]

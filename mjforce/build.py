@@ -259,6 +259,7 @@ def contact_model(sc: Scenario) -> ContactModel:
         impratio=sc["contact.impratio"],
         noslip_iterations=sc["contact.noslip_iterations"],
         friction_damping_per_s=sc["contact.friction_damping_per_s"],
+        impedance=sc["contact.impedance"],
         stiffness_N_per_m=sc["surface.stiffness_N_per_m"],
         damping_ratio=sc["surface.damping_ratio"],
     )

@@ -26,14 +26,20 @@ which is why friction as small as 0.02 chattered, and why neither the cone,
 impratio nor noslip moved it (none changes b_f with the pyramidal cone, whose
 edges mix the normal row's b into friction).
 
-What mjforce does by default: an elliptic cone, whose friction rows take
-their own reference (``solreffriction``), with b_f = 1 1/s
-(``contact.friction_damping_per_s``): rho ~ 0.06 at mu = 0.3 on the paper's
-path. The normal row is untouched (a frictionless run is bit-identical).
-The price is creep: a friction row that sticks lets the tip slip at a speed
-that grows as the tangential load nears the cone and falls with b_f and with
-impratio (``contact.impratio``; measured: 1e-3 m/s at half the cone with
-b_f = 10, 1e-5 with impratio 100).
+What mjforce does with friction, by default: an elliptic cone, whose
+friction rows take their own reference (``solreffriction``), with b_f = 100
+1/s (``contact.friction_damping_per_s``), and the contact's impedance d =
+0.7 (``contact.impedance``). b_f is also how fast friction stops the tip:
+inside the cone a friction row drives the tangential velocity to zero as
+exp(-b_f t), so a small b_f does not stop a sliding tip at all (b_f = 1 1/s
+keeps a 5 cm/s tip coasting at 3.7 cm/s after 0.3 s under a 20 N press,
+where Coulomb friction stops it within 2 ms). The smaller d gives the normal
+row the room to absorb the lift of a stiff friction: (1 - d) / d is 43 times
+0.99's, and rho ~ 0.1 at mu = 0.3 on the paper's path. The contact stays
+rigid: the normal row still meets a d share of its reference (penetration
+~1e-7 m at 20 N). A frictionless contact has no friction rows and keeps the
+model's impedance (0.99): a frictionless run is bit-identical to one before
+these keys existed.
 
 Surface stiffness (``surface.stiffness_N_per_m``): unset, the contact is the
 model's rigid one (MuJoCo's stiffness floor, impedance 0.99: ~1e-8 m of
@@ -62,6 +68,9 @@ PENALTY_BLEND = 0.01
 #: the largest omega dt (omega = sqrt(K A_nn)) accepted for a set stiffness: within the explicit
 #: spring-damper's stability bound 2 (sqrt(2) - 1) = 0.83 at zeta = 1
 MAX_OMEGA_DT = 0.7
+#: the pair's impedance d when the surface has friction: room in the normal row for the lift
+#: mu b_f |v_t| (measured: d = 0.5 breaks down, 0.6-0.8 hold with b_f = 100 1/s)
+FRICTION_IMPEDANCE = 0.7
 
 
 @dataclass(frozen=True)
@@ -73,7 +82,10 @@ class ContactModel:
         cone: "elliptic" (friction rows with their own damping) or "pyramidal" (MuJoCo's default).
         impratio: the friction rows' impedance relative to the normal row's (elliptic cones), >= 1.
         noslip_iterations: MuJoCo's no-slip post-solver iterations, 0 = off.
-        friction_damping_per_s: b_f, the friction rows' reference damping, 1/s (elliptic cones).
+        friction_damping_per_s: b_f, the friction rows' reference damping, 1/s (elliptic cones):
+            how fast friction stops the tip (exp(-b_f t)).
+        impedance: d of the pair's normal and friction rows (0 < d < 1, dimensionless); None = the
+            model's without friction (0.99), FRICTION_IMPEDANCE with friction.
         stiffness_N_per_m: the surface's stiffness K, N/m; None = the model's rigid contact.
         damping_ratio: zeta of the spring-damper when a stiffness is set (dimensionless).
     """
@@ -82,7 +94,8 @@ class ContactModel:
     cone: str = "elliptic"
     impratio: float = 1.0
     noslip_iterations: int = 0
-    friction_damping_per_s: float = 1.0
+    friction_damping_per_s: float = 100.0
+    impedance: float | None = None
     stiffness_N_per_m: float | None = None
     damping_ratio: float = 1.0
 
@@ -130,6 +143,9 @@ def apply(mj: mujoco.MjModel, pair: int, cm: ContactModel, inv_mass: float | Non
     mj.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if cm.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
     mj.opt.impratio = cm.impratio
     mj.opt.noslip_iterations = cm.noslip_iterations
+    impedance = cm.impedance if cm.impedance is not None else FRICTION_IMPEDANCE if cm.friction > 0 else None
+    if impedance is not None:
+        mj.pair_solimp[pair, :2] = [impedance, impedance]
     dmax = float(mj.pair_solimp[pair, 1])
     # time-constant form, damping ratio 1: b = 2 / (dmax t_c) = b_f (the stiffness is unused in friction rows)
     mj.pair_solreffriction[pair] = [2.0 / (dmax * cm.friction_damping_per_s), 1.0]

@@ -79,6 +79,10 @@ def _at_least(bound: float) -> Callable[[Any], str]:
     return check
 
 
+def _open_unit(v: Any) -> str:
+    return "" if 0 < v < 1 else "must be > 0 and < 1"
+
+
 def _at_most(bound: float) -> Callable[[Any], str]:
     def check(v: Any) -> str:
         return "" if 0 < v <= bound else f"must be > 0 and <= {bound:g}"
@@ -142,7 +146,10 @@ SCHEMA: dict[str, Field] = {
     "contact.impratio": Field("float", 1.0, _at_least(1.0), help="friction rows' impedance over the normal's"),
     "contact.noslip_iterations": Field("int", 0, _nonneg, help="MuJoCo's no-slip post-solver iterations"),
     "contact.friction_damping_per_s": Field(
-        "float", 1.0, _positive, help="the friction rows' reference damping b_f, 1/s (elliptic cone)"
+        "float", 100.0, _positive, help="the friction rows' reference damping b_f, 1/s: how fast friction stops the tip"
+    ),
+    "contact.impedance": Field(
+        "float", None, _open_unit, help="the contact's impedance d; unset: the model's (0.99), 0.7 with friction"
     ),
     "simulation.physics_dt_s": Field("float", 1e-4, _at_most(1e-2), help="MuJoCo's step, s; contact needs < 10 ms"),
     "simulation.control_dt_s": Field("float", 1e-3, _at_most(1.0), help="control period, s"),

@@ -8,7 +8,10 @@ continuous time or at a control period:
 
 - the arm on the rigid, frictionless surface (eq. 1 with phi = 0): only the
   tangent motion q = q* + N sigma remains, N spanning null(J_phi),
-  N^T H N sigma'' = N^T (tau - D q');
+  N^T H N sigma'' = N^T (tau - D q'); with surface friction (``slide`` = mu t)
+  the reaction acts along J^T (J_phix - mu t) while the tip slides along t, and
+  N^T sees its tangential part; with ``stuck`` friction holds the tip along the
+  surface too (J q'' = 0: the planar arm cannot move at all);
 - the GPI observer (eqs. 12-17) with the exact discretisation the estimator
   uses (``estimators.gpi.discretize``): the last torque and the model term
   u = H^-1 (tau - D q^_2 - g) held over the period, q a ramp;
@@ -112,6 +115,7 @@ class _Loop:
     n: int
     m: int  # observer states per joint
     N: np.ndarray  # n x r, the tangent directions (r = n - 1)
+    P: np.ndarray  # r x n: N^T H N sigma'' = P (tau - D q'), the surface's reaction eliminated
     H: np.ndarray
     D: np.ndarray  # the model's and MuJoCo's viscous friction, N m s/rad
     Kp: np.ndarray
@@ -124,7 +128,15 @@ class _Loop:
     gains: np.ndarray
 
 
-def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid: HybridConfig) -> _Loop:
+def _loop(
+    dyn: Dynamics,
+    surface: Surface,
+    q: np.ndarray,
+    gpi: GPIConfig,
+    hybrid: HybridConfig,
+    stuck: bool = False,
+    slide: np.ndarray | None = None,
+) -> _Loop:
     n = dyn.n
     d = surface.dim
     H, J = dyn.mass_matrix(q), dyn.tip_jacobian(q)[:d]
@@ -138,14 +150,29 @@ def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid
         force_row = normal @ np.linalg.solve(J.T, H)
     else:
         force_row = normal @ np.linalg.solve(J @ J.T, J @ H)
-    # the constrained arm's multiplier: J_phi q'' = 0 in H q'' = tau - D q' + J_phi^T lambda
     Hinv = np.linalg.inv(H)
-    c = -(Hinv @ Jphi) / (Jphi @ Hinv @ Jphi)
     B = _range(Q)
+    if not stuck:
+        # the constrained arm's multiplier: J_phi q'' = 0 in H q'' = tau - D q' + G lambda, with
+        # G = J^T (J_phix - mu t) when the tip slides along t with Coulomb friction mu (slide =
+        # mu t), G = J_phi without
+        G = Jphi if slide is None else J.T @ (normal - slide)
+        c = -(Hinv @ Jphi) / (Jphi @ Hinv @ G)
+        N = null_space(Jphi[None, :])
+        P = N.T + np.outer(N.T @ G, c)
+    else:
+        # friction holds the tip: J q'' = 0 in H q'' = tau - D q' + J^T f, lambda = J_phix . f
+        c = -normal @ np.linalg.solve(J @ Hinv @ J.T, J @ Hinv)
+        N = null_space(J)
+        # the position integral moves only along what the arm can still do; the rest of it
+        # is a constant torque, not a mode
+        B = B @ _range_of(B.T @ Q @ Ki @ N) if N.shape[1] else B[:, :0]
+        P = N.T
     return _Loop(
         n=n,
         m=gpi.p + 2,
-        N=null_space(Jphi[None, :]),
+        N=N,
+        P=P,
         H=H,
         D=dyn.D,
         Kp=_gain_matrix("Kp", hybrid.Kp, n),
@@ -157,6 +184,12 @@ def _loop(dyn: Dynamics, surface: Surface, q: np.ndarray, gpi: GPIConfig, hybrid
         lam_sensor=(c, -(c @ dyn.D)),
         gains=observer_gains(gpi, n),
     )
+
+
+def _range_of(A: np.ndarray) -> np.ndarray:
+    """An orthonormal basis of the column space of A."""
+    U, sv, _ = np.linalg.svd(A, full_matrices=False)
+    return U[:, : int(np.sum(sv > 1e-9 * sv[0]))] if sv.size and sv[0] > 0 else U[:, :0]
 
 
 def _range(Q: np.ndarray) -> np.ndarray:
@@ -183,7 +216,7 @@ class _State:
 def _state(lp: _Loop) -> _State:
     n, m, r = lp.n, lp.m, lp.N.shape[1]
     x0, w0 = 2 * r, 2 * r + n * m
-    f0 = w0 + r
+    f0 = w0 + lp.B.shape[1]  # the position integral's states
     size = f0 + 1
     dq, v, qhat2 = np.zeros((n, size)), np.zeros((n, size)), np.zeros((n, size))
     dq[:, :r], v[:, r:x0] = lp.N, lp.N
@@ -213,7 +246,7 @@ def _continuous(lp: _Loop, force_source: str) -> np.ndarray:
     st, N, r = _state(lp), lp.N, lp.N.shape[1]
     A = np.zeros((st.size, st.size))
     A[:r, r : 2 * r] = np.eye(r)
-    A[r : 2 * r] = np.linalg.solve(N.T @ lp.H @ N, N.T @ (st.tau - lp.D @ st.v))
+    A[r : 2 * r] = np.linalg.solve(N.T @ lp.H @ N, lp.P @ (st.tau - lp.D @ st.v))
     u = np.linalg.solve(lp.H, st.tau - lp.D @ st.qhat2)  # eq. (13)'s model term
     for j in range(lp.n):
         g = lp.gains[j]
@@ -238,8 +271,8 @@ def _discrete(lp: _Loop, dt: float, force_source: str) -> np.ndarray:
     Mr = N.T @ lp.H @ N
     big = np.zeros((2 * r + lp.n, 2 * r + lp.n))  # exp([[A_arm, B], [0, 0]] dt): tau held
     big[:r, r : 2 * r] = np.eye(r)
-    big[r : 2 * r, r : 2 * r] = -np.linalg.solve(Mr, N.T @ lp.D @ N)
-    big[r : 2 * r, 2 * r :] = np.linalg.solve(Mr, N.T)
+    big[r : 2 * r, r : 2 * r] = -np.linalg.solve(Mr, lp.P @ lp.D @ N)
+    big[r : 2 * r, 2 * r :] = np.linalg.solve(Mr, lp.P)
     E = expm(big * dt)
     M = np.zeros((st.size, st.size))
     M[: 2 * r] = E[: 2 * r, : 2 * r] @ np.eye(2 * r, st.size) + E[: 2 * r, 2 * r :] @ st.tau
@@ -250,7 +283,7 @@ def _discrete(lp: _Loop, dt: float, force_source: str) -> np.ndarray:
         rows = slice(st.x0 + j * lp.m, st.x0 + (j + 1) * lp.m)
         inputs = np.outer(g_u, u[j]) + np.outer(g_prev, st.dq[j]) + np.outer(g_q, dq_next[j])
         M[rows] = Phi @ _observer_rows(lp, st, j) + inputs
-    M[st.w0 : st.f0] = np.eye(r, st.size, st.w0) + dt * lp.BtQKi @ dq_next
+    M[st.w0 : st.f0] = np.eye(lp.B.shape[1], st.size, st.w0) + dt * lp.BtQKi @ dq_next
     if force_source == "sensor":
         a, b = lp.lam_sensor
         lam = a @ st.tau + b @ v_next
@@ -268,13 +301,18 @@ def predict(
     hybrid: HybridConfig,
     dt: float | None = None,
     force_source: str = "estimator",
+    stuck: bool = False,
+    slide: np.ndarray | None = None,
 ) -> Prediction:
     """The linearised GPI scheme at posture q (on the surface): continuous time when dt is
     None, else at a control period of dt s. force_source: "estimator" (eq. 19, the paper's
-    GPI scheme) or "sensor"."""
+    GPI scheme) or "sensor". stuck: surface friction holds the tip (J q'' = 0, the tip
+    constrained along the surface too), instead of the frictionless surface. slide: mu t,
+    the tip sliding along the task-space tangent t with Coulomb friction mu (the reaction
+    tilted to J_phix - mu t)."""
     if force_source not in ("estimator", "sensor"):
         raise ValueError(f"force_source must be 'estimator' or 'sensor', got {force_source!r}")
-    lp = _loop(dyn, surface, np.asarray(q, dtype=float), gpi, hybrid)
+    lp = _loop(dyn, surface, np.asarray(q, dtype=float), gpi, hybrid, stuck, slide)
     if dt is None:
         s = np.linalg.eigvals(_continuous(lp, force_source))
         radius = float(math.exp(max(s.real)))

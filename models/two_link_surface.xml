@@ -25,11 +25,13 @@
 
   Contact: solref time constant 0.2 ms (= 2 x timestep, MuJoCo's floor) and
   impedance 0.99; at 60 N the steady penetration is ~1e-8 m (tests hold it
-  below 0.2 mm). With friction: an elliptic cone and the friction rows'
-  own reference damping b_f = 1 1/s (solreffriction 2 / (0.99 b_f) s):
-  MuJoCo's default, the normal row's 1e4 1/s, pushes a sliding tip off the
-  surface (mjforce/contact.py; README, "Sliding with friction"). A scenario
-  sets these again from its contact.* keys.
+  below 0.2 mm). With friction mjforce sets an elliptic cone, the friction
+  rows' own reference damping b_f = 100 1/s (solreffriction 2 / (d b_f) s)
+  and the impedance d = 0.7: MuJoCo's default b_f, the normal row's 1e4 1/s,
+  pushes a sliding tip off the surface, and the normal row at d = 0.99 has
+  no room for the push of any b_f that still stops the tip (mjforce/contact.py;
+  README, "Sliding with friction"). A scenario sets these from its contact.* keys;
+  the values below are the frictionless defaults (b_f as with friction).
 -->
 <mujoco model="paper_two_link_surface">
   <compiler angle="radian" autolimits="true"/>
@@ -59,7 +61,7 @@
 
   <contact>
     <pair name="tip_surface" geom1="surface" geom2="tip" condim="1" friction="0 0 0.005 0.0001 0.0001"
-          solref="0.0002 1" solimp="0.99 0.99 0.001 0.5 2" solreffriction="2.0202 1"/>
+          solref="0.0002 1" solimp="0.99 0.99 0.001 0.5 2" solreffriction="0.020202 1"/>
   </contact>
 
   <actuator>

@@ -23,60 +23,112 @@ def arm():
     return build(scenario.load("paper-levant", ["estimator.name=truth"]))
 
 
-def _slide(sim, mu: float, f_n: float, speed: float, b_f: float, seconds: float = 0.6) -> tuple[float, float]:
-    """(fraction of the last two thirds of the slide out of contact, rho at mid-slide)."""
+def _drive(sim, cm: contact.ContactModel, f_n: float, steps: int, tangential=None, v0: float = 0.0):
+    """Press the tip into the surface with f_n N along the inward normal for ``steps`` physics
+    steps, plus tangential(v_t) N along the tangent (none if None), from the start posture with a
+    tangential speed v0 m/s; yields (v_t, in contact) after each step."""
     m = sim.robot.mj
     d = mujoco.MjData(m)
     pair = contact.pair_of(m, sim.robot.surface_geom, sim.robot.tip_geom)
-    m.pair_friction[pair, :2] = mu
+    m.pair_friction[pair, :2] = cm.friction
     m.pair_dim[pair] = 3
-    contact.apply(m, pair, contact.ContactModel(friction=mu, cone="elliptic", friction_damping_per_s=b_f))
-    d.qpos[:] = sim.q0
+    contact.apply(m, pair, cm)
     site, c = sim.robot.tip_site, np.asarray(sim.surface.centre)
     jac = np.zeros((3, m.nv))
-    steps = round(seconds / m.opt.timestep)
-    off = np.zeros(steps, dtype=bool)
-    for k in range(steps):
-        mujoco.mj_forward(m, d)
+
+    def frame() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = d.site_xpos[site][:2]
         n = (x - c) / np.linalg.norm(x - c)
-        t = np.array([n[1], -n[0]])
         mujoco.mj_jacSite(m, d, jac, None, site)
-        J = jac[:2]
-        f_t = 200.0 * (speed - t @ (J @ d.qvel)) + mu * f_n
+        return n, np.array([n[1], -n[0]]), jac[:2]
+
+    d.qpos[:] = sim.q0
+    mujoco.mj_forward(m, d)
+    _, t, J = frame()
+    d.qvel[:] = np.linalg.solve(J, v0 * t)
+    for _ in range(steps):
+        mujoco.mj_forward(m, d)
+        n, t, J = frame()
+        v_t = t @ (J @ d.qvel)
+        f_t = 0.0 if tangential is None else tangential(v_t)
         d.ctrl[:] = J.T @ (-f_n * n + f_t * t) + d.qfrc_bias
         mujoco.mj_step(m, d)
-        off[k] = d.ncon == 0
-    tip_body = int(m.site_bodyid[site])
-    rho = contact.lift_ratio(mu, b_f, speed, float(m.pair_solimp[pair, 1]), float(m.body_invweight0[tip_body, 0]), f_n)
+        yield v_t, d.ncon > 0
+
+
+def _slide(
+    sim, mu: float, f_n: float, speed: float, b_f: float, impedance: float, seconds: float = 0.6
+) -> tuple[float, float]:
+    """(fraction of the last two thirds of a slide at ``speed`` out of contact, rho)."""
+    cm = contact.ContactModel(friction=mu, cone="elliptic", friction_damping_per_s=b_f, impedance=impedance)
+    steps = round(seconds / sim.robot.mj.opt.timestep)
+    loop = _drive(sim, cm, f_n, steps, lambda v_t: 200.0 * (speed - v_t) + mu * f_n)
+    off = np.array([not on for _, on in loop])
+    m, site = sim.robot.mj, sim.robot.tip_site
+    rho = contact.lift_ratio(mu, b_f, speed, impedance, float(m.body_invweight0[int(m.site_bodyid[site]), 0]), f_n)
     return float(off[steps // 3 :].mean()), rho
 
 
 @pytest.mark.parametrize(
-    ("mu", "f_n", "speed", "b_f"),
-    [(0.3, 20.0, 0.02, 3.0), (0.5, 10.0, 0.04, 1.0), (0.1, 20.0, 0.02, 10.0)],
+    ("mu", "f_n", "speed", "b_f", "d"),
+    [
+        (0.3, 20.0, 0.02, 3.0, 0.99),
+        (0.5, 10.0, 0.04, 1.0, 0.99),
+        (0.1, 20.0, 0.02, 10.0, 0.99),
+        (0.3, 20.0, 0.02, 100.0, 0.7),
+    ],
 )
-def test_predicted_to_hold_holds(arm, mu: float, f_n: float, speed: float, b_f: float) -> None:
-    off, rho = _slide(arm, mu, f_n, speed, b_f)
+def test_predicted_to_hold_holds(arm, mu: float, f_n: float, speed: float, b_f: float, d: float) -> None:
+    """The last case is mjforce's default contact with friction, on the paper's path."""
+    off, rho = _slide(arm, mu, f_n, speed, b_f, d)
     assert rho <= 0.5
     assert off == 0.0
 
 
 @pytest.mark.parametrize(
-    ("mu", "f_n", "speed", "b_f"),
-    [(0.02, 20.0, 0.02, 1.0e4), (0.3, 5.0, 0.02, 100.0), (0.1, 20.0, 0.02, 300.0)],
+    ("mu", "f_n", "speed", "b_f", "d"),
+    [
+        (0.02, 20.0, 0.02, 1.0e4, 0.99),
+        (0.3, 5.0, 0.02, 100.0, 0.99),
+        (0.1, 20.0, 0.02, 300.0, 0.99),
+        (0.3, 5.0, 0.05, 300.0, 0.7),
+        (0.3, 20.0, 0.02, 1.0e4, 0.7),
+    ],
 )
-def test_predicted_to_chatter_chatters(arm, mu: float, f_n: float, speed: float, b_f: float) -> None:
-    """(0.02, 1e4 1/s) is MuJoCo's default friction damping at the stiffness floor: the issue's case."""
-    off, rho = _slide(arm, mu, f_n, speed, b_f)
+def test_predicted_to_chatter_chatters(arm, mu: float, f_n: float, speed: float, b_f: float, d: float) -> None:
+    """(0.02, 1e4 1/s, 0.99) is MuJoCo's default friction damping at the stiffness floor with the
+    model's impedance: the issue's case."""
+    off, rho = _slide(arm, mu, f_n, speed, b_f, d)
     assert rho >= 4.0
     assert off > 0.03
+
+
+@pytest.mark.parametrize("b_f", [100.0, 300.0])
+def test_friction_stops_a_coasting_tip_as_its_damping_says(arm, b_f: float) -> None:
+    """Inside the cone a friction row drives v_t to zero as exp(-b_f t): a tip coasting at 5 cm/s
+    under a 20 N press (no tangential push; mu = 0.3 would stop it within 2 ms) falls to 10 % in
+    ln(10) / b_f s (within 10 %), and stays in contact."""
+    cm = contact.ContactModel(friction=0.3, friction_damping_per_s=b_f)
+    dt = arm.robot.mj.opt.timestep
+    trace = list(_drive(arm, cm, 20.0, round(0.1 / dt), v0=0.05))
+    v = np.abs([v_t for v_t, _ in trace])
+    assert all(on for _, on in trace)
+    t90 = (int(np.argmax(v < 0.005)) + 1) * dt
+    assert v.min() < 0.005 and t90 == pytest.approx(np.log(10.0) / b_f, rel=0.1)
+
+
+def test_a_weak_friction_damping_does_not_stop_the_tip(arm) -> None:
+    """b_f = 1 1/s (an earlier default) keeps a 5 cm/s tip coasting: friction holds the velocity,
+    not the position, which is why mjforce stiffens it and gives the normal row room instead."""
+    cm = contact.ContactModel(friction=0.3, friction_damping_per_s=1.0, impedance=0.99)
+    v = [v_t for v_t, _ in _drive(arm, cm, 20.0, round(0.3 / arm.robot.mj.opt.timestep), v0=0.05)]
+    assert v[-1] > 0.035
 
 
 def test_frictionless_contact_ignores_the_friction_keys() -> None:
     """A frictionless pair has no friction rows: cone and friction damping change no bit."""
     runs = []
-    for extra in ([], ["contact.cone=pyramidal", "contact.friction_damping_per_s=1e4"]):
+    for extra in ([], ["contact.cone=pyramidal", "contact.friction_damping_per_s=1e4", "contact.impratio=5"]):
         sim = build(scenario.load("paper-levant", ["simulation.duration_s=0.3", *extra]))
         runs.append(sim.run().series)
     for key, a in runs[0].items():
@@ -104,6 +156,8 @@ def test_bad_contact_keys_name_the_key() -> None:
         scenario.load("paper-levant", ["contact.cone=round"])
     with pytest.raises(InputError, match=r"contact\.impratio: must be >= 1"):
         scenario.load("paper-levant", ["contact.impratio=0.5"])
+    with pytest.raises(InputError, match=r"contact\.impedance: must be > 0 and < 1"):
+        scenario.load("paper-levant", ["contact.impedance=1.0"])
 
 
 @pytest.mark.parametrize(
@@ -136,13 +190,35 @@ def test_friction_options_off_change_nothing() -> None:
         assert np.array_equal(a, off.series[key], equal_nan=True), key
 
 
+#: the surface-variant circle, its end points and constant force (surface-variant), on the friction built-ins
+SURFACE_VARIANT = ["surface.centre=[0.35, -0.05]", "surface.radius=0.15", "task.start=[0.26, 0.07]",
+                   "task.end=[0.44, 0.07]", "force.profile=constant", "force.value_N=30.0",
+                   "simulation.duration_s=8.0", "task.tf_s=8.0"]  # fmt: skip
+#: the GPI observer's start normal at the surface-variant's start point
+VARIANT_NORMAL = "estimator.params.initial_normal=[-0.6, 0.8]"
+
+
 @pytest.mark.slow
-def test_paper_levant_friction_keeps_contact_and_meets_the_targets() -> None:
-    """paper-levant-friction: mu = 0.3 on the paper's path with the default contact model."""
+@pytest.mark.parametrize(
+    ("name", "sets"),
+    [
+        ("paper-levant-friction", []),
+        ("gpi-lambda50-friction", []),
+        ("paper-levant-friction", SURFACE_VARIANT),  # untuned: the friction built-ins on another circle
+        ("gpi-lambda50-friction", [*SURFACE_VARIANT, VARIANT_NORMAL]),
+        ("ur5-sphere-levant-friction", []),
+        ("ur5-sphere-gpi-friction", []),
+        ("realistic-levant", ["surface.friction=0.2"]),
+        ("realistic-gpi", ["surface.friction=0.2", "estimator.params.friction_aware=true"]),
+    ],
+)
+def test_friction_runs_keep_contact_and_meet_the_targets(name: str, sets: list[str]) -> None:
+    """Issue 19's targets with friction (mu = 0.3 on the planar arm, 0.2 on the UR5 and the
+    realistic runs): contact kept after 0.1 s, RMS force <= 2 N, position and its part along the
+    surface <= 1 mm."""
     from mjforce.metrics import meets_targets
 
-    sim = build(scenario.load("paper-levant-friction"))
-    r = sim.run()
+    r = build(scenario.load(name, sets)).run()
     m = {"status": r.status, **r.metrics}
     assert m["contact_lost_s"] == 0.0
     assert meets_targets(m), m

@@ -81,6 +81,30 @@ def test_paper_gains_are_predicted_unstable_and_lambda50_stable(paper) -> None:
     assert least_damping(paper, crit * 1.01) > 0 > least_damping(paper, crit * 0.99)
 
 
+def test_surface_friction_in_the_loop(paper) -> None:
+    """Issue 19: the loop with surface friction, sliding (the reaction tilted to J_phix - mu t) or
+    stuck (the tip held along the surface too). mu = 0 is the frictionless loop; the planar arm
+    held at the tip has no motion left, only the observer and the force integral; and at
+    Lambda = 50 both friction loops are stable along gpi-lambda50's plan: what fails there
+    without the friction option is the gradient estimate (eq. 20, outside this model)."""
+    sim = build(load("gpi-lambda50", ["surface.friction=0.3"]))
+    gpi, hybrid = sim.estimator.config, sim.controller.config
+    dyn, surf, dt = sim.robot.dynamics, sim.surface, sim.config.control_dt_s
+    q = sim.q0
+    x = dyn.tip_position(q)[:2]
+    n = surf.normal(x)
+    t = np.array([n[1], -n[0]])
+    plain = predict(dyn, surf, q, gpi, hybrid, dt)
+    zero = predict(dyn, surf, q, gpi, hybrid, dt, slide=0.0 * t)
+    assert np.allclose(sorted(m.s.real for m in plain.modes), sorted(m.s.real for m in zero.modes))
+    stuck = predict(dyn, surf, q, gpi, hybrid, dt, stuck=True)
+    assert len(stuck.modes) == dyn.n * (gpi.p + 2) + 1
+    for qk in sim.task.table(np.arange(1.0, 10.01, 1.0)).qd:
+        nk = surf.normal(dyn.tip_position(qk)[:2])
+        assert predict(dyn, surf, qk, gpi, hybrid, dt, slide=0.3 * np.array([nk[1], -nk[0]])).stable
+        assert predict(dyn, surf, qk, gpi, hybrid, dt, stuck=True).stable
+
+
 def test_critical_Lambda_ends(paper) -> None:
     qs = paper.q0[None, :]
     dyn, surf = paper.robot.dynamics, paper.surface
