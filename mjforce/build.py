@@ -18,7 +18,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjforce import contact, registry
+from mjforce import contact, model_error, registry
 from mjforce.contact import ContactModel
 from mjforce.controller import ControllerContext
 from mjforce.errors import InputError
@@ -251,6 +251,35 @@ def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
     return sensors, actuators
 
 
+def model_error_of(sc: Scenario) -> model_error.ModelError:
+    """The scenario's model error (mjforce.model_error)."""
+    damping, coulomb = sc["model_error.joint_damping"], sc["model_error.joint_coulomb"]
+    return model_error.ModelError(
+        payload_kg=sc["model_error.payload_kg"],
+        payload_offset_m=tuple(sc["model_error.payload_offset_m"]),
+        mass_scale=tuple(sc["model_error.mass_scale"]),
+        inertia_scale=tuple(sc["model_error.inertia_scale"]),
+        com_offset_m=tuple(sc["model_error.com_offset_m"]),
+        joint_damping=None if damping is None else tuple(damping),
+        joint_coulomb=None if coulomb is None else tuple(coulomb),
+    )
+
+
+def _model_error(sc: Scenario, robot: Robot) -> Robot:
+    """The robot with the model its plugins see made to differ from the truth, if the scenario says so."""
+    err = model_error_of(sc)
+    try:
+        model_error.check(err, robot.n)
+        if err.exact:
+            return robot
+        if err.payload_kg:  # the truth carries it (mjforce.model_error)
+            model_error.add_payload(robot.mj, robot.tip_site, err.payload_kg, err.payload_offset_m)
+        return dataclasses.replace(robot, dynamics=model_error.perturbed(robot.dynamics, err))
+    except ValueError as e:
+        key = "model_error." + str(e).split(":", 1)[0]
+        raise InputError(f"{sc.where(key)}: model_error.{e}") from None
+
+
 def contact_model(sc: Scenario) -> ContactModel:
     """The scenario's tip-surface contact (mjforce.contact)."""
     return ContactModel(
@@ -298,6 +327,7 @@ def build(sc: Scenario) -> Simulation:
         raise InputError(f"{sc.where(key)}: {key}: the planar arm's points are [x, y]")
     surface = robot.surface
     task = build_task(sc, robot, surface)
+    robot = _model_error(sc, robot)  # after the plan: the kinematics are the truth's either way
     dt = sc["simulation.control_dt_s"]
     estimator = _plugin(sc, "estimator", registry.ESTIMATORS, EstimatorContext(robot.dynamics, dt, surface.dim))
     controller = _plugin(sc, "controller", registry.CONTROLLERS, ControllerContext(robot.dynamics, dt, surface.dim))

@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjforce import __version__
-from mjforce.build import build
+from mjforce import __version__, model_error
+from mjforce.build import build, model_error_of
 from mjforce.errors import InputError
 from mjforce.mujoco_warnings import MuJoCoWarning
 from mjforce.scenario import Scenario
@@ -189,6 +189,8 @@ def run_scenario(
     # a flag of its own beside the status (which contact_loss_fails alone decides): the summary line,
     # comparison.md, results.csv and the study maps all show it
     metrics["contact_lost"] = None if lost is None else bool(lost > cfg.contact_loss_limit_s)
+    # what the model-based plugins' model got wrong ({}: the exact model; mjforce.model_error)
+    metrics["model_error"] = model_error.describe(model_error_of(sc))
     if metrics["force_measured"]:
         metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
         metrics["max_force_estimate_error_N"] = None

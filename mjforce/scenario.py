@@ -124,6 +124,20 @@ SCHEMA: dict[str, Field] = {
     "robot.tip_radius": Field("float", 0.005, _positive, help="the tip sphere's radius, m"),
     "model.joint_damping": Field("floats", None, _all_nonneg, help="viscous friction per joint, N m s/rad"),
     "model.joint_coulomb": Field("floats", None, _all_nonneg, help="Coulomb friction per joint, N m"),
+    # what the model-based plugins' model gets wrong (mjforce.model_error)
+    "model_error.payload_kg": Field(
+        "float", 0.0, _nonneg, help="a payload the truth carries at the tool and the model does not know, kg"
+    ),
+    "model_error.payload_offset_m": Field("vec3", (0.0, 0.0, 0.0), help="the payload from the tip point, tip axes, m"),
+    "model_error.mass_scale": Field("numbers", [1.0], _all_positive, help="each link's mass factor, one or per link"),
+    "model_error.inertia_scale": Field(
+        "numbers", [1.0], _all_nonneg, help="each link's rotational inertia factor, one or per link"
+    ),
+    "model_error.com_offset_m": Field("vec3", (0.0, 0.0, 0.0), help="each link's centre of mass moved, link frame, m"),
+    "model_error.joint_damping": Field(
+        "floats", None, _all_nonneg, help="viscous friction the model assumes, N m s/rad"
+    ),
+    "model_error.joint_coulomb": Field("floats", None, _all_nonneg, help="Coulomb friction the model assumes, N m"),
     "surface.kind": Field(
         "str",
         "circle",
