@@ -18,7 +18,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjforce import contact, model_error, registry
+from mjforce import contact, model_error, registry, surface_error
 from mjforce.contact import ContactModel
 from mjforce.controller import ControllerContext
 from mjforce.errors import InputError
@@ -144,14 +144,19 @@ def load_model(sc: Scenario) -> Robot:
         raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
 
 
-def build_task(sc: Scenario, robot: Robot, surface: Surface) -> Task:
+def build_task(
+    sc: Scenario, robot: Robot, surface: Surface, start: np.ndarray | None = None, end: np.ndarray | None = None
+) -> Task:
+    """The task on ``surface`` from task.start to task.end, or between the points given (a
+    surface error's plan)."""
     if isinstance(surface, Surface3):
-        return _task3(sc, robot, surface)
+        return _task3(sc, robot, surface, start, end)
     try:
         ik = TwoLinkIK(robot.dynamics, sc["task.elbow"])
     except ValueError as e:
         raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
-    start, end = np.asarray(sc["task.start"]), np.asarray(sc["task.end"])
+    start = np.asarray(sc["task.start"] if start is None else start)
+    end = np.asarray(sc["task.end"] if end is None else end)
     for key, p in (("task.start", start), ("task.end", end)):
         if not ik.reachable(p):
             point = ", ".join(f"{float(c):g}" for c in p)
@@ -168,7 +173,9 @@ def build_task(sc: Scenario, robot: Robot, surface: Surface) -> Task:
     return SurfaceTask(arc, sc["task.tf_s"], force, ik)
 
 
-def _task3(sc: Scenario, robot: Robot, surface: Surface3) -> Task:
+def _task3(
+    sc: Scenario, robot: Robot, surface: Surface3, start: np.ndarray | None = None, end: np.ndarray | None = None
+) -> Task:
     """A path on a 3-D surface, its joints by the inverse kinematics computed ahead."""
     if sc["task.kind"] != "surface":
         raise InputError(f"{sc.where('task.kind')}: task.kind: a URDF robot's task is on the surface")
@@ -177,6 +184,8 @@ def _task3(sc: Scenario, robot: Robot, surface: Surface3) -> Task:
         if len(sc[key]) != 3:
             raise InputError(f"{sc.where(key)}: {key}: a 3-D surface needs [x, y, z], got {len(sc[key])} numbers")
         pts[key] = np.asarray(sc[key], dtype=float)
+    if start is not None and end is not None:
+        pts = {"task.start": np.asarray(start, dtype=float), "task.end": np.asarray(end, dtype=float)}
     try:
         curve = surface.path(pts["task.start"], pts["task.end"])
     except ValueError as e:
@@ -249,6 +258,33 @@ def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
         delay_steps=sc["actuators.delay_steps"],
     )
     return sensors, actuators
+
+
+def surface_error_of(sc: Scenario) -> surface_error.SurfaceError:
+    """The scenario's surface error (mjforce.surface_error)."""
+    return surface_error.SurfaceError(
+        offset_m=sc["surface_error.offset_m"],
+        radius_scale=sc["surface_error.radius_scale"],
+        tilt_deg=sc["surface_error.tilt_deg"],
+    )
+
+
+def _planned(sc: Scenario, robot: Robot, surface: Surface) -> tuple[Surface, Task, np.ndarray | None]:
+    """The surface the plan assumes, the task on it, and the start posture (None: the plan's).
+    With a surface error the plan runs on the assumed surface between the points nearest the
+    task's ends, and the tip starts on the true surface (mjforce.surface_error)."""
+    err = surface_error_of(sc)
+    if err.exact or sc["task.kind"] != "surface":
+        return surface, build_task(sc, robot, surface), None
+    start, end = np.asarray(sc["task.start"], dtype=float), np.asarray(sc["task.end"], dtype=float)
+    try:
+        plan_surface = surface_error.assumed(surface, start, end, err)
+    except ValueError as e:
+        key = "surface_error." + str(e).split(":", 1)[0]
+        raise InputError(f"{sc.where(key)}: surface_error.{e}") from None
+    task = build_task(sc, robot, plan_surface, plan_surface.closest_point(start), plan_surface.closest_point(end))
+    q0 = surface_error.start_posture(robot.dynamics, task.reference(0.0).qd, surface.closest_point(start))
+    return plan_surface, task, q0
 
 
 def model_error_of(sc: Scenario) -> model_error.ModelError:
@@ -326,7 +362,7 @@ def build(sc: Scenario) -> Simulation:
         key = "task.start" if len(sc["task.start"]) != 2 else "task.end"
         raise InputError(f"{sc.where(key)}: {key}: the planar arm's points are [x, y]")
     surface = robot.surface
-    task = build_task(sc, robot, surface)
+    plan_surface, task, q0 = _planned(sc, robot, surface)
     robot = _model_error(sc, robot)  # after the plan: the kinematics are the truth's either way
     dt = sc["simulation.control_dt_s"]
     estimator = _plugin(sc, "estimator", registry.ESTIMATORS, EstimatorContext(robot.dynamics, dt, surface.dim))
@@ -365,4 +401,4 @@ def build(sc: Scenario) -> Simulation:
         t_eval_s=sc["simulation.t_eval_s"],
         loop=sc["simulation.loop"],
     )
-    return Simulation(robot, surface, task, estimator, controller, cfg)
+    return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface)

@@ -197,10 +197,10 @@ def _summary(o) -> str:
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
         + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"
         + f", out of contact {f('contact_lost_s', 1, '{:.3f}', 's')}"
-        + (
-            "; model error: " + ", ".join(f"{k} = {v}" for k, v in m["model_error"].items())
-            if m.get("model_error")
-            else ""
+        + "".join(
+            f"; {what}: " + ", ".join(f"{k} = {v}" for k, v in m[key].items())
+            for key, what in (("model_error", "model error"), ("surface_error", "surface error"))
+            if m.get(key)
         )
         + (f"; kernels compiled in {compiled:.1f} s (once: numba caches them)" if compiled >= 1.0 else "")
         + f" -> {o.folder}"

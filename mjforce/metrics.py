@@ -58,6 +58,11 @@ def _rms(x: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(x * x))) if x.size else None
 
 
+def _mean(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(np.mean(x)) if x.size else None
+
+
 def _max_abs(x: np.ndarray) -> float | None:
     x = x[np.isfinite(x)]
     return float(np.max(np.abs(x))) if x.size else None
@@ -93,7 +98,9 @@ def compute(
         "rms_tangential_position_error_m": _rms(tangential[w]),
         "rms_force_error_N": _rms(force[w]),
         "max_force_error_N": _max_abs(force[w]),
+        "mean_force_error_N": _mean(force[w]),
         "rms_force_estimate_error_N": _rms(f_hat[w]),
+        "mean_force_estimate_error_N": _mean(f_hat[w]),
         "max_force_estimate_error_N": _max_abs(f_hat[w]),
         "rms_velocity_error_rad_s": _rms(vel[w]),
         "max_velocity_error_rad_s": _max_abs(vel[w]),
@@ -103,22 +110,21 @@ def compute(
         "max_penetration_m": _max_abs(np.maximum(series["penetration_m"], 0.0)),
     }
     if not contact_task:
-        for key in ("rms_force_error_N", "max_force_error_N", "contact_lost_s"):
+        for key in ("rms_force_error_N", "max_force_error_N", "mean_force_error_N", "contact_lost_s"):
             m[key] = None
     return m
 
 
 # -- the same metrics from every control step, accumulated by the loop ---------------------------
 # per window (0: t >= t_eval, 1: the whole run) a block of sums, counts and maxima:
-(_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2, _QM2, _FM_N, _FM2, _TA2, _TP2) = (
-    range(17)
-)
-_BLOCK = 17  # then n per-joint sums of squared velocity errors
+(_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2, _QM2, _FM_N, _FM2, _TA2, _TP2,
+ _F1, _FH1) = range(19)  # fmt: skip
+_BLOCK = 19  # then n per-joint sums of squared velocity errors
 _OUT, _PEN = 0, 1  # after both windows: steps out of contact after the grace time, max penetration
 
 
 def accumulator(n: int) -> np.ndarray:
-    """The zeroed sums for ``accumulate``: two windows of (17 + n), then 2."""
+    """The zeroed sums for ``accumulate``: two windows of (19 + n), then 2."""
     return np.zeros(2 * (_BLOCK + n) + 2)
 
 
@@ -161,10 +167,12 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
             b[_POS2] += pos2
             b[_POS_MAX] = max(b[_POS_MAX], math.sqrt(pos2))
         if math.isfinite(f_err):
+            b[_F1] += f_err
             b[_F2] += f_err * f_err
             b[_F_MAX] = max(b[_F_MAX], abs(f_err))
         if math.isfinite(fh_err):
             b[_FH_N] += 1.0
+            b[_FH1] += fh_err
             b[_FH2] += fh_err * fh_err
             b[_FH_MAX] = max(b[_FH_MAX], abs(fh_err))
         if math.isfinite(v2):
@@ -195,6 +203,9 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
     def rms(total: float, count: float) -> float | None:
         return math.sqrt(total / count) if count > 0 else None
 
+    def mean(total: float, count: float) -> float | None:
+        return total / count if count > 0 else None
+
     steps = win[_N]
     m = {
         "t_eval_s": t_eval_s,
@@ -203,7 +214,9 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "rms_tangential_position_error_m": rms(win[_TP2], steps),
         "rms_force_error_N": rms(win[_F2], steps),
         "max_force_error_N": float(win[_F_MAX]) if steps else None,
+        "mean_force_error_N": mean(win[_F1], steps),
         "rms_force_estimate_error_N": rms(win[_FH2], win[_FH_N]),
+        "mean_force_estimate_error_N": mean(win[_FH1], win[_FH_N]),
         "max_force_estimate_error_N": float(win[_FH_MAX]) if win[_FH_N] else None,
         "rms_velocity_error_rad_s": rms(win[_V2], steps),
         "max_velocity_error_rad_s": float(win[_V_MAX]) if steps else None,
@@ -217,6 +230,6 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "metrics_steps": int(steps),
     }
     if not contact_task:
-        for key in ("rms_force_error_N", "max_force_error_N", "contact_lost_s"):
+        for key in ("rms_force_error_N", "max_force_error_N", "mean_force_error_N", "contact_lost_s"):
             m[key] = None
     return m

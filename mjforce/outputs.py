@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mjforce import __version__, model_error
-from mjforce.build import build, model_error_of
+from mjforce.build import build, model_error_of, surface_error_of
 from mjforce.errors import InputError
 from mjforce.mujoco_warnings import MuJoCoWarning
 from mjforce.scenario import Scenario
@@ -191,9 +191,11 @@ def run_scenario(
     metrics["contact_lost"] = None if lost is None else bool(lost > cfg.contact_loss_limit_s)
     # what the model-based plugins' model got wrong ({}: the exact model; mjforce.model_error)
     metrics["model_error"] = model_error.describe(model_error_of(sc))
+    metrics["surface_error"] = surface_error_of(sc).describe()  # {}: the plan's surface is MuJoCo's
     if metrics["force_measured"]:
         metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
         metrics["max_force_estimate_error_N"] = None
+        metrics["mean_force_estimate_error_N"] = None
     write_json(metrics, out / "metrics.json")
     return RunOutcome(sc, result, metrics, out, sim.surface)
 

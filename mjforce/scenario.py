@@ -124,6 +124,10 @@ SCHEMA: dict[str, Field] = {
     "robot.tip_radius": Field("float", 0.005, _positive, help="the tip sphere's radius, m"),
     "model.joint_damping": Field("floats", None, _all_nonneg, help="viscous friction per joint, N m s/rad"),
     "model.joint_coulomb": Field("floats", None, _all_nonneg, help="Coulomb friction per joint, N m"),
+    # the surface the plan, the IK and the known normal assume (mjforce.surface_error)
+    "surface_error.offset_m": Field("float", 0.0, help="the assumed surface moved along its normal, m (> 0: outside)"),
+    "surface_error.radius_scale": Field("float", 1.0, _positive, help="the assumed surface's radius factor"),
+    "surface_error.tilt_deg": Field("float", 0.0, help="the assumed surface turned about the start point, deg"),
     # what the model-based plugins' model gets wrong (mjforce.model_error)
     "model_error.payload_kg": Field(
         "float", 0.0, _nonneg, help="a payload the truth carries at the tool and the model does not know, kg"

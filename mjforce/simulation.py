@@ -118,7 +118,7 @@ class Result:
 
 
 class Simulation:
-    """One closed loop: robot, surface, task, estimator and controller."""
+    """One closed loop: robot, surface (MuJoCo's), task, estimator and controller."""
 
     def __init__(
         self,
@@ -129,8 +129,12 @@ class Simulation:
         controller: Controller,
         config: SimConfig,
         q0: np.ndarray | None = None,
+        assumed_surface: Surface | None = None,
     ) -> None:
         self.robot, self.surface, self.task = robot, surface, task
+        #: the surface the plan and the known-surface normal assume (mjforce.surface_error); the
+        #: true one (``surface``) unless the scenario sets a surface error
+        self.assumed_surface = surface if assumed_surface is None else assumed_surface
         self.estimator, self.controller, self.config = estimator, controller, config
         m = robot.mj
         m.opt.timestep = config.physics_dt_s

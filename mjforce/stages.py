@@ -61,9 +61,10 @@ _BAD_STATE_NAMES = (
 _BAD_STATE = np.array([int(w) for w in _BAD_STATE_NAMES])
 
 # the arena's parts (``mjforce.arena``), in this order
+# (SURFACE is MuJoCo's, for the truth; ASSUMED the one the known-surface normal assumes)
 (BUS, SURFACE, SENSORS, SENSOR_STATE, ACTUATORS, ACTUATOR_STATE, ACC, LOSS, COUNTS, CONTACT, SETTINGS,
- EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE) = range(15)  # fmt: skip
-N_PARTS = 15
+ EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE, ASSUMED) = range(16)  # fmt: skip
+N_PARTS = 16
 #: the name of the fused stage, in a profile
 FUSED = "estimator..record (one call)"
 #: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
@@ -155,7 +156,7 @@ def _sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, 
     bus[L[S.F_USED]] = bus[L[S.F_MEAS]] if fm == 0.0 else bus[L[S.F_HAT]] if fm == 1.0 else np.nan
     out = part(bus, L, S.NORMAL_USED, d)
     if s[NORMAL_MODE] == 0.0:
-        unit_normal(piece(arena, A, SURFACE), part(bus, L, S.TIP, d), out)
+        unit_normal(piece(arena, A, ASSUMED), part(bus, L, S.TIP, d), out)
     elif s[NORMAL_MODE] == 1.0:
         out[:] = part(bus, L, S.NORMAL_HAT, d)
     else:
@@ -363,6 +364,7 @@ class Stages:
                 estimator_kernel.state if fast else none,
                 controller_kernel.params if fast else none,
                 controller_kernel.state if fast else none,
+                sim.assumed_surface.kernel_params() if sim.assumed_surface is not None else np.array([-1.0]),
             ]
         )
         self.arena = arena.data
