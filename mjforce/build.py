@@ -330,19 +330,29 @@ def contact_model(sc: Scenario) -> ContactModel:
     )
 
 
+def plan_inv_masses(robot: Robot, surface: Surface, task: Task, samples: int = 101) -> tuple[float, float]:
+    """The tip's inverse effective normal mass A_nn (1/kg) at the plan's start posture, and its
+    largest value along the plan (``samples`` postures): what a set stiffness is tuned on and
+    what bounds it (mjforce.contact)."""
+    qs = task.table(np.linspace(0.0, task.tf, samples)).qd
+    masses = []
+    for q in qs:
+        x = robot.dynamics.tip_position(q)[: surface.dim]
+        masses.append(contact.normal_inv_mass(robot.mj, q, robot.tip_site, surface.normal(x)))
+    return masses[0], max(masses)
+
+
 def _contact(sc: Scenario, robot: Robot, surface: Surface, task: Task) -> None:
     """Write the scenario's contact model into the robot's MuJoCo model (a set stiffness needs the
-    tip's effective mass at the start posture, so this comes after the task)."""
+    tip's effective mass along the plan, so this comes after the task)."""
     pair = contact.pair_of(robot.mj, robot.surface_geom, robot.tip_geom)
     if pair < 0:
         return  # a model without the tip-surface pair: nothing to tune
     cm = contact_model(sc)
     inv_mass = None
     if cm.stiffness_N_per_m is not None:
-        q0 = task.reference(0.0).qd
-        x0 = robot.dynamics.tip_position(q0)[: surface.dim]
-        inv_mass = contact.normal_inv_mass(robot.mj, q0, robot.tip_site, surface.normal(x0))
-        limit = contact.stiffness_limit_N_per_m(inv_mass, sc["simulation.physics_dt_s"])
+        inv_mass, lightest = plan_inv_masses(robot, surface, task)
+        limit = contact.stiffness_limit_N_per_m(inv_mass, sc["simulation.physics_dt_s"], lightest, cm.damping_ratio)
         if cm.stiffness_N_per_m > limit:
             key = "surface.stiffness_N_per_m"
             raise InputError(

@@ -340,13 +340,17 @@ def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> in
             close()
     rows = sweep.results(st, out)
     sweep.write_results(rows, out / "results.csv")
-    overlay = None
-    if st.theory == "gpi-stability" and rows:
-        from mjforce.stability import study_theory
+    overlay, metrics = None, sweep.MAIN_METRICS
+    if st.theory is not None and rows:
+        from mjforce import theories
+        from mjforce.figures import theory_scatter
 
-        table, overlay = study_theory(st, rows)
-        sweep.write_results(table, out / "theory.csv")
-        print(sweep.theory_summary(table))
+        theory = theories.run(st, rows)
+        overlay, metrics = theory.overlay, (*metrics, *theory.metrics)
+        sweep.write_results(theory.table, out / "theory.csv")
+        for i, pairs in enumerate(theory.pairs):
+            theory_scatter(*pairs, out / "figures" / f"theory-{i}.png")
+        print(theories.summary(st.theory, theory))
     axes = [a.key for a in st.axes if len(a.values) > 1]
     if st.seeds > 1:
         sweep.write_results(sweep.seed_stats(rows, axes), out / "seeds.csv")
@@ -354,9 +358,9 @@ def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> in
         others = [a for a in axes if a != studies.SCENARIO_AXIS]
         for name in next(a.values for a in st.axes if a.key == studies.SCENARIO_AXIS):
             mine = [r for r in rows if r[studies.SCENARIO_AXIS] == name]
-            study_figures(mine, others, sweep.MAIN_METRICS, out / "figures" / Path(name).stem, overlay, name)
+            study_figures(mine, others, metrics, out / "figures" / Path(name).stem, overlay, name)
     else:
-        study_figures(rows, axes, sweep.MAIN_METRICS, out / "figures", overlay)
+        study_figures(rows, axes, metrics, out / "figures", overlay)
     print(sweep.summary(rows))
     print(f"written: {out / 'results.csv'}, {out / 'figures'}")
     if interrupt():

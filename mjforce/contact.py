@@ -21,7 +21,7 @@ off again (every 0.2-0.5 ms, the chatter). The ratio
 predicts it: the contact holds for rho below about 1 and chatters above
 (tests/test_contact_model.py holds MuJoCo to rho <= 0.5 kept, rho >= 4 lost).
 With MuJoCo's defaults b_f is the normal row's b = 2 / (d t_c), 1e4 1/s at
-the stiffness floor t_c = 2 dt: mu = 0.02 at 2 cm/s and 20 N gives rho ~ 5,
+the stiffness floor t_c = 2 dt: mu = 0.02 at 2 cm/s and 20 N gives rho ~ 50,
 which is why friction as small as 0.02 chattered, and why neither the cone,
 impratio nor noslip moved it (none changes b_f with the pyramidal cone, whose
 edges mix the normal row's b into friction).
@@ -35,7 +35,7 @@ exp(-b_f t), so a small b_f does not stop a sliding tip at all (b_f = 1 1/s
 keeps a 5 cm/s tip coasting at 3.7 cm/s after 0.3 s under a 20 N press,
 where Coulomb friction stops it within 2 ms). The smaller d gives the normal
 row the room to absorb the lift of a stiff friction: (1 - d) / d is 43 times
-0.99's, and rho ~ 0.1 at mu = 0.3 on the paper's path. The contact stays
+0.99's, and rho = 0.17 at mu = 0.3, 2 cm/s and 20 N. The contact stays
 rigid: the normal row still meets a d share of its reference (penetration
 ~1e-7 m at 20 N). A frictionless contact has no friction rows and keeps the
 model's impedance (0.99): a frictionless run is bit-identical to one before
@@ -50,8 +50,12 @@ the dynamic, not the static, behaviour): MuJoCo's blend
 a = a0 + beta (aref - a0) is made small (beta = 0.01) so that the constraint
 acts as a penalty force, K_mj and B_mj in MuJoCo's direct solref form chosen
 so that the static penetration is f / K and the damping is 2 zeta sqrt(K m).
-An explicit spring is stable only while omega dt < 2 (sqrt(2) - 1) with zeta
-= 1, omega = sqrt(K A_nn): stiffer values are refused with the bound.
+MuJoCo's semi-implicit Euler step of that spring-damper is stable while
+2 c A dt + K A dt^2 < 4 at every posture (c = 2 zeta sqrt(K m) the damping, A
+the tip's inverse normal mass there): the lightest posture along the plan
+(the largest A_nn, 4.8 1/kg on the paper's path against 0.66 at its start,
+where the damping was tuned) sets the bound, and stiffer values are refused
+with it (``stiffness_limit_N_per_m``).
 """
 
 from __future__ import annotations
@@ -65,9 +69,10 @@ import numpy as np
 CONES = ("elliptic", "pyramidal")
 #: MuJoCo's blend of the reference into the acceleration for a set stiffness: small, a penalty force
 PENALTY_BLEND = 0.01
-#: the largest omega dt (omega = sqrt(K A_nn)) accepted for a set stiffness: within the explicit
-#: spring-damper's stability bound 2 (sqrt(2) - 1) = 0.83 at zeta = 1
-MAX_OMEGA_DT = 0.7
+#: a set stiffness's margin: MuJoCo's semi-implicit Euler step of the spring-damper is stable
+#: while 2 c A dt + K A dt^2 < 4 (c its damping, A the tip's inverse normal mass); mjforce
+#: accepts up to STIFFNESS_MARGIN of the 4 (at the start posture, zeta = 1: omega dt = 0.7)
+STIFFNESS_MARGIN = 3.29 / 4.0
 #: the pair's impedance d when the surface has friction: room in the normal row for the lift
 #: mu b_f |v_t| (measured: d = 0.5 breaks down, 0.6-0.8 hold with b_f = 100 1/s)
 FRICTION_IMPEDANCE = 0.7
@@ -131,9 +136,17 @@ def pair_of(mj: mujoco.MjModel, geom_a: int, geom_b: int) -> int:
     return -1
 
 
-def stiffness_limit_N_per_m(inv_mass: float, physics_dt_s: float) -> float:
-    """The stiffest spring a set stiffness may be at this physics step (MAX_OMEGA_DT)."""
-    return (MAX_OMEGA_DT / physics_dt_s) ** 2 / inv_mass
+def stiffness_limit_N_per_m(
+    inv_mass: float, physics_dt_s: float, max_inv_mass: float | None = None, damping_ratio: float = 1.0
+) -> float:
+    """The stiffest surface a set stiffness may be at this physics step: the largest K with
+    2 c A dt + K A dt^2 <= 4 STIFFNESS_MARGIN at A = max_inv_mass (the plan's largest A_nn;
+    inv_mass, the start posture's, if None), with c = 2 zeta sqrt(K / inv_mass) (``apply``)."""
+    A, dt = inv_mass if max_inv_mass is None else max_inv_mass, physics_dt_s
+    # a quadratic in s = sqrt(K): A dt^2 s^2 + 4 zeta A dt / sqrt(inv_mass) s - 4 margin = 0
+    a, b, c = A * dt * dt, 4.0 * damping_ratio * A * dt / math.sqrt(inv_mass), -4.0 * STIFFNESS_MARGIN
+    s = (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
+    return s * s
 
 
 def apply(mj: mujoco.MjModel, pair: int, cm: ContactModel, inv_mass: float | None = None) -> None:

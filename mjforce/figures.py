@@ -278,6 +278,22 @@ def _draw_overlay(ax: plt.Axes, overlay: dict, along: list, across: list, along_
     ax.legend(fontsize=7, loc="upper right", framealpha=0.6)
 
 
+def theory_scatter(title: str, x_label: str, y_label: str, pairs: list[tuple[float, float, str]], path: Path) -> Path:
+    """Predicted (x) against measured (y), one marker per point, with the line y = x."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    x, y = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.plot(x, y, "o")
+    lo, hi = float(min(x.min(), y.min())), float(max(x.max(), y.max()))
+    ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="measured = predicted")
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
 def study_figures(
     rows: list[dict],
     axes: list[str],
@@ -289,7 +305,8 @@ def study_figures(
     """One axis: each metric against it (mean and spread over seeds; points that did not
     end ok marked); two axes: a heat map per metric, cells that did not end ok marked.
     overlay: lines to draw along one axis, {"axis": key, "lines": {label: {other axis's
-    value (None with one axis): position on the axis}}} (``mjforce.stability.study_theory``).
+    value (None with one axis): position on the axis}}, "curves": {metric: {label: (xs, ys)}}}
+    (``mjforce.theories``; curves on one-axis figures only).
     title: what the figures are of (a scenario's name when a study has several)."""
     head = f"{title}: " if title else ""
     out.mkdir(parents=True, exist_ok=True)
@@ -301,9 +318,9 @@ def study_figures(
         v = r.get(key)
         return float(v) if isinstance(v, int | float) and r["status"] == "ok" else np.nan
 
-    def log_scale(vals: np.ndarray) -> bool:
-        vals = vals[np.isfinite(vals) & (vals > 0)]
-        return vals.size > 1 and vals.max() / vals.min() >= 10
+    def log_scale(vals: np.ndarray) -> bool:  # only where every value can be drawn on it
+        vals = vals[np.isfinite(vals)]
+        return vals.size > 1 and vals.min() > 0 and vals.max() / vals.min() >= 10
 
     if len(axes) == 1 and not all(isinstance(r[axes[0]], int | float) for r in rows):
         return _categories(rows, axes[0], metrics, out, value)
@@ -323,8 +340,12 @@ def study_figures(
                 ax.legend()
             if overlay and overlay["axis"] == a:
                 for (label, where), style in zip(overlay["lines"].items(), _OVERLAY_STYLES, strict=False):
-                    if np.isfinite(where.get(None, np.nan)):
+                    if np.isfinite(where.get(None, np.nan)) and min(xs) <= where[None] <= max(xs):
                         ax.axvline(where[None], color="k", **style, label=label)
+                    elif np.isfinite(where.get(None, np.nan)):  # off the axis: say where
+                        ax.plot([], [], color="k", **style, label=f"{label} at {where[None]:.3g} (off the axis)")
+                for label, (cx, cy) in overlay.get("curves", {}).get(key, {}).items():
+                    ax.plot(cx, cy, color="C3", lw=1.5, label=label)
                 ax.legend(fontsize=8)
             if all(isinstance(x, int | float) for x in xs) and log_scale(np.array(xs, dtype=float)):
                 ax.set_xscale("log")

@@ -116,8 +116,10 @@ class _Loop:
     m: int  # observer states per joint
     N: np.ndarray  # n x r, the tangent directions (r = n - 1)
     P: np.ndarray  # r x n: N^T H N sigma'' = P (tau - D q'), the surface's reaction eliminated
-    H: np.ndarray
-    D: np.ndarray  # the model's and MuJoCo's viscous friction, N m s/rad
+    H: np.ndarray  # the model's (the observer's)
+    D: np.ndarray  # the model's viscous friction, N m s/rad
+    Hp: np.ndarray  # the plant's (MuJoCo's): H unless a model error is given
+    Dp: np.ndarray
     Kp: np.ndarray
     Kv: np.ndarray
     B: np.ndarray  # n x r, an orthonormal basis of range(Q^): Q^ Ki int e1 = B w
@@ -136,6 +138,7 @@ def _loop(
     hybrid: HybridConfig,
     stuck: bool = False,
     slide: np.ndarray | None = None,
+    plant: Dynamics | None = None,
 ) -> _Loop:
     n = dyn.n
     d = surface.dim
@@ -150,7 +153,8 @@ def _loop(
         force_row = normal @ np.linalg.solve(J.T, H)
     else:
         force_row = normal @ np.linalg.solve(J @ J.T, J @ H)
-    Hinv = np.linalg.inv(H)
+    Hp = H if plant is None else plant.mass_matrix(q)  # the arm's own inertia: the reaction and the motion
+    Hinv = np.linalg.inv(Hp)
     B = _range(Q)
     if not stuck:
         # the constrained arm's multiplier: J_phi q'' = 0 in H q'' = tau - D q' + G lambda, with
@@ -175,13 +179,15 @@ def _loop(
         P=P,
         H=H,
         D=dyn.D,
+        Hp=Hp,
+        Dp=dyn.D if plant is None else plant.D,
         Kp=_gain_matrix("Kp", hybrid.Kp, n),
         Kv=_gain_matrix("Kv", hybrid.Kv, n),
         B=B,
         BtQKi=B.T @ Q @ Ki,
         kFi_dir=Jphi_pinv * hybrid.kFi,
         force_row=force_row,
-        lam_sensor=(c, -(c @ dyn.D)),
+        lam_sensor=(c, -(c @ (dyn.D if plant is None else plant.D))),
         gains=observer_gains(gpi, n),
     )
 
@@ -246,7 +252,7 @@ def _continuous(lp: _Loop, force_source: str) -> np.ndarray:
     st, N, r = _state(lp), lp.N, lp.N.shape[1]
     A = np.zeros((st.size, st.size))
     A[:r, r : 2 * r] = np.eye(r)
-    A[r : 2 * r] = np.linalg.solve(N.T @ lp.H @ N, lp.P @ (st.tau - lp.D @ st.v))
+    A[r : 2 * r] = np.linalg.solve(N.T @ lp.Hp @ N, lp.P @ (st.tau - lp.Dp @ st.v))
     u = np.linalg.solve(lp.H, st.tau - lp.D @ st.qhat2)  # eq. (13)'s model term
     for j in range(lp.n):
         g = lp.gains[j]
@@ -268,10 +274,10 @@ def _discrete(lp: _Loop, dt: float, force_source: str) -> np.ndarray:
     q_k and q_{k+1}; then the integrals with the new sample (and, from the sensor, the force
     at t_{k+1} under tau_k)."""
     st, N, r = _state(lp), lp.N, lp.N.shape[1]
-    Mr = N.T @ lp.H @ N
+    Mr = N.T @ lp.Hp @ N
     big = np.zeros((2 * r + lp.n, 2 * r + lp.n))  # exp([[A_arm, B], [0, 0]] dt): tau held
     big[:r, r : 2 * r] = np.eye(r)
-    big[r : 2 * r, r : 2 * r] = -np.linalg.solve(Mr, lp.P @ lp.D @ N)
+    big[r : 2 * r, r : 2 * r] = -np.linalg.solve(Mr, lp.P @ lp.Dp @ N)
     big[r : 2 * r, 2 * r :] = np.linalg.solve(Mr, lp.P)
     E = expm(big * dt)
     M = np.zeros((st.size, st.size))
@@ -303,16 +309,18 @@ def predict(
     force_source: str = "estimator",
     stuck: bool = False,
     slide: np.ndarray | None = None,
+    plant: Dynamics | None = None,
 ) -> Prediction:
     """The linearised GPI scheme at posture q (on the surface): continuous time when dt is
     None, else at a control period of dt s. force_source: "estimator" (eq. 19, the paper's
     GPI scheme) or "sensor". stuck: surface friction holds the tip (J q'' = 0, the tip
     constrained along the surface too), instead of the frictionless surface. slide: mu t,
     the tip sliding along the task-space tangent t with Coulomb friction mu (the reaction
-    tilted to J_phix - mu t)."""
+    tilted to J_phix - mu t). plant: the arm as it is, when the observer's model (dyn) is not
+    (mjforce.model_error): its inertia and friction move the arm, dyn's the observer."""
     if force_source not in ("estimator", "sensor"):
         raise ValueError(f"force_source must be 'estimator' or 'sensor', got {force_source!r}")
-    lp = _loop(dyn, surface, np.asarray(q, dtype=float), gpi, hybrid, stuck, slide)
+    lp = _loop(dyn, surface, np.asarray(q, dtype=float), gpi, hybrid, stuck, slide, plant)
     if dt is None:
         s = np.linalg.eigvals(_continuous(lp, force_source))
         radius = float(math.exp(max(s.real)))

@@ -38,8 +38,15 @@ _BUILT_IN = "mjforce.studies"
 _TOP = {"description", "scenario", "set", "axes", "combine", "theory", "points"}
 #: the axis a list of scenarios makes (scenario = ["a", "b"]): its values are the names
 SCENARIO_AXIS = "scenario"
-#: what a study's ``theory`` key can draw on its maps (mjforce.stability)
-THEORIES = ("gpi-stability",)
+#: what a study's ``theory`` key can draw on its maps (mjforce.theories), and the axis each needs
+THEORY_AXES = {
+    "gpi-stability": "estimator.params.Lambda",
+    "contact-lift": "surface.friction",
+    "model-error": None,
+    "surface-error": None,
+    "stiffness": "surface.stiffness_N_per_m",
+}
+THEORIES = tuple(THEORY_AXES)
 _COMBINE = {"mode": "grid", "seeds": 1, "samples": 0, "sample_seed": 0}
 
 
@@ -242,10 +249,9 @@ def load(name_or_path: str) -> Study:
     theory = raw.get("theory")
     if theory is not None and theory not in THEORIES:
         raise InputError(f"{path}: theory: must be one of {', '.join(map(repr, THEORIES))}, got {theory!r}")
-    if theory == "gpi-stability" and "estimator.params.Lambda" not in axes_raw:
-        raise InputError(
-            f"{path}: theory: 'gpi-stability' draws the critical Lambda: needs the axis estimator.params.Lambda"
-        )
+    needs = THEORY_AXES.get(theory) if theory is not None else None
+    if needs is not None and needs not in axes_raw:
+        raise InputError(f"{path}: theory: {theory!r} draws its prediction along {needs}: needs that axis")
     if comb["mode"] == "zip" and len({len(a.values) for a in axes}) > 1:
         lengths = ", ".join(f"{a.key}: {len(a.values)}" for a in axes)
         raise InputError(f"{path}: combine.mode: 'zip' needs axes of one length, got {lengths}")

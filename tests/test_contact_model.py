@@ -8,13 +8,15 @@ normal and a tangential speed loop, no estimator and no hybrid law, so only the 
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
 from helpers import press
 
 from mjforce import contact, scenario
-from mjforce.build import build
+from mjforce.build import build, plan_inv_masses
 from mjforce.errors import InputError
 
 
@@ -144,6 +146,21 @@ def test_set_stiffness_gives_its_static_penetration(stiffness: float) -> None:
     depth = np.asarray(depth)
     assert depth[-1] == pytest.approx(20.0 / stiffness, rel=0.05)
     assert depth.max() <= 1.05 * depth[-1]  # no overshoot: critically damped
+
+
+def test_the_stiffness_bound_is_where_the_spring_turns_unstable(monkeypatch) -> None:
+    """The bound (the plan's lightest posture, A_nn = 4.8 1/kg against 0.66 at the start where the
+    damping is tuned) is 1.8e6 N/m at 0.1 ms (2.7e6 without its margin). MuJoCo holds the
+    paper's path clean at the bound and chatters at 1.8 times it, 3.3e6 N/m (refusal bypassed)."""
+    sim = build(scenario.load("paper-levant"))
+    a0, a_max = plan_inv_masses(sim.robot, sim.surface, sim.task)
+    limit = contact.stiffness_limit_N_per_m(a0, 1e-4, a_max)
+    assert a_max / a0 > 5 and limit == pytest.approx(1.81e6, rel=0.02)
+    at = build(scenario.load("paper-levant", [f"surface.stiffness_N_per_m={limit}"])).run()
+    assert at.status == "ok" and at.metrics["rms_force_error_N"] < 1.0
+    monkeypatch.setattr(contact, "stiffness_limit_N_per_m", lambda *a, **k: math.inf)
+    over = build(scenario.load("paper-levant", [f"surface.stiffness_N_per_m={1.5 * limit / contact.STIFFNESS_MARGIN}"]))
+    assert over.run().metrics["rms_force_error_N"] > 10.0
 
 
 def test_too_stiff_a_surface_is_refused_with_its_bound() -> None:
