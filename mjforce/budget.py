@@ -28,7 +28,7 @@ from pathlib import Path
 
 from mjforce.errors import InputError
 from mjforce.scenario import Scenario
-from mjforce.simulation import Simulation
+from mjforce.simulation import LONG_RUN_S, Simulation, duration_text
 
 BASE_MEMORY = 300e6  #: bytes: Python, MuJoCo, Pinocchio, matplotlib, Rerun, loaded
 MEMORY_FACTOR = 4.0  #: peak memory per byte recorded (the record and the outputs' copies)
@@ -152,15 +152,27 @@ def check(runs: Sequence[tuple[Scenario, Simulation]], out: Path, rrd: Path | No
 
 
 #: physics steps past which a run is worth a warning: about an hour at MuJoCo's few microseconds a step
-LONG_RUN_STEPS = 1e9
+#: the loop's typical cost on this project's machines (mjforce bench: MuJoCo's step of the planar
+#: arm, and what a control step adds at the paper's rate), s; the run measures its own rate after
+#: its first seconds and says again (mjforce.simulation)
+PHYSICS_STEP_S = 8e-6
+CONTROL_STEP_S = 5e-6
+
+
+def predicted_s(sim: Simulation) -> float:
+    """The run's predicted wall time, s, from the typical per-step costs (the kernels' compiling aside)."""
+    cfg = sim.config
+    return float(cfg.steps) * (cfg.substeps * PHYSICS_STEP_S + CONTROL_STEP_S)
 
 
 def long_run(sc: Scenario, sim: Simulation) -> str:
-    """A warning for a run of more than LONG_RUN_STEPS physics steps, or ""."""
-    steps = float(sim.config.steps) * sim.config.substeps
-    if steps <= LONG_RUN_STEPS:
+    """A word before a run predicted to take more than LONG_RUN_S, or ""."""
+    t = predicted_s(sim)
+    if t <= LONG_RUN_S:
         return ""
+    steps = float(sim.config.steps) * sim.config.substeps
     return (
-        f"{sc.name}: {steps:.3g} physics steps (simulation.duration_s / simulation.physics_dt_s): "
-        f"at a few microseconds each this run takes {steps * 3e-6 / 3600:.3g} hours or more"
+        f"{sc.name}: about {duration_text(t)} predicted ({steps:.3g} physics steps of "
+        f"simulation.duration_s = {sc['simulation.duration_s']:g} s; ~{PHYSICS_STEP_S * 1e6:g} us each on this "
+        "project's machines): the run says again after its first seconds; Ctrl-C stops it and writes what it has"
     )

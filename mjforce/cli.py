@@ -1,7 +1,9 @@
-"""The ``mjforce`` command.
+"""mjforce: simulate hybrid position/force control of a robot sliding on a surface in MuJoCo,
+with the GPI observer or the Levant differentiator, and compare the estimates with the truth.
 
 Exit codes: 0 success, 1 the run failed (diverged, or a check did not pass), 2 bad
-input, 130 interrupted (Ctrl-C; what was recorded so far is written).
+input, 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 129 hung up (SIGHUP); an
+interrupted run writes what it recorded.
 Errors are one line on stderr; ``--debug`` shows the traceback instead.
 """
 
@@ -17,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mjforce.errors import InputError
+from mjforce.errors import InputError, OutputError
 
 if TYPE_CHECKING:
     from mjforce.sweep import LocalPool
@@ -51,25 +53,38 @@ def _validate_model(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_FAILED
 
 
+#: the signals that stop a run cleanly, and the exit code each ends with (128 + its number)
+STOP_SIGNALS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
+
+
 class _Interrupt:
-    """Ctrl-C (SIGINT) asks the running simulation to stop at the current step."""
+    """Ctrl-C (SIGINT), SIGTERM (timeout, a job scheduler) and SIGHUP (a closed terminal) ask
+    the running simulation to stop at the current step; what it recorded is written."""
 
     def __init__(self) -> None:
         self.requested = False
-        self._old = None
+        self.signum: int | None = None
+        self._old: dict[int, object] = {}
 
     def __enter__(self) -> _Interrupt:
-        self._old = signal.signal(signal.SIGINT, self._handle)
+        for sig in STOP_SIGNALS:
+            self._old[sig] = signal.signal(sig, self._handle)
         return self
 
     def _handle(self, signum: int, frame: object) -> None:
         self.requested = True
+        self.signum = self.signum or signum
 
     def __exit__(self, *exc: object) -> None:
-        signal.signal(signal.SIGINT, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
     def __call__(self) -> bool:
         return self.requested
+
+    def code(self, code: int) -> int:
+        """The exit code for a run that ended with ``code``: the signal's if it was interrupted."""
+        return STOP_SIGNALS.get(self.signum, EXIT_INTERRUPTED) if code == EXIT_INTERRUPTED else code
 
 
 def _progress(quiet: bool, label: str):
@@ -97,7 +112,10 @@ def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt
 
     update, close = _progress(quiet, sc.name)
     try:
-        return run_scenario(sc, out, force=force, progress=update, stop=interrupt, recorder=recorder, sim=sim)
+        def say(text: str) -> None:  # a slow compile, a long run's time to go: even when not a terminal
+            print(f"mjforce: {sc.name}: {text}", file=sys.stderr, flush=True)
+
+        return run_scenario(sc, out, force=force, progress=update, stop=interrupt, recorder=recorder, sim=sim, say=say)
     finally:
         close()
 
@@ -193,6 +211,7 @@ def _summary(o) -> str:
         f"{o.scenario.name}: {m['status']}"
         + (f" ({m['reason']})" if m.get("reason") else "")
         + (f", BUT CONTACT LOST: {m['contact_lost_s']:.3f} s out of contact" if m.get("contact_lost") else "")
+        + {True: ", meets the targets", False: ", MISSES THE TARGETS", None: ""}[m.get("meets_targets")]
         + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}', 'mm')}"
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
         + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"
@@ -219,18 +238,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else _default_out(sc.name)
     budget.check([(sc, sim)], out, _rrd_path(args, out))
     _say_before_run(sc, sim)
-    prepare_folder(out, args.force)
-    # from the moment the folder exists, Ctrl-C ends the run cleanly: it writes what it has
+    # from before the folder exists, a stop signal ends the run cleanly: it writes what it has
+    existed = out.exists()
     with _Interrupt() as interrupt:
+        prepare_folder(out, args.force)
         recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name, sim.surface.dim)
         try:
             o = _run_one(sc, sim, out, True, args.quiet, interrupt, recorder)
         finally:
             if recorder is not None and (problem := recorder.close()):
                 print(f"mjforce: warning: {problem}", file=sys.stderr)
+    if o.metrics["status"] == "interrupted" and not o.metrics.get("t_end_s") and not existed:
+        import shutil
+
+        shutil.rmtree(out, ignore_errors=True)  # stopped before its first step: nothing to keep
+        print(f"mjforce: interrupted before the run started: nothing written to {out}", file=sys.stderr)
+        return interrupt.code(EXIT_INTERRUPTED)
     _warn(o)
     print(_summary(o))
-    return _status_code(o.metrics["status"])
+    return interrupt.code(_status_code(o.metrics["status"]))
 
 
 PAPER = ("paper-gpi", "paper-levant")
@@ -243,20 +269,30 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from mjforce.scenario import load
 
     names = [n for arg in args.scenarios for n in (PAPER if arg == "paper" else (arg,))]
-    scenarios = [load(n, args.set) for n in names]
+    scenarios = []
+    for n in names:
+        try:
+            scenarios.append(load(n, args.set))
+        except InputError as e:  # name the scenario the problem is in (an override can fit one and not another)
+            raise InputError(f"{n}: {e}" if not str(e).startswith(n) else str(e)) from None
     labels = [sc.name for sc in scenarios]
     if len(set(labels)) != len(labels):
         raise InputError(f"compare: two scenarios share a name: {labels}")
-    sims = [build(sc) for sc in scenarios]  # every scenario checked before any run
+    sims = []
+    for sc in scenarios:  # every scenario checked before any run
+        try:
+            sims.append(build(sc))
+        except InputError as e:
+            raise InputError(f"{sc.name}: {e}" if not str(e).startswith(str(sc.source)) else str(e)) from None
     _check_viewer(args)
     out = Path(args.out) if args.out else _default_out("compare")
     budget.check(list(zip(scenarios, sims, strict=True)), out, _rrd_path(args, out))
     for sc, sim in zip(scenarios, sims, strict=True):
         _say_before_run(sc, sim)
-    prepare_folder(out, args.force)
     outcomes: dict = {}
     code = EXIT_OK
     with _Interrupt() as interrupt:
+        prepare_folder(out, args.force)
         dim = max(s.surface.dim for s in sims)
         recorder = _recorder(args, out, labels, max(s.robot.n for s in sims), "compare " + " ".join(labels), dim)
         try:
@@ -284,7 +320,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     print()
     print(md, end="")
     print(f"\nwritten: {out / 'comparison.md'}, {out / 'comparison.csv'}, {out / 'figures'}")
-    return code
+    return interrupt.code(code)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -361,11 +397,13 @@ def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> in
             study_figures(mine, others, metrics, out / "figures" / Path(name).stem, overlay, name)
     else:
         study_figures(rows, axes, metrics, out / "figures", overlay)
+    for line in sweep.warning_lines(rows):
+        print(line, file=sys.stderr)
     print(sweep.summary(rows))
     print(f"written: {out / 'results.csv'}, {out / 'figures'}")
     if interrupt():
         print("mjforce: interrupted: finished points kept; --resume runs the rest", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return interrupt.code(EXIT_INTERRUPTED)
     return EXIT_OK if len(rows) == len(st.points) else EXIT_FAILED
 
 
@@ -399,8 +437,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
         print(f"{title}:")
         for name in registry.names(group):
             cls = registry.load(group, name)
-            doc = (cls.__doc__ or "").strip().splitlines()
-            print(f"  {name:<18} {doc[0] if doc else cls.__name__}")
+            first = " ".join((cls.__doc__ or "").strip().split("\n\n")[0].split())  # the first paragraph
+            print(f"  {name:<18} {first or cls.__name__}")
+    return EXIT_OK
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from mjforce.scenario import load
+    from mjforce.show import scenario_toml
+
+    print(scenario_toml(load(args.scenario, args.set)), end="")
     return EXIT_OK
 
 
@@ -473,19 +519,26 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     stable = all(predict(dyn, surf, q, gpi, hybrid, dt, source).stable for q in qs)
     print(f"predicted: {'stable' if stable else 'UNSTABLE'} along the plan (linearised; joint Coulomb friction, "
           "eq. (20) and the clutch left out: README)")  # fmt: skip
-    return EXIT_OK
+    return EXIT_OK if stable else EXIT_FAILED  # README's exit codes: 1, a check did not pass
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse with mjforce's one-line errors (exit 2), for the subcommands too."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"mjforce: error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        if "arguments are required: command" in message:
+            message = "no command given; one of: " + ", ".join(COMMANDS)
+        where = self.prog.removeprefix("mjforce").strip()  # "run", "sweep", ... or the top level
+        print(f"mjforce: error: {where + ': ' if where else ''}{message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="mjforce", description=__doc__.splitlines()[0])
+    from mjforce import __version__
+
+    head, _, tail = __doc__.partition("\n\n")
+    p = _Parser(prog="mjforce", description=head.replace("\n", " "), epilog=tail.replace("``", ""))
+    p.add_argument("--version", action="version", version=f"mjforce {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -538,7 +591,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     ls = sub.add_parser("list", help="built-in scenarios, installed estimators and controllers")
     ls.set_defaults(func=_cmd_list)
+
+    sh = sub.add_parser(
+        "show", help="print a scenario as a TOML file with every default filled in (copy it, edit it, run it)"
+    )
+    sh.add_argument("scenario", help="a built-in scenario name or a .toml file")
+    sh.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key (repeatable)")
+    sh.set_defaults(func=_cmd_show)
     return p
+
+
+#: the subcommands, in the order --help lists them
+COMMANDS = ("validate-model", "run", "compare", "bench", "sweep", "stability", "list", "show")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
@@ -560,6 +624,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"mjforce: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OutputError as e:  # a full disk, a permission: the file named, what was written kept
+        if args.debug:
+            raise
+        print(f"mjforce: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
     except BrokenPipeError:  # the output went to a pipe that closed (mjforce list | head): nothing to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK

@@ -20,6 +20,9 @@ from mjforce import signals as S
 from mjforce.kernel import jit, part
 
 CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s; contact_lost_s counts after it
+#: a metrics window [t_eval, end] of fewer control steps falls back to the whole run (an RMS of a
+#: handful of samples would read like a run's)
+MIN_WINDOW_STEPS = 100
 #: the paper's task, met: contact kept after the grace time, RMS force and position errors at most these
 TARGET_RMS_FORCE_ERROR_N = 2.0
 TARGET_RMS_POSITION_ERROR_M = 1e-3
@@ -38,19 +41,36 @@ def failed_or_lost(m: dict) -> bool:
     return m.get("status") != "ok" or flagged or (isinstance(lost, int | float) and lost > STUDY_CONTACT_LOSS_S)
 
 
-def meets_targets(m: dict) -> bool:
-    """True if a run's metrics (metrics.json) meet the task's targets and it ended ok."""
+def targets_of(m: dict) -> dict[str, float]:
+    """The targets a run was judged against: its metrics.json's ``targets`` (the scenario's
+    ``targets.*`` keys), or the paper's task's defaults."""
+    t = m.get("targets") if isinstance(m.get("targets"), dict) else {}
+    return {
+        "rms_force_error_N": float(t.get("rms_force_error_N", TARGET_RMS_FORCE_ERROR_N)),
+        "rms_position_error_m": float(t.get("rms_position_error_m", TARGET_RMS_POSITION_ERROR_M)),
+        "contact_lost_s": float(t.get("contact_lost_s", 0.0)),
+    }
 
-    def at_most(key: str, bound: float) -> bool:
+
+def missed_targets(m: dict) -> list[str]:
+    """What a run's metrics miss of its targets (empty: met), each as 'key value > bound'."""
+
+    def over(key: str, bound: float) -> str:
         v = m.get(key)
-        return isinstance(v, int | float) and math.isfinite(v) and v <= bound
+        if not isinstance(v, int | float) or not math.isfinite(v):
+            return f"{key} n/a"
+        return f"{key} {v:.4g} > {bound:g}" if v > bound else ""
 
-    return (
-        m.get("status", "ok") == "ok"
-        and m.get("contact_lost_s") == 0.0
-        and at_most("rms_force_error_N", TARGET_RMS_FORCE_ERROR_N)
-        and at_most("rms_position_error_m", TARGET_RMS_POSITION_ERROR_M)
-    )
+    if m.get("status", "ok") != "ok":
+        return [f"status {m.get('status')}"]
+    return [w for w in (over(k, b) for k, b in targets_of(m).items()) if w]
+
+
+def meets_targets(m: dict) -> bool:
+    """True if a run's metrics (metrics.json, or a results.csv row) meet its targets and it
+    ended ok: contact kept after the grace time (at most ``contact_lost_s`` out), RMS force
+    and position errors within their bounds."""
+    return not missed_targets(m)
 
 
 def _rms(x: np.ndarray) -> float | None:
@@ -78,7 +98,9 @@ def compute(
     """
     t = series["t_s"]
     w = t >= t_eval_s
-    if not np.any(w):  # a run that stopped before the window: use what there is
+    # (the rule of ``finish``, counted in recorded rows: the same with every step recorded)
+    whole = np.count_nonzero(w) < MIN_WINDOW_STEPS and np.count_nonzero(w) < len(t)
+    if whole:  # too short a window (or a run that stopped before it): the whole run
         w = np.ones_like(t, dtype=bool)
     err = series["x_m"] - series["xd_m"]
     pos = np.linalg.norm(err, axis=1)
@@ -93,6 +115,7 @@ def compute(
     out_of_contact = (~series["in_contact"]) & (t >= CONTACT_GRACE_S)
     m = {
         "t_eval_s": t_eval_s,
+        "metrics_window": "whole run" if whole else "from t_eval_s",
         "rms_position_error_m": _rms(pos[w]),
         "max_position_error_m": _max_abs(pos[w]),
         "rms_tangential_position_error_m": _rms(tangential[w]),
@@ -196,8 +219,9 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
 
 def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contact_task: bool = True) -> dict[str, Any]:
     """The metrics of ``compute``, from the sums of every step (the window falls back to the
-    whole run if the run ended before t_eval_s)."""
-    win = acc[: _BLOCK + n] if acc[_N] > 0 else acc[_BLOCK + n : 2 * (_BLOCK + n)]
+    whole run if it holds fewer than MIN_WINDOW_STEPS control steps)."""
+    whole = acc[_N] < MIN_WINDOW_STEPS and acc[_BLOCK + n + _N] > acc[_N]  # too short a window: the whole run
+    win = acc[_BLOCK + n : 2 * (_BLOCK + n)] if whole else acc[: _BLOCK + n]
     tail = acc[2 * (_BLOCK + n) :]
 
     def rms(total: float, count: float) -> float | None:
@@ -209,6 +233,7 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
     steps = win[_N]
     m = {
         "t_eval_s": t_eval_s,
+        "metrics_window": "whole run" if whole else "from t_eval_s",
         "rms_position_error_m": rms(win[_POS2], steps),
         "max_position_error_m": float(win[_POS_MAX]) if steps else None,
         "rms_tangential_position_error_m": rms(win[_TP2], steps),

@@ -18,6 +18,7 @@ import csv
 import json
 import os
 import platform
+import shutil
 import time
 import warnings
 from collections.abc import Callable
@@ -29,7 +30,8 @@ import numpy as np
 
 from mjforce import __version__, model_error
 from mjforce.build import build, model_error_of, surface_error_of
-from mjforce.errors import InputError
+from mjforce.errors import InputError, OutputError
+from mjforce.metrics import meets_targets
 from mjforce.mujoco_warnings import MuJoCoWarning
 from mjforce.scenario import Scenario
 from mjforce.simulation import Result, Simulation
@@ -44,7 +46,7 @@ if TYPE_CHECKING:
 
 def prepare_folder(out: Path, force: bool) -> None:
     """Refuse an existing folder (unless force) and check it can be written, before a run."""
-    if out.exists() and not force:
+    if out.exists() and not force and not (out.is_dir() and not any(out.iterdir())):  # an empty one is fine
         raise InputError(f"{out}: output folder already exists (use --force to write into it)")
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -55,10 +57,22 @@ def prepare_folder(out: Path, force: bool) -> None:
         raise InputError(f"{out}: output folder cannot be written: {e.strerror or e}") from None
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> None:
+def _atomic(path: Path, write: Callable[[Path], None], size_hint: int | None = None) -> None:
+    """Write through a temporary file renamed into place: a file is whole or absent. A failure
+    removes the temporary file and is an OutputError naming the file, and the space it needed
+    (size_hint bytes, where known) against the space left."""
     tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        try:
+            free = f"{shutil.disk_usage(path.parent).free / 1e6:.1f} MB free"
+        except OSError:
+            free = "free space unknown"
+        need = f"needs about {size_hint / 1e6:.1f} MB, " if size_hint else ""
+        raise OutputError(f"{path}: could not be written ({e.strerror or e}; {need}{free})") from None
 
 
 def write_series(series: dict[str, np.ndarray], out: Path, csv_too: bool = True) -> None:
@@ -66,7 +80,7 @@ def write_series(series: dict[str, np.ndarray], out: Path, csv_too: bool = True)
         with open(p, "wb") as f:
             np.savez(f, **series)
 
-    _atomic(out / "timeseries.npz", npz)
+    _atomic(out / "timeseries.npz", npz, sum(a.nbytes for a in series.values()))
 
     columns: list[tuple[str, np.ndarray]] = []
     for name, a in series.items():
@@ -119,11 +133,13 @@ def run_scenario(
     recorder: Recorder | None = None,
     sim: Simulation | None = None,
     series: bool = True,
+    say: Callable[[str], None] | None = None,
 ) -> RunOutcome:
     """Check, run and write one scenario (and its part of a Rerun recording).
 
     InputError before anything is written; ``sim`` may be given already built; ``series``
-    False writes no time series (a study's points keep only their metrics by default).
+    False writes no time series (a study's points keep only their metrics by default); ``say``
+    is told of a slow compile and a long run's time to go (``Simulation.run``).
     """
     sim = build(sc) if sim is None else sim
     prepare_folder(out, force)
@@ -141,6 +157,7 @@ def run_scenario(
             stop=stop,
             rows=logger.send if logger is not None else None,
             rows_every=every,
+            say=say,
         )
     for w in caught:  # MuJoCo's warnings belong to the run's record; others are shown as usual
         if issubclass(w.category, MuJoCoWarning):
@@ -152,13 +169,6 @@ def run_scenario(
         problem = recorder.flush()  # the file holds this run before anything else is written
         if problem:
             result.warnings.append(problem)
-    if series:
-        write_series(result.series, out, csv_too=sc["outputs.csv"])
-    write_json({"name": sc.name, "source": str(sc.source), **sc.values}, out / "scenario.json")
-    if sc["outputs.figures"]:
-        from mjforce.figures import run_figures
-
-        run_figures(result.series, sc.name, sim.surface, out / "figures")
     cfg = sim.config
     sim_time = result.t_end_s
     metrics = {
@@ -192,10 +202,38 @@ def run_scenario(
     # what the model-based plugins' model got wrong ({}: the exact model; mjforce.model_error)
     metrics["model_error"] = model_error.describe(model_error_of(sc))
     metrics["surface_error"] = surface_error_of(sc).describe()  # {}: the plan's surface is MuJoCo's
+    # the verdict beside the numbers (None for a free-motion task: nothing to meet)
+    metrics["targets"] = {
+        k: sc[f"targets.{k}"] for k in ("rms_force_error_N", "rms_position_error_m", "contact_lost_s")
+    }
+    metrics["meets_targets"] = meets_targets(metrics) if sim.task.in_contact else None
     if metrics["force_measured"]:
         metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
         metrics["max_force_estimate_error_N"] = None
         metrics["mean_force_estimate_error_N"] = None
+    # smallest and most valuable first: the metrics, then what the run was, then the rest; the
+    # metrics say whether the rest was written (a full disk loses the figures, not the numbers)
+    metrics["outputs"] = "being written"
+    write_json(metrics, out / "metrics.json")
+    write_json({"name": sc.name, "source": str(sc.source), **sc.values}, out / "scenario.json")
+    try:
+        if series:
+            write_series(result.series, out, csv_too=sc["outputs.csv"])
+        if sc["outputs.figures"]:
+            from mjforce.figures import run_figures
+
+            try:
+                run_figures(result.series, sc.name, sim.surface, out / "figures")
+            except OSError as e:  # matplotlib's own writes
+                raise OutputError(f"{out / 'figures'}: could not be written ({e.strerror or e})") from None
+    except OutputError as e:
+        metrics["outputs"] = f"incomplete: {e}"
+        try:
+            write_json(metrics, out / "metrics.json")
+        except OutputError:
+            pass  # the first metrics.json stands, saying "being written"
+        raise
+    metrics["outputs"] = "complete"
     write_json(metrics, out / "metrics.json")
     return RunOutcome(sc, result, metrics, out, sim.surface)
 
@@ -207,6 +245,7 @@ TIMINGS = ("wall_time_s", "compile_s", "logging_s", "realtime_factor")
 #: the rows of the comparison table: (metrics key, label, scale, format)
 TABLE_ROWS = [
     ("status", "status", None, "{}"),
+    ("meets_targets", "meets targets", None, "{}"),
     ("contact_lost", "contact lost", None, "{}"),
     ("rms_position_error_m", "RMS position error [mm]", 1e3, "{:.3f}"),
     ("max_position_error_m", "max position error [mm]", 1e3, "{:.3f}"),

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from mjforce.errors import did_you_mean
+
 
 def build_config(config_cls: type, params: dict[str, Any], plugin: str = "this plugin") -> Any:
     """Make a Config from a parameter table, with a clear error for unknown names."""
@@ -18,17 +20,18 @@ def build_config(config_cls: type, params: dict[str, Any], plugin: str = "this p
     unknown = sorted(set(params) - names)
     if unknown:
         known = f"known: {', '.join(sorted(names))}" if names else f"{plugin} takes no parameters"
-        raise ValueError(f"unknown parameter {unknown[0]!r}; {known}")
+        raise ValueError(f"unknown parameter {unknown[0]!r}{did_you_mean(unknown[0], names)}; {known}")
     return config_cls(**params)
 
 
 def per_joint(name: str, value: float | list[float] | np.ndarray, n: int) -> np.ndarray:
-    """A per-joint parameter given as one number or as n numbers."""
+    """A per-joint parameter given as one number or as a list of exactly n numbers (a list of
+    one for several joints is taken for a mistake, not broadcast)."""
     try:
         a = np.atleast_1d(floats(name, value))
     except ValueError:
         raise ValueError(f"{name} must be one number or {n} numbers (one per joint), got {value!r}") from None
-    if a.size == 1:
+    if np.ndim(value) == 0:
         return np.full(n, float(a[0]))
     if a.shape != (n,):
         raise ValueError(f"{name} must be one number or {n} numbers (one per joint), got {a.size}")

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from importlib.metadata import entry_points
 
+from mjforce.errors import did_you_mean
+
 ESTIMATORS = "mjforce.estimators"
 CONTROLLERS = "mjforce.controllers"
 
@@ -27,4 +29,5 @@ def load(group: str, name: str) -> type:
         if ep.name == name:
             return ep.load()
     kind = group.split(".")[-1][:-1]
-    raise ValueError(f"unknown {kind} {name!r}; installed: {', '.join(names(group))}")
+    installed = names(group)
+    raise ValueError(f"unknown {kind} {name!r}{did_you_mean(name, installed)}; installed: {', '.join(installed)}")

@@ -30,8 +30,9 @@ from pathlib import Path
 from typing import Any
 
 from mjforce.contact import CONES
-from mjforce.errors import InputError
+from mjforce.errors import InputError, did_you_mean
 from mjforce.instruments import NOISES
+from mjforce.metrics import MIN_WINDOW_STEPS
 from mjforce.simulation import FORCE_SOURCES, LOOPS, NORMAL_SOURCES
 
 _BUILT_IN = "mjforce.scenarios"
@@ -124,6 +125,10 @@ SCHEMA: dict[str, Field] = {
     "robot.tip_radius": Field("float", 0.005, _positive, help="the tip sphere's radius, m"),
     "model.joint_damping": Field("floats", None, _all_nonneg, help="viscous friction per joint, N m s/rad"),
     "model.joint_coulomb": Field("floats", None, _all_nonneg, help="Coulomb friction per joint, N m"),
+    # what a run must meet to count as meeting the targets (metrics.json's meets_targets)
+    "targets.rms_force_error_N": Field("float", 2.0, _positive, help="RMS force error bound, N"),
+    "targets.rms_position_error_m": Field("float", 1e-3, _positive, help="RMS position error bound, m"),
+    "targets.contact_lost_s": Field("float", 0.0, _nonneg, help="time out of contact allowed after 0.1 s, s"),
     # the surface the plan, the IK and the known normal assume (mjforce.surface_error)
     "surface_error.offset_m": Field("float", 0.0, help="the assumed surface moved along its normal, m (> 0: outside)"),
     "surface_error.radius_scale": Field("float", 1.0, _positive, help="the assumed surface's radius factor"),
@@ -379,7 +384,8 @@ def resolve_file(name_or_path: str, package: str = _BUILT_IN, what: str = "scena
         if not p.is_file():
             raise InputError(f"{p}: {what} file not found")
         return p
-    raise InputError(f"{name_or_path}: not a {what} file nor a built-in {what} ({', '.join(names)})")
+    hint = did_you_mean(name_or_path, names)
+    raise InputError(f"{name_or_path}: not a {what} file nor a built-in {what}{hint} ({', '.join(names)})")
 
 
 def resolve(name_or_path: str) -> Path:
@@ -506,11 +512,34 @@ def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]
     if v["simulation.duration_s"] < ctrl:
         w = _where(flat, "simulation.duration_s", where)
         raise InputError(f"{w}: simulation.duration_s: shorter than one control period")
-    if v["simulation.t_eval_s"] >= v["simulation.duration_s"]:
+    steps = round(v["simulation.duration_s"] / ctrl)
+    for key in ("sensors.position_delay_steps", "sensors.force_delay_steps", "actuators.delay_steps"):
+        if v[key] >= steps:  # the run would end before a delayed sample or torque arrived
+            w = _where(flat, key, where)
+            raise InputError(
+                f"{w}: {key}: {v[key]} control periods ({v[key] * ctrl:g} s) is as long as the whole run "
+                f"(simulation.duration_s = {v['simulation.duration_s']:g} s)"
+            )
+    if v["simulation.record_every"] > steps:
+        w = _where(flat, "simulation.record_every", where)
+        raise InputError(
+            f"{w}: simulation.record_every: {v['simulation.record_every']} control steps is more than the run's "
+            f"{steps} (simulation.duration_s / simulation.control_dt_s): nothing between its ends would be recorded"
+        )
+    if v["simulation.contact_loss_fails"] and v["simulation.contact_loss_limit_s"] >= v["simulation.duration_s"]:
+        w = _where(flat, "simulation.contact_loss_limit_s", where)
+        raise InputError(
+            f"{w}: simulation.contact_loss_limit_s: {v['simulation.contact_loss_limit_s']:g} s is as long as the "
+            f"run (simulation.duration_s = {v['simulation.duration_s']:g} s): contact_loss_fails could never end it"
+        )
+    window_steps = round((v["simulation.duration_s"] - v["simulation.t_eval_s"]) / ctrl) + 1
+    if window_steps < MIN_WINDOW_STEPS:  # the metrics' rule (mjforce.metrics), said before the run
         w = _where(flat, "simulation.t_eval_s", where)
+        held = "no control step" if window_steps <= 0 else f"{window_steps} control step" + "s" * (window_steps > 1)
         notes.append(
-            f"{w}: simulation.t_eval_s: {v['simulation.t_eval_s']:g} s is at or after the end of the run "
-            f"({v['simulation.duration_s']:g} s): the metrics cover the whole run"
+            f"{w}: simulation.t_eval_s: the window from {v['simulation.t_eval_s']:g} s to the end of the run "
+            f"({v['simulation.duration_s']:g} s) holds {held}, fewer than {MIN_WINDOW_STEPS}: "
+            "the metrics cover the whole run"
         )
     if v["force.profile"] == "table":
         pts = v["force.table"]

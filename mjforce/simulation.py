@@ -31,6 +31,7 @@ unless ``SimConfig.loop`` says otherwise; with two built-in kernels, stages
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -54,6 +55,24 @@ __all__ = ["CONTACT_GRACE_S", "FORCE_SOURCES", "LOOPS", "NORMAL_SOURCES", "Resul
 LOOPS = ("auto", "fast", "python")
 #: the stages a profile times, the fused one included (physics too)
 STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record", FUSED, "verdict")
+
+
+#: compiling that takes longer than this is said (a first run, or changed code), s
+COMPILE_NOTICE_S = 2.0
+COMPILE_NOTICE = "compiling kernels (first run only: numba caches them; up to about a minute)"
+#: the run measures its own rate over this long before it says how long it has to go, s
+RATE_AFTER_S = 3.0
+#: a run predicted (mjforce.budget) or measured to take longer than this says so, s
+LONG_RUN_S = 60.0
+
+
+def duration_text(seconds: float) -> str:
+    """A duration as a person reads it: seconds, minutes or hours."""
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.3g} hours"
 
 
 @dataclass(frozen=True)
@@ -168,10 +187,13 @@ class Simulation:
         rows: Callable[[dict[str, np.ndarray], int], None] | None = None,
         rows_every: int = 0,
         profile: dict[str, float] | None = None,
+        say: Callable[[str], None] | None = None,
     ) -> Result:
         """Run to the end, or until it diverges or ``stop()`` returns True.
 
         ``progress(k)`` is called every 100 control steps with the step reached.
+        ``say(text)``, if given, is told when compiling the kernels takes a while, and, after the
+        run's first seconds, how long it has to go when that is more than a minute.
         ``rows(series, j)`` is handed the record's first j rows as series, every ``rows_every``
         control steps (if > 0) and once at the end: a live recording reads them.
         ``profile``, if given, receives the seconds spent in each stage (for the benchmark).
@@ -196,9 +218,17 @@ class Simulation:
             spent = dict.fromkeys([*(name for name, _ in named), "physics"], 0.0)
             stages = [_timed(f, spent, name) for name, f in named]
             physics = _timed(physics, spent, "physics")
+        notice = None
+        if say is not None:  # said only if compiling takes a while: a first run, or changed code
+            notice = threading.Timer(COMPILE_NOTICE_S, say, [COMPILE_NOTICE])
+            notice.daemon = True
+            notice.start()
         compile_s = st.compile()
+        if notice is not None:
+            notice.cancel()
         N, k_done = st.N, -1
         wall0 = clock()
+        told = say is None
         for k in range(N):
             try:
                 for stage in stages:
@@ -206,8 +236,14 @@ class Simulation:
                 k_done = k
                 if st.last:
                     break
-                if progress is not None and k % 100 == 0:
-                    progress(k)
+                if k % 100 == 0:
+                    if progress is not None:
+                        progress(k)
+                    if not told and clock() - wall0 > RATE_AFTER_S:  # the run's own rate, said once
+                        told = True
+                        left = (N - k) * (clock() - wall0) / (k + 1)
+                        if left > LONG_RUN_S:
+                            say(f"about {duration_text(left)} to go at this run's rate (step {k} of {N})")
                 if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
                     rows(self._series(st, st.rows), st.rows)
                 physics(k)

@@ -24,6 +24,7 @@ import math
 import multiprocessing as mp
 import os
 import queue
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -186,7 +187,15 @@ def run_local(
 
 
 def done_points(study: Study, out: Path) -> set[int]:
-    return {p.index for p in study.points if (out / "points" / p.name / "metrics.json").is_file()}
+    """The points whose outputs were all written (metrics.json first, saying so last)."""
+
+    def done(f: Path) -> bool:
+        try:
+            return f.is_file() and json.loads(f.read_text()).get("outputs", "complete") == "complete"
+        except (OSError, ValueError):
+            return False
+
+    return {p.index for p in study.points if done(out / "points" / p.name / "metrics.json")}
 
 
 def results(study: Study, out: Path) -> list[dict[str, Any]]:
@@ -201,9 +210,28 @@ def results(study: Study, out: Path) -> list[dict[str, Any]]:
         for k, v in m.items():
             if isinstance(v, int | float) and not isinstance(v, bool) and k not in row:
                 row[k] = v
+        # the verdicts beside the numbers, and what the run warned about
+        row["meets_targets"] = m.get("meets_targets")
+        row["contact_lost"] = m.get("contact_lost")
         row["reason"] = m.get("reason") or ""
+        row["warnings"] = " | ".join(m.get("warnings") or [])
         rows.append(row)
     return rows
+
+
+def warning_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The points' warnings, one line per kind (the text with its numbers taken out), naming the
+    points it hit and one example."""
+    kinds: dict[str, tuple[str, list[int]]] = {}
+    for r in rows:
+        for w in filter(None, (r.get("warnings") or "").split(" | ")):
+            kind = re.sub(r"[-+]?\d[\d.]*(e[-+]?\d+)?", "#", w)
+            kinds.setdefault(kind, (w, []))[1].append(r["index"])
+    lines = []
+    for example, points in kinds.values():
+        shown = ", ".join(map(str, points[:10])) + (f" and {len(points) - 10} more" if len(points) > 10 else "")
+        lines.append(f"warning ({len(points)} point{'s' if len(points) > 1 else ''}: {shown}): {example}")
+    return lines
 
 
 def write_results(rows: list[dict[str, Any]], path: Path) -> None:
@@ -221,11 +249,18 @@ def write_results(rows: list[dict[str, Any]], path: Path) -> None:
 def summary(rows: list[dict[str, Any]]) -> str:
     ok = [r for r in rows if r["status"] == "ok"]
     lines = [f"{len(rows)} points: {len(ok)} ok, {len(rows) - len(ok)} not ok"]
+    met = [r for r in rows if r.get("meets_targets") in (True, "True", "true")]
+    lines[0] += f"; {len(met)} meet the targets"
+
+    def at(v: float, vals: list[tuple[float, int]]) -> str:
+        tied = [i for x, i in vals if x == v]
+        return f"point {tied[0]}" if len(tied) == 1 else f"a tie of {len(tied)} points: {', '.join(map(str, tied[:5]))}"
+
     for key in MAIN_METRICS:
-        vals = [(r[key], r["index"]) for r in ok if isinstance(r.get(key), float) and math.isfinite(r[key])]
+        vals = [(float(r[key]), r["index"]) for r in ok if isinstance(r.get(key), float) and math.isfinite(r[key])]
         if vals:
-            (lo, i), (hi, j) = min(vals), max(vals)
-            lines.append(f"  {key}: best {lo:.4g} (point {i}), worst {hi:.4g} (point {j})")
+            lo, hi = min(vals)[0], max(vals)[0]
+            lines.append(f"  {key}: best {lo:.4g} ({at(lo, vals)}), worst {hi:.4g} ({at(hi, vals)})")
     return "\n".join(lines)
 
 

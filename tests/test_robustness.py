@@ -261,7 +261,7 @@ CLI_CASES = {
     "validate states 0": (["validate-model", "paper", "--states", "0"], ["--states", "must be >= 1"]),
     "validate seed negative": (["validate-model", "paper", "--seed", "-1"], ["--seed", "must be >= 0"]),
     "validate not a number": (["validate-model", "paper", "--states", "many"], ["--states", "whole number"]),
-    "no command": ([], ["required"]),
+    "no command": ([], ["no command given", "run", "sweep"]),
 }
 
 

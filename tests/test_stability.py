@@ -173,7 +173,7 @@ def test_gpi_rate_study_draws_the_boundary(tmp_path: Path) -> None:
 def test_the_stability_command(capsys) -> None:
     from mjforce.cli import main
 
-    assert main(["stability", "paper-gpi-1khz", "--every", "3"]) == 0
+    assert main(["stability", "paper-gpi-1khz", "--every", "3"]) == 1  # predicted unstable: exit 1 (README)
     out = capsys.readouterr().out
     assert "predicted: UNSTABLE along the plan" in out
     crit = float(out.split("along the plan: ")[2].split(" at ")[0])
