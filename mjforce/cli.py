@@ -112,6 +112,7 @@ def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt
 
     update, close = _progress(quiet, sc.name)
     try:
+
         def say(text: str) -> None:  # a slow compile, a long run's time to go: even when not a terminal
             print(f"mjforce: {sc.name}: {text}", file=sys.stderr, flush=True)
 

@@ -152,6 +152,15 @@ def _axis(path: Path, key: str, spec: Any) -> Axis:
         else:
             vals = np.linspace(lo, hi, n)
         return Axis(key, tuple(float(v) for v in vals), kind)
+    if isinstance(spec, dict):  # an unquoted dotted key: TOML made it nested tables
+        dotted, inner = key, spec
+        while isinstance(inner, dict) and len(inner) == 1:
+            name, inner = next(iter(inner.items()))
+            dotted += f".{name}"
+        raise InputError(
+            f"{where}: a table, not a list: a dotted key under [axes] must be quoted, "
+            f'"{dotted}" = [...] (unquoted, TOML reads {key} as a table)'
+        )
     raise InputError(
         f"{where}: must be a list of values or {{ linspace = [lo, hi, n] }} / {{ logspace = [lo, hi, n] }}"
     )

@@ -216,3 +216,10 @@ def test_long_runs_say_how_long(monkeypatch) -> None:
 def test_values_that_cannot_make_sense_for_the_run(sets: list[str], message: str) -> None:
     with pytest.raises(InputError, match=message):
         scenario.load("paper-levant", sets)
+
+
+def test_an_unquoted_dotted_axis_key_gets_a_hint(tmp_path: Path, capsys) -> None:
+    study = tmp_path / "s.toml"
+    study.write_text('scenario = "paper-levant"\n[axes]\nestimator.params.lipschitz = [1.0, 2.0]\n')
+    assert main(["sweep", str(study), "--out", str(tmp_path / "o")]) == 2
+    assert 'must be quoted, "estimator.params' in capsys.readouterr().err
