@@ -612,6 +612,12 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    known = {"--debug", "--version", "-h", "--help"}
+    first = next((a for a in argv if a not in known), None)
+    if first is not None and first.startswith("-"):  # argparse would only say a command is missing
+        print(f"mjforce: error: unknown option {first!r} (see mjforce --help)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as e:  # --help (0), or a bad command line (2, said in one line by _Parser)

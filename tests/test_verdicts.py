@@ -223,3 +223,26 @@ def test_an_unquoted_dotted_axis_key_gets_a_hint(tmp_path: Path, capsys) -> None
     study.write_text('scenario = "paper-levant"\n[axes]\nestimator.params.lipschitz = [1.0, 2.0]\n')
     assert main(["sweep", str(study), "--out", str(tmp_path / "o")]) == 2
     assert 'must be quoted, "estimator.params' in capsys.readouterr().err
+
+
+def test_an_unknown_option_is_named(capsys) -> None:
+    assert main(["--foo"]) == 2
+    assert capsys.readouterr().err.strip() == "mjforce: error: unknown option '--foo' (see mjforce --help)"
+
+
+def test_a_study_stopped_by_sigterm_keeps_its_points_and_resumes(tmp_path: Path) -> None:
+    study = tmp_path / "s.toml"
+    study.write_text('scenario = "paper-levant"\n[axes]\n"simulation.duration_s" = [2.0, 2.1, 2.2, 2.3, 2.4, 2.5]\n')
+    out = tmp_path / "out"
+    proc = subprocess.Popen([*MJFORCE, "sweep", str(study), "--out", str(out), "--workers", "1", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    t0 = time.monotonic()
+    while not list(out.glob("points/*/metrics.json")) and time.monotonic() - t0 < 120:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    done = len(list(out.glob("points/*/metrics.json")))
+    assert 1 <= done < 6
+    assert main(["sweep", str(study), "--out", str(out), "--resume", "--workers", "1", "--quiet"]) == 0
+    assert len((out / "results.csv").read_text().splitlines()) == 7
