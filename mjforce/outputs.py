@@ -245,7 +245,7 @@ TIMINGS = ("wall_time_s", "compile_s", "logging_s", "realtime_factor")
 #: the rows of the comparison table: (metrics key, label, scale, format)
 TABLE_ROWS = [
     ("status", "status", None, "{}"),
-    ("meets_targets", "meets targets", None, "{}"),
+    ("meets_targets", "meets_targets", None, "{}"),  # the name scripts read, as in metrics.json
     ("contact_lost", "contact lost", None, "{}"),
     ("rms_position_error_m", "RMS position error [mm]", 1e3, "{:.3f}"),
     ("max_position_error_m", "max position error [mm]", 1e3, "{:.3f}"),

@@ -49,7 +49,7 @@ def test_meets_targets_is_written_tabulated_and_configurable(tmp_path: Path, cap
     met = run_scenario(scenario.load("paper-gpi", [*sets, *loose]), tmp_path / "b", series=False).metrics
     assert met["meets_targets"] is True and met["targets"]["rms_force_error_N"] == 1000
     md, rows = comparison_table({"a": miss, "b": met}, 1.0)
-    assert ["meets targets", "no", "yes"] in rows and "| meets targets | no | yes |" in md
+    assert ["meets_targets", "no", "yes"] in rows and "| meets_targets | no | yes |" in md
     assert main(["run", "paper-gpi", "--set", "simulation.duration_s=1.5", "--out", str(tmp_path / "c"),
                  "--no-rrd", "--quiet"]) == 0  # fmt: skip
     assert "MISSES THE TARGETS" in capsys.readouterr().out
