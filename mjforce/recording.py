@@ -31,16 +31,21 @@ time-series panels, truth and estimate in the same panel with fixed colours.
 
 from __future__ import annotations
 
+import os
 import shutil
 import socket
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlsplit
 
 import numpy as np
+
+# Rerun's own log lines (its Rust side) without terminal colour codes: they may land in a log file
+os.environ.setdefault("RUST_LOG_STYLE", "never")
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -208,9 +213,29 @@ class Recorder:
         return problem
 
     def close(self) -> str:
+        """Flush and end the recording; "" or what went wrong. A file that did not get its
+        footer (a full disk) is renamed ``*.incomplete``: no truncated file looks whole."""
         problem = self.flush()
         self.rec.disconnect()
+        path = self.options.path
+        if path is not None and path.exists() and not rrd_is_whole(path):
+            kept = path.with_name(path.name + ".incomplete")
+            os.replace(path, kept)
+            problem = "; ".join(filter(None, [problem, f"{path}: not written whole (a full disk?); kept as {kept}"]))
         return problem
+
+
+def rrd_is_whole(path: Path) -> bool:
+    """True if a recording file ends with Rerun's footer (it was written to its end)."""
+    import rerun.chunk as rc
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            rc.RrdReader(path)
+        except Exception:  # not a recording at all
+            return False
+    return not any("truncated" in str(w.message) or "no footer" in str(w.message) for w in caught)
 
 
 class RunLogger:

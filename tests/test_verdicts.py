@@ -246,3 +246,15 @@ def test_a_study_stopped_by_sigterm_keeps_its_points_and_resumes(tmp_path: Path)
     assert 1 <= done < 6
     assert main(["sweep", str(study), "--out", str(out), "--resume", "--workers", "1", "--quiet"]) == 0
     assert len((out / "results.csv").read_text().splitlines()) == 7
+
+
+def test_a_truncated_recording_does_not_look_whole(tmp_path: Path) -> None:
+    from mjforce.recording import rrd_is_whole
+
+    out = tmp_path / "run"
+    assert main(["run", "paper-levant", "--set", "simulation.duration_s=0.3", "--out", str(out), "--quiet"]) == 0
+    rrd = out / "recording.rrd"
+    assert rrd_is_whole(rrd)
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(rrd.read_bytes()[: rrd.stat().st_size // 2])  # what a full disk leaves
+    assert not rrd_is_whole(cut)
