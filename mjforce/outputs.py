@@ -2,14 +2,15 @@
 
 Layout of a run folder:
 
-    metrics.json       figures of merit and how the run ended (written last)
+    metrics.json       figures of merit and how the run ended (written first; its "outputs"
+                       says "complete" once the rest is written, or which file failed)
     timeseries.npz     one array per signal (names carry their SI units)
     timeseries.csv     the same, one column per component
     scenario.json      every scenario key as it was used, defaults filled in
     figures/*.png      the paper's Figs. 2-11 for this run, plus force tracking
 
 Every file is written to a temporary name and renamed, so a file that exists
-is complete.
+is complete; a write that fails is an OutputError naming the file and the space.
 """
 
 from __future__ import annotations
