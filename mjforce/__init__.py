@@ -1,7 +1,25 @@
-"""mjforce: hybrid position/force control of robots in contact, on MuJoCo ground truth."""
+"""mjforce: hybrid position/force control of robots in contact, on MuJoCo ground truth.
 
-__version__ = "0.1.0"
+The Python API (``mjforce.api``): ``load``, ``run``, ``compare``, ``sweep``, ``Run``,
+``InputError``; for plugin authors, ``mjforce.plugins``.
+"""
+
+from typing import Any
 
 from mjforce.mujoco_warnings import install as _install_mujoco_warnings
+
+__version__ = "0.1.0"
+__all__ = ["InputError", "Run", "__version__", "compare", "load", "run", "sweep"]
+_API = {"InputError", "Run", "compare", "load", "run", "sweep"}
+
+
+def __getattr__(name: str) -> Any:
+    """The API, imported when first used: ``import mjforce`` alone stays light (the CLI's start)."""
+    if name in _API:
+        from mjforce import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'mjforce' has no attribute {name!r}")
+
 
 _install_mujoco_warnings()  # before any model is compiled: no MUJOCO_LOG.TXT in the working directory

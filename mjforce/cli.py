@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 from mjforce.errors import InputError, OutputError
 
 if TYPE_CHECKING:
-    from mjforce.sweep import LocalPool
+    from mjforce.sweeps import LocalPool
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -325,7 +325,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from mjforce import sweep
+    from mjforce import sweeps as sweep
 
     workers = args.workers or os.cpu_count() or 1
     # the local workers start (and import MuJoCo, Pinocchio, numba) while the study is checked
@@ -343,7 +343,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> int:
     from mjforce import study as studies
-    from mjforce import sweep
+    from mjforce import sweeps as sweep
     from mjforce.figures import study_figures
 
     st = studies.load(args.study)  # every point's scenario checked (and built) before anything runs

@@ -1,20 +1,20 @@
 """Figures of a run (the paper's Figs. 2-11, plus force tracking) and of a comparison.
 
-PNG files drawn with matplotlib's Agg backend (no display needed). Truth is
-drawn solid, estimates and references dashed, with the same colours
-throughout.
+PNG files drawn with matplotlib's object API (``Figure``, which renders with
+Agg on its own): no display needed, and the caller's pyplot backend (a
+notebook's) is left as it was. Truth is drawn solid, estimates and
+references dashed, with the same colours throughout.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from mjforce.metrics import failed_or_lost
 from mjforce.surface import Circle, Surface
@@ -22,16 +22,21 @@ from mjforce.surface import Circle, Surface
 TRUTH, ESTIMATE, REFERENCE = "tab:blue", "tab:orange", "tab:green"
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _subplots(nrows: int = 1, ncols: int = 1, **kw) -> tuple[Figure, Any]:
+    """pyplot's subplots without pyplot: a Figure of its own (nothing global, nothing to close)."""
+    fig = Figure(figsize=kw.pop("figsize", None))
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def _save(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
 def _time_plot(path: Path, title: str, ylabel: str, lines: list[tuple[np.ndarray, np.ndarray, dict]]) -> Path:
     """One panel of signals against time."""
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = _subplots(figsize=(8, 3.5))
     for t, y, style in lines:
         ax.plot(t, y, **style)
     ax.set_title(title)
@@ -41,7 +46,7 @@ def _time_plot(path: Path, title: str, ylabel: str, lines: list[tuple[np.ndarray
     return _save(fig, path)
 
 
-def _surface(ax: plt.Axes, surface: Surface | None) -> None:
+def _surface(ax: Axes, surface: Surface | None) -> None:
     if surface is None:
         return
     if not isinstance(surface, Circle):  # a 3-D axes
@@ -67,7 +72,7 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Surface | None, o
     paths = []
 
     d = s["x_m"].shape[1]
-    fig, axes = plt.subplots(d, 1, sharex=True, figsize=(8, 2.5 * d))
+    fig, axes = _subplots(d, 1, sharex=True, figsize=(8, 2.5 * d))
     for i, (ax, c) in enumerate(zip(axes, "xyz"[:d], strict=True)):
         ax.plot(t, s["x_m"][:, i], color=TRUTH, label=f"{c} (MuJoCo)")
         ax.plot(t, s["xd_m"][:, i], "--", color=REFERENCE, label=f"{c} desired")
@@ -77,7 +82,7 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Surface | None, o
     axes[-1].set_xlabel("time [s]")
     paths.append(_save(fig, out / "cartesian_tracking.png"))
 
-    fig, axes = plt.subplots(n, 1, sharex=True, figsize=(8, 2.5 * n), squeeze=False)
+    fig, axes = _subplots(n, 1, sharex=True, figsize=(8, 2.5 * n), squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
         ax.plot(t, s["qdot_rad_s"][:, j], color=TRUTH, label=f"q{j + 1} dot true")
         ax.plot(t, s["qdot_hat_rad_s"][:, j], "--", color=ESTIMATE, label=f"q{j + 1} dot estimated")
@@ -104,7 +109,7 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Surface | None, o
         three = {"desired": s["xd_m"], "actual (MuJoCo)": s["x_m"]}
         paths.append(_path_3d(surface, three, title, out / "path_3d.png", s))
         return [*paths, _force_figure(s, t, title, out)]
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = _subplots(figsize=(6, 5))
     _surface(ax, surface)
     ax.plot(s["xd_m"][:, 0], s["xd_m"][:, 1], "--", color=REFERENCE, label="desired")
     ax.plot(s["x_m"][:, 0], s["x_m"][:, 1], color=TRUTH, label="actual (MuJoCo)")
@@ -141,7 +146,7 @@ def _path_3d(
     """Left: the whole scene, the robot's links at the start, middle and end of the run (from
     ``run``'s joint origins); right: the tip paths over the surface, zoomed, with the contact
     force drawn as arrows along the normal (1 mm per N) every tenth of the run."""
-    fig = plt.figure(figsize=(12, 6))
+    fig = Figure(figsize=(12, 6))
     pts = np.concatenate(list(paths.values()))
     lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
     mid, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 0.02) + 0.03
@@ -182,7 +187,7 @@ def _path_3d(
 def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Surface | None, out: Path) -> list[Path]:
     """The schemes on shared axes: errors, force and path."""
     out.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 8))
+    fig, axes = _subplots(3, 1, sharex=True, figsize=(9, 8))
     for name, s in runs.items():
         t = s["t_s"]
         axes[0].plot(t, np.linalg.norm(s["qdot_hat_rad_s"] - s["qdot_rad_s"], axis=1), label=name)
@@ -206,7 +211,7 @@ def comparison_figures(runs: dict[str, dict[str, np.ndarray]], surface: Surface 
         three = {"desired": first["xd_m"], **{name: s["x_m"] for name, s in runs.items()}}
         paths.append(_path_3d(surface, three, "schemes compared", out / "compare_path_3d.png", first))
         return paths
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = _subplots(figsize=(6, 5))
     _surface(ax, surface)
     ax.plot(first["xd_m"][:, 0], first["xd_m"][:, 1], "--", color="k", label="desired")
     for name, s in runs.items():
@@ -230,7 +235,7 @@ def _categories(rows: list[dict], a: str, metrics: tuple[str, ...], out: Path, v
     names = list(dict.fromkeys(r[a] for r in rows))
     paths = []
     for key in metrics:
-        fig, axs = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.6), squeeze=False)
+        fig, axs = _subplots(1, len(names), figsize=(3.2 * len(names), 3.6), squeeze=False)
         for ax, name in zip(axs[0], names, strict=True):
             mine = [r for r in rows if r[a] == name]
             seeds = np.array([r["seed"] for r in mine])
@@ -266,7 +271,7 @@ def _index(values: list, v: float) -> float:
     return float(np.interp(v, vals, np.arange(len(vals)), left=-0.5, right=len(vals) - 0.5))
 
 
-def _draw_overlay(ax: plt.Axes, overlay: dict, along: list, across: list, along_x: bool) -> None:
+def _draw_overlay(ax: Axes, overlay: dict, along: list, across: list, along_x: bool) -> None:
     for (label, where), style in zip(overlay["lines"].items(), _OVERLAY_STYLES, strict=False):
         pts = [(_index(along, where[c]), i) for i, c in enumerate(across) if np.isfinite(where.get(c, np.nan))]
         if not pts:
@@ -282,7 +287,7 @@ def theory_scatter(title: str, x_label: str, y_label: str, pairs: list[tuple[flo
     """Predicted (x) against measured (y), one marker per point, with the line y = x."""
     path.parent.mkdir(parents=True, exist_ok=True)
     x, y = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = _subplots(figsize=(6, 5))
     ax.plot(x, y, "o")
     lo, hi = float(min(x.min(), y.min())), float(max(x.max(), y.max()))
     ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="measured = predicted")
@@ -332,7 +337,7 @@ def study_figures(
             mean = np.array([np.nanmean(v) if np.isfinite(v).any() else np.nan for v in by.values()])
             spread = np.array([np.nanstd(v) if np.isfinite(v).any() else np.nan for v in by.values()])
             marked = [x for x in xs if any(r[a] == x and failed_or_lost(r) for r in rows)]
-            fig, ax = plt.subplots(figsize=(7, 4))
+            fig, ax = _subplots(figsize=(7, 4))
             ax.errorbar(xs, mean, yerr=spread if np.nanmax(spread, initial=0) > 0 else None, marker="o", capsize=3)
             if marked:
                 ax.plot(marked, [np.nanmin(mean) if np.isfinite(mean).any() else 0] * len(marked), "rx", ms=10,
@@ -370,7 +375,7 @@ def study_figures(
                 if np.isfinite(vals).any():
                     grid[i, j] = np.nanmean(vals)
                 marks[i, j] = any(failed_or_lost(r) for r in cell)
-        fig, ax = plt.subplots(figsize=(7, 5))
+        fig, ax = _subplots(figsize=(7, 5))
         finite = grid[np.isfinite(grid)]
         norm = None
         if finite.size and finite.min() > 0 and finite.max() / finite.min() >= 10:

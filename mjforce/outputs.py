@@ -48,7 +48,9 @@ if TYPE_CHECKING:
 def prepare_folder(out: Path, force: bool) -> None:
     """Refuse an existing folder (unless force) and check it can be written, before a run."""
     if out.exists() and not force and not (out.is_dir() and not any(out.iterdir())):  # an empty one is fine
-        raise InputError(f"{out}: output folder already exists (use --force to write into it)")
+        raise InputError(
+            f"{out}: output folder already exists (--force on the command line, force=True from Python, writes into it)"
+        )
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".mjforce-write-test"
@@ -125,6 +127,54 @@ class RunOutcome:
     surface: Surface | None = None
 
 
+def run_metrics(sc: Scenario, sim: Simulation, result: Result, logging_s: float | None = None) -> dict[str, Any]:
+    """metrics.json's dict for a finished run: how it ended, its figures of merit from every
+    control step, its verdict against the targets, and what it ran on."""
+    cfg = sim.config
+    sim_time = result.t_end_s
+    metrics = {
+        "status": result.status,
+        "reason": result.reason or None,
+        "stopped_at_s": result.t_end_s if result.status != "ok" else None,
+        "warnings": [*sc.warnings, *result.warnings],
+        "scenario": sc.name,
+        "estimator": sc["estimator.name"],
+        "controller": sc["controller.name"],
+        "seed": sc["seed"],
+        "duration_s": cfg.duration_s,
+        "t_end_s": sim_time,
+        "physics_dt_s": cfg.physics_dt_s,
+        "control_dt_s": cfg.control_dt_s,
+        **result.metrics,  # from every control step, recorded or not
+        "loop": "fast" if result.fast_path else "python",
+        "force_measured": sc["controller.force_source"] == "sensor",
+        "wall_time_s": result.wall_time_s,
+        "compile_s": result.compile_s,  # numba compiling or loading the kernels, before the run's clock
+        "logging_s": logging_s,
+        "realtime_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
+        "mjforce_version": __version__,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    lost = metrics.get("contact_lost_s")
+    # a flag of its own beside the status (which contact_loss_fails alone decides): the summary line,
+    # comparison.md, results.csv and the study maps all show it
+    metrics["contact_lost"] = None if lost is None else bool(lost > cfg.contact_loss_limit_s)
+    # what the model-based plugins' model got wrong ({}: the exact model; mjforce.model_error)
+    metrics["model_error"] = model_error.describe(model_error_of(sc))
+    metrics["surface_error"] = surface_error_of(sc).describe()  # {}: the plan's surface is MuJoCo's
+    # the verdict beside the numbers (None for a free-motion task: nothing to meet)
+    metrics["targets"] = {
+        k: sc[f"targets.{k}"] for k in ("rms_force_error_N", "rms_position_error_m", "contact_lost_s")
+    }
+    metrics["meets_targets"] = meets_targets(metrics) if sim.task.in_contact else None
+    if metrics["force_measured"]:
+        metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
+        metrics["max_force_estimate_error_N"] = None
+        metrics["mean_force_estimate_error_N"] = None
+    return metrics
+
+
 def run_scenario(
     sc: Scenario,
     out: Path,
@@ -170,48 +220,7 @@ def run_scenario(
         problem = recorder.flush()  # the file holds this run before anything else is written
         if problem:
             result.warnings.append(problem)
-    cfg = sim.config
-    sim_time = result.t_end_s
-    metrics = {
-        "status": result.status,
-        "reason": result.reason or None,
-        "stopped_at_s": result.t_end_s if result.status != "ok" else None,
-        "warnings": [*sc.warnings, *result.warnings],
-        "scenario": sc.name,
-        "estimator": sc["estimator.name"],
-        "controller": sc["controller.name"],
-        "seed": sc["seed"],
-        "duration_s": cfg.duration_s,
-        "t_end_s": sim_time,
-        "physics_dt_s": cfg.physics_dt_s,
-        "control_dt_s": cfg.control_dt_s,
-        **result.metrics,  # from every control step, recorded or not
-        "loop": "fast" if result.fast_path else "python",
-        "force_measured": sc["controller.force_source"] == "sensor",
-        "wall_time_s": result.wall_time_s,
-        "compile_s": result.compile_s,  # numba compiling or loading the kernels, before the run's clock
-        "logging_s": recorder.seconds - logged_before if recorder is not None else None,
-        "realtime_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
-        "mjforce_version": __version__,
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
-        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-    lost = metrics.get("contact_lost_s")
-    # a flag of its own beside the status (which contact_loss_fails alone decides): the summary line,
-    # comparison.md, results.csv and the study maps all show it
-    metrics["contact_lost"] = None if lost is None else bool(lost > cfg.contact_loss_limit_s)
-    # what the model-based plugins' model got wrong ({}: the exact model; mjforce.model_error)
-    metrics["model_error"] = model_error.describe(model_error_of(sc))
-    metrics["surface_error"] = surface_error_of(sc).describe()  # {}: the plan's surface is MuJoCo's
-    # the verdict beside the numbers (None for a free-motion task: nothing to meet)
-    metrics["targets"] = {
-        k: sc[f"targets.{k}"] for k in ("rms_force_error_N", "rms_position_error_m", "contact_lost_s")
-    }
-    metrics["meets_targets"] = meets_targets(metrics) if sim.task.in_contact else None
-    if metrics["force_measured"]:
-        metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
-        metrics["max_force_estimate_error_N"] = None
-        metrics["mean_force_estimate_error_N"] = None
+    metrics = run_metrics(sc, sim, result, recorder.seconds - logged_before if recorder is not None else None)
     # smallest and most valuable first: the metrics, then what the run was, then the rest; the
     # metrics say whether the rest was written (a full disk loses the figures, not the numbers)
     metrics["outputs"] = "being written"

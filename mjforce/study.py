@@ -199,7 +199,7 @@ def _combinations(axes: tuple[Axis, ...], comb: dict[str, Any]) -> list[tuple[An
 
 
 def _listed_points(path: Path, listed: Any, axes: tuple[Axis, ...]) -> list[tuple[tuple[Any, ...], int]]:
-    """The [[points]] of a saved study (``mjforce.sweep.write_study``), as (axis values, seed):
+    """The [[points]] of a saved study (``mjforce.sweeps.write_study``), as (axis values, seed):
     they, not a new draw from the axes, are the points, so a sampled study runs again as it ran."""
     keys = [a.key for a in axes]
     if not isinstance(listed, list) or not all(isinstance(p, dict) for p in listed):

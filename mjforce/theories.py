@@ -243,7 +243,7 @@ def run(study: Study, rows: list[dict]) -> Theory:
 def summary(name: str, theory: Theory) -> str:
     """theory.csv in a few lines."""
     if name == "gpi-stability":
-        from mjforce.sweep import theory_summary
+        from mjforce.sweeps import theory_summary
 
         return theory_summary(theory.table)
     lines = [f"theory ({name}) against the points:"]

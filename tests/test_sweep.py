@@ -136,7 +136,7 @@ def test_a_crashing_worker_costs_only_its_point(tmp_path: Path) -> None:
     (hook / "sitecustomize.py").write_text(
         "import os, sys\n"
         "if '--multiprocessing-fork' in sys.argv:\n"
-        "    import mjforce.sweep as s\n"
+        "    import mjforce.sweeps as s\n"
         "    _run = s._run_point\n"
         "    def _crash(folder, scenario, keep):\n"
         "        if folder.endswith('point-0001'):\n"

@@ -18,7 +18,7 @@ from mjforce.build import build
 from mjforce.cli import main
 from mjforce.errors import InputError, OutputError
 from mjforce.outputs import comparison_table, run_scenario
-from mjforce.sweep import summary, warning_lines
+from mjforce.sweeps import summary, warning_lines
 
 MJFORCE = [sys.executable, "-m", "mjforce"]
 

@@ -1,0 +1,142 @@
+"""mjforce from Python: load a scenario, run it, compare several, run a study.
+
+    import mjforce
+    sc = mjforce.load("paper-gpi", set={"estimator.params.Lambda": 50.0})
+    r = mjforce.run(sc)                      # nothing written; r.metrics, r.series, r.status
+    r = mjforce.run("paper-levant", out="runs/lev")   # the same outputs as ``mjforce run``
+    runs = mjforce.compare(["paper-gpi", "paper-levant"], out="runs/paper")
+    rows = mjforce.sweep("gpi-rate", out="runs/gpi-rate")
+
+Overrides (``set``) are a dict of dotted keys to Python values, or ``mjforce run``'s
+"key=value" strings. Errors are the CLI's: ``InputError`` with the same one-line message.
+The command line (``mjforce.cli``) calls these functions' parts; runs are the same to the bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjforce.errors import InputError
+from mjforce.scenario import Scenario
+
+__all__ = ["InputError", "Run", "compare", "load", "run", "sweep"]
+
+Overrides = Mapping[str, Any] | Sequence[str] | None
+
+
+def _overrides(set_: Overrides) -> list[str]:
+    """A dict of Python values, or "key=value" strings, as the strings ``scenario.load`` reads."""
+    if set_ is None:
+        return []
+    if isinstance(set_, Mapping):
+        from mjforce.study import _literal
+
+        return [f"{k}={_literal(v)}" for k, v in set_.items()]
+    if isinstance(set_, str):
+        raise InputError(f"set: give a dict or a list of 'key=value' strings, not the string {set_!r}")
+    return list(set_)
+
+
+def load(name_or_path: str | Path, set: Overrides = None) -> Scenario:
+    """A checked scenario: a built-in name or a .toml file, with overrides."""
+    from mjforce import scenario
+
+    return scenario.load(str(name_or_path), _overrides(set))
+
+
+@dataclass
+class Run:
+    """One run's result.
+
+    Attributes:
+        scenario: the scenario it ran.
+        status: how it ended ("ok", "diverged", "contact_lost", "failed", "interrupted").
+        metrics: metrics.json's dict (figures of merit, ``meets_targets``, what it ran on).
+        series: the recorded time series, timeseries.npz's names (SI units in the names).
+        warnings: what the run warned about.
+        folder: where its files were written, or None.
+    """
+
+    scenario: Scenario
+    status: str
+    metrics: dict[str, Any]
+    series: dict[str, np.ndarray] = field(repr=False)
+    warnings: list[str]
+    folder: Path | None = None
+    outcome: Any = field(default=None, repr=False)  #: the written run (mjforce.outputs.RunOutcome), with ``out``
+
+    def dataframe(self) -> Any:
+        """The series as a pandas DataFrame indexed by time, one column per component (as
+        timeseries.csv); needs pandas (``pip install pandas``)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Run.dataframe needs pandas: pip install pandas") from None
+        cols: dict[str, np.ndarray] = {}
+        for name, a in self.series.items():
+            if a.ndim == 1:
+                cols[name] = a
+            else:
+                for index in np.ndindex(*a.shape[1:]):
+                    cols[name + "".join(f"[{i}]" for i in index)] = a[(slice(None), *index)]
+        return pd.DataFrame(cols).set_index("t_s")
+
+
+def run(scenario: Scenario | str | Path, out: str | Path | None = None, *, set: Overrides = None,
+        force: bool = False) -> Run:  # fmt: skip
+    """Run a scenario (a loaded one, or a name or file with ``set``). With ``out``, write the
+    files ``mjforce run`` writes there (``force`` to write into an existing folder)."""
+    from mjforce.build import build
+    from mjforce.outputs import run_metrics, run_scenario
+
+    sc = scenario if isinstance(scenario, Scenario) else load(scenario, set)
+    if out is not None:
+        o = run_scenario(sc, Path(out), force=force)
+        return Run(sc, o.metrics["status"], o.metrics, o.result.series, o.metrics["warnings"], Path(out), o)
+    sim = build(sc)
+    result = sim.run()
+    metrics = run_metrics(sc, sim, result)
+    return Run(sc, result.status, metrics, result.series, metrics["warnings"])
+
+
+def compare(scenarios: Iterable[Scenario | str | Path], out: str | Path | None = None, *, set: Overrides = None,
+            force: bool = False) -> dict[str, Run]:  # fmt: skip
+    """Run several scenarios (the same overrides for each), by name. With ``out``, each run's
+    files in ``out/<name>`` and comparison.md/csv beside them."""
+    from mjforce.build import build
+    from mjforce.outputs import prepare_folder, write_comparison
+
+    loaded = [s if isinstance(s, Scenario) else load(s, set) for s in scenarios]
+    names = [sc.name for sc in loaded]
+    if len(dict.fromkeys(names)) != len(names):
+        raise InputError(f"compare: two scenarios share a name: {names}")
+    for sc in loaded:  # every scenario checked before any run, as the CLI does
+        build(sc)
+    if out is not None:
+        prepare_folder(Path(out), force)
+    runs = {sc.name: run(sc, None if out is None else Path(out) / sc.name, force=True) for sc in loaded}
+    if out is not None:
+        write_comparison({n: r.outcome for n, r in runs.items()}, Path(out), loaded[0]["simulation.t_eval_s"])
+    return runs
+
+
+def sweep(study: str | Path, out: str | Path, workers: int | None = None, *, resume: bool = False,
+          force: bool = False) -> list[dict[str, Any]]:  # fmt: skip
+    """Run a study (a built-in name or a study file) into ``out``, as ``mjforce sweep`` does
+    (results.csv, figures, theory), quietly; its results rows (results.csv's)."""
+    import argparse
+
+    from mjforce import cli, sweeps
+    from mjforce import study as studies
+
+    args = argparse.Namespace(study=str(study), out=str(out), workers=workers, ray=None, keep_series=False,
+                              resume=resume, force=force, quiet=True)  # fmt: skip
+    code = cli._cmd_sweep(args)
+    if code not in (cli.EXIT_OK, cli.EXIT_FAILED):
+        raise KeyboardInterrupt("the study was interrupted; sweep(..., resume=True) runs the rest")
+    return sweeps.results(studies.load(str(study)), Path(out))
