@@ -25,8 +25,10 @@ import multiprocessing as mp
 import os
 import queue
 import re
+import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -90,6 +92,23 @@ def _fail(folder: Path, reason: str) -> None:
     write_json({"status": "failed", "reason": reason}, folder / "metrics.json")
 
 
+@contextmanager
+def _main_not_imported():
+    """Start a worker without it importing the caller's script: "spawn" re-runs a script given
+    by path as its __main__ unless that sits under ``if __name__ == "__main__"``, and the workers
+    need nothing from it (their code is this module's). A script of the user's that calls
+    ``mjforce.sweep`` then runs as written; a ``python -m`` module or a notebook is unaffected."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None) if getattr(main, "__spec__", None) is None else None
+    if path is not None:
+        del main.__file__
+    try:
+        yield
+    finally:
+        if path is not None:
+            main.__file__ = path
+
+
 class LocalPool:
     """Worker processes on this machine, each with its own task queue (so the parent always
     knows which point a worker holds: if it dies, that point is a failed row). Started before
@@ -106,7 +125,8 @@ class LocalPool:
     def spawn(self) -> int:
         tasks = self.ctx.SimpleQueue()
         proc = self.ctx.Process(target=_worker, args=(tasks, self.results, self.keep_series), daemon=True)
-        proc.start()
+        with _main_not_imported():
+            proc.start()
         self.procs[proc.pid] = (proc, tasks)
         return proc.pid
 
