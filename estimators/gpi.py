@@ -10,7 +10,7 @@ model leaves out, e.g. Coulomb friction),
     z^_p'  = lambda_0 q~_1                                           (17)
 
 with N^ = C(q_1, q^_2) q^_2 + D q^_2 + g(q_1) (eq. 13 uses the estimated
-velocity; README, "Choices where the paper is silent"). The gains are the coefficients of a Hurwitz polynomial
+velocity; docs/design.md, "Choices where the paper is silent"). The gains are the coefficients of a Hurwitz polynomial
 s^{p+2} + lambda_{p+1} s^{p+1} + ... + lambda_0, by default (s + Lambda)^{p+2}.
 
 Force (eq. 19): lambda^ = || J^-T(q_1) H(q_1) z^_1 ||.
@@ -22,7 +22,7 @@ the tip slides, Coulomb friction acts along the sliding direction, so the
 force tilts from the normal by atan(mu) and eq. (20) follows it; while the
 tip sticks, the friction takes any tangential load within the cone, and the
 force's direction says nothing about the normal (eq. 20 then drifts with the
-load, and the loop through the hybrid law can grow: README, "Sliding with
+load, and the loop through the hybrid law can grow: docs/friction-and-errors.md, "Sliding with
 friction"). With ``friction_aware`` the sliding direction comes from the
 tip's motion, not from the velocity estimate (whose error at a moderate pole
 is as large as a slow slide): t^ = x - x_f, x = the model's tip position at

@@ -6,7 +6,7 @@ bytes (one row per ``simulation.record_every`` control steps). From that:
 - memory: the record itself, plus the copies the outputs make while they are
   written (figures, CSV, the Rerun recording), plus the loaded libraries:
   ``BASE_MEMORY + MEMORY_FACTOR x record``. Calibrated on this project's
-  machines (README, "Long runs"): a 10-minute 1 kHz run records 183 MB and
+  machines (docs/reference.md, "Long runs"): a 10-minute 1 kHz run records 183 MB and
   peaks at 890 MB resident; the model says 1.03 GB.
 - disk: timeseries.npz is the record; timeseries.csv about ``CSV_BYTES`` per
   value; recording.rrd about ``RRD_FACTOR`` x the record; figures a few MB.

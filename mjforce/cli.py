@@ -519,7 +519,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
           "continuous time")  # fmt: skip
     stable = all(predict(dyn, surf, q, gpi, hybrid, dt, source).stable for q in qs)
     print(f"predicted: {'stable' if stable else 'UNSTABLE'} along the plan (linearised; joint Coulomb friction, "
-          "eq. (20) and the clutch left out: README)")  # fmt: skip
+          "eq. (20) and the clutch left out: docs/results.md)")  # fmt: skip
     return EXIT_OK if stable else EXIT_FAILED  # README's exit codes: 1, a check did not pass
 
 

@@ -1,6 +1,6 @@
 """The tip-surface contact in MuJoCo: friction cone, friction damping, stiffness (scenario keys).
 
-Why sliding with friction chattered (README, "Sliding with friction")
+Why sliding with friction chattered (docs/friction-and-errors.md, "Sliding with friction")
 --------------------------------------------------------------------
 MuJoCo solves contacts as a convex, regularised problem: each constraint row
 asks for a reference acceleration aref = -b v - k d r and is met to the

@@ -4,7 +4,7 @@ A scenario names the model, the surface, friction, rates, the task and its
 force profile, the sensors, the estimator and controller (by their
 entry-point names, never by code) with their parameters, where the
 controller's force and normal come from, the seed and the outputs. Every key,
-its type, default and unit is in ``SCHEMA`` below; README.md lists them too.
+its type, default and unit is in ``SCHEMA`` below; docs/reference.md lists them too.
 
 Overrides (``--set key=value``) use the same dotted keys; the value is read
 as a TOML value (``--set controller.params.Kp=[1000,1000]``), or as a string

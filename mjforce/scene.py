@@ -84,7 +84,7 @@ def robot_path(name: str) -> Path:
 def _load(path: Path) -> tuple[mujoco.MjSpec, pin.Model]:
     """The robot in MuJoCo's spec (to add to) and in Pinocchio, from the same text: a URDF's
     with its meshes dropped, or an MJCF's as MuJoCo reads it (every body needs an <inertial>:
-    Pinocchio counts only those: README, "The model")."""
+    Pinocchio counts only those: docs/design.md, "The model")."""
     if path.suffix.lower() == ".urdf":
         text = _urdf_without_meshes(path)
         return mujoco.MjSpec.from_string(text), pin.buildModelFromXML(text)

@@ -1,6 +1,6 @@
 """The GPI scheme's closed loop in contact, linearised: is it stable, and how damped?
 
-README ("Why the paper's GPI gains fail here") derives, for p = 2 and the normal
+docs/results.md ("Why the paper's GPI gains fail here") derives, for p = 2 and the normal
 direction alone, the observer-error polynomial
 s^4 + (a + 4L) s^3 + (4aL + 6L^2) s^2 + 4L^3 s + L^4 (``normal_polynomial``).
 ``predict`` builds the whole loop instead, for n joints, at one posture, in
@@ -335,7 +335,7 @@ def predict(
 
 
 def normal_polynomial(a: float, Lambda: float) -> np.ndarray:
-    """README's p = 2 normal-direction polynomial, highest power first:
+    """docs/results.md's p = 2 normal-direction polynomial, highest power first:
     s^4 + (a + 4L) s^3 + (4aL + 6L^2) s^2 + 4L^3 s + L^4 (L = Lambda)."""
     L = Lambda
     return np.array([1.0, a + 4 * L, 4 * a * L + 6 * L**2, 4 * L**3, L**4])

@@ -30,7 +30,7 @@
   and the impedance d = 0.7: MuJoCo's default b_f, the normal row's 1e4 1/s,
   pushes a sliding tip off the surface, and the normal row at d = 0.99 has
   no room for the push of any b_f that still stops the tip (mjforce/contact.py;
-  README, "Sliding with friction"). A scenario sets these from its contact.* keys;
+  docs/friction-and-errors.md, "Sliding with friction"). A scenario sets these from its contact.* keys;
   the values below are the frictionless defaults (b_f as with friction).
 -->
 <mujoco model="paper_two_link_surface">

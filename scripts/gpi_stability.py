@@ -5,7 +5,7 @@ paper-gpi's path, and at the path's least stable posture; then MuJoCo, holding
 that posture (a zero-length path, a constant 20 N, 30 s, joint Coulomb friction
 off as the theory leaves it out, unless --keep-friction): the critical Lambda by bisection on the sign of
 the force oscillation's growth rate, and the growth rate and frequency beside the
-predicted mode just above it. README, "The GPI loop in theory and in simulation".
+predicted mode just above it. docs/results.md, "The GPI loop in theory and in simulation".
 
     python scripts/gpi_stability.py [--rates 1e-4 5e-4 1e-3] [--steps 6] [--keep-friction]
 """

@@ -5,7 +5,7 @@ error <= 1 mm. Each scheme at both rates: control = physics = 0.1 ms (the built-
 standing in for the paper's continuous time) and 1 kHz control (the -1khz built-ins).
 The paper's GPI gains (Lambda = 20) do not meet them in our stiff contact; that gap is
 asserted as a strict expected failure (it turns into a test failure the day it is
-closed) and explained in README.md. gpi-lambda50, the same scheme with Lambda = 50,
+closed) and explained in docs/results.md. gpi-lambda50, the same scheme with Lambda = 50,
 meets them.
 """
 
@@ -57,7 +57,7 @@ def test_paper_gpi_runs_to_the_end(rate: str) -> None:
 
 @RATES
 @pytest.mark.xfail(
-    strict=True, reason="Lambda = 20 < 23.6: the loop is unstable near the path's ends (mjforce.stability, README)"
+    strict=True, reason="Lambda = 20 < 23.6: the loop is unstable near the path's ends (mjforce.stability, docs/results.md)"
 )
 def test_paper_gpi_meets_the_targets(rate: str) -> None:
     _assert_targets(_metrics("paper-gpi" + rate))
