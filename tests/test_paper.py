@@ -57,7 +57,8 @@ def test_paper_gpi_runs_to_the_end(rate: str) -> None:
 
 @RATES
 @pytest.mark.xfail(
-    strict=True, reason="Lambda = 20 < 23.6: the loop is unstable near the path's ends (mjforce.stability, docs/results.md)"
+    strict=True,
+    reason="Lambda = 20 < 23.6: the loop is unstable near the path's ends (mjforce.stability; docs/results.md)",
 )
 def test_paper_gpi_meets_the_targets(rate: str) -> None:
     _assert_targets(_metrics("paper-gpi" + rate))
