@@ -15,7 +15,6 @@ the surface must be a worldbody geom; every body needs an explicit
 from __future__ import annotations
 
 import os
-import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
@@ -32,10 +31,14 @@ from mjforce.surface import Circle, Surface
 
 
 def _models_dir() -> Path:
-    """models/ beside the package (a checkout, or an editable install), else the copy that a
-    regular install puts under <prefix>/share/mjforce/models."""
+    """models/ beside the package (a checkout, or an editable install), else the package data
+    the wheel carries (mjforce.models, found with importlib.resources)."""
     here = Path(__file__).resolve().parent.parent / "models"
-    return here if here.is_dir() else Path(sys.prefix) / "share" / "mjforce" / "models"
+    if here.is_dir():
+        return here
+    from importlib import resources
+
+    return Path(str(resources.files("mjforce"))) / "models"  # mjforce.models: data, not a module
 
 
 #: where the shipped model files live

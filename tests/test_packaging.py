@@ -34,8 +34,9 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_the_wheel_holds_only_mjforce(wheel: Path) -> None:
     names = zipfile.ZipFile(wheel).namelist()
     top = {n.split("/")[0] for n in names}
-    assert top == {"mjforce", "mjforce-0.1.0.dist-info", "mjforce-0.1.0.data"}, top
+    assert top == {"mjforce", "mjforce-0.1.0.dist-info"}, top  # no data files beside the package
     assert "mjforce/estimators/gpi.py" in names and "mjforce/controllers/hybrid.py" in names
+    assert "mjforce/models/two_link_surface.xml" in names  # the models as package data
     entry_points = zipfile.ZipFile(wheel).read("mjforce-0.1.0.dist-info/entry_points.txt").decode()
     assert "gpi = mjforce.estimators.gpi:GPIObserver" in entry_points
     assert "hybrid = mjforce.controllers.hybrid:HybridController" in entry_points
@@ -78,6 +79,10 @@ def test_a_regular_install_exposes_no_estimators_or_controllers_module(wheel: Pa
     r = subprocess.run([venv / "bin" / "mjforce", "list"], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "gpi" in r.stdout and "hybrid" in r.stdout and "paper-levant" in r.stdout
+    # the model file from the package's data, not the clone's models/
+    r = subprocess.run([py, "-c", "from mjforce.model import MODELS_DIR; print(MODELS_DIR)"],
+                       capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0 and r.stdout.strip().startswith(str(site)), (r.stdout, r.stderr)
 
 
 def _unstable(d: mujoco.MjData) -> None:
