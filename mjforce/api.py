@@ -92,13 +92,18 @@ def run(scenario: Scenario | str | Path, out: str | Path | None = None, *, set: 
     """Run a scenario (a loaded one, or a name or file with ``set``). With ``out``, write the
     files ``mjforce run`` writes there (``force`` to write into an existing folder)."""
     from mjforce.build import build
-    from mjforce.outputs import run_metrics, run_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load(scenario, set)
+    return _run_built(sc, build(sc), out, force)
+
+
+def _run_built(sc: Scenario, sim: Any, out: str | Path | None, force: bool) -> Run:
+    """``run`` for a scenario already built (compare builds every one first, to check them)."""
+    from mjforce.outputs import run_metrics, run_scenario
+
     if out is not None:
-        o = run_scenario(sc, Path(out), force=force)
+        o = run_scenario(sc, Path(out), force=force, sim=sim)
         return Run(sc, o.metrics["status"], o.metrics, o.result.series, o.metrics["warnings"], Path(out), o)
-    sim = build(sc)
     result = sim.run()
     metrics = run_metrics(sc, sim, result)
     return Run(sc, result.status, metrics, result.series, metrics["warnings"])
@@ -115,11 +120,11 @@ def compare(scenarios: Iterable[Scenario | str | Path], out: str | Path | None =
     names = [sc.name for sc in loaded]
     if len(dict.fromkeys(names)) != len(names):
         raise InputError(f"compare: two scenarios share a name: {names}")
-    for sc in loaded:  # every scenario checked before any run, as the CLI does
-        build(sc)
+    sims = [build(sc) for sc in loaded]  # every scenario checked before any run, as the CLI does
     if out is not None:
         prepare_folder(Path(out), force)
-    runs = {sc.name: run(sc, None if out is None else Path(out) / sc.name, force=True) for sc in loaded}
+    runs = {sc.name: _run_built(sc, sim, None if out is None else Path(out) / sc.name, True)
+            for sc, sim in zip(loaded, sims, strict=True)}  # fmt: skip
     if out is not None:
         write_comparison({n: r.outcome for n, r in runs.items()}, Path(out), loaded[0]["simulation.t_eval_s"])
     return runs
