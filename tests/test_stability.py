@@ -51,7 +51,7 @@ def test_the_observer_alone_has_its_poles_at_minus_Lambda(paper) -> None:
 
 
 def test_readme_normal_polynomial_gives_the_slow_pair(paper) -> None:
-    # with only Kv closing the loop, the slow pair is README's quartic's: the normal-direction
+    # with only Kv closing the loop, the slow pair is the quartic's of docs/results.md: the normal-direction
     # derivation leaves out the tangent coupling, which moves the fast roots, not the slow ones
     dyn = _frictionless(paper.robot.dynamics)
     q = paper.q0
