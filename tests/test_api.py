@@ -125,3 +125,22 @@ def test_the_example_plugin_package_installs_and_runs_on_both_paths(tmp_path: Pa
         series[loop] = np.load(out / "timeseries.npz")
     for key in series["fast"].files:
         assert np.array_equal(series["fast"][key], series["python"][key], equal_nan=True), key
+
+
+def test_readmes_short_commands_run_as_written(tmp_path: Path) -> None:
+    """The quick start's commands that take seconds, run exactly as README writes them (in a
+    shell, from a scratch folder); the others run whole scenarios and are exercised elsewhere."""
+    import os
+    import subprocess
+    import sys
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    block = text.split("After set-up, the command is")[1].split("```bash\n")[1].split("```")[0]
+    commands = [ln.split("#")[0].strip() for ln in block.splitlines() if ln.startswith("mjforce ")]
+    short = {"mjforce list": 0, "mjforce stability paper-gpi": 1, "mjforce show paper-gpi > mine.toml": 0}
+    assert set(short) <= set(commands), commands
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
+    for cmd, code in short.items():
+        r = subprocess.run(cmd, shell=True, cwd=tmp_path, env=env, capture_output=True, text=True)
+        assert r.returncode == code, (cmd, r.stderr)
+    assert mjforce.load(str(tmp_path / "mine.toml"))["estimator.name"] == "gpi"
