@@ -130,18 +130,24 @@ def compare(scenarios: Iterable[Scenario | str | Path], out: str | Path | None =
     return runs
 
 
-def sweep(study: str | Path, out: str | Path, workers: int | None = None, *, resume: bool = False,
-          force: bool = False) -> list[dict[str, Any]]:  # fmt: skip
-    """Run a study (a built-in name or a study file) into ``out``, as ``mjforce sweep`` does
-    (results.csv, figures, theory), quietly; its results rows (results.csv's)."""
-    import argparse
+def sweep(
+    study: str | Path, out: str | Path, workers: int | None = None, *, resume: bool = False, force: bool = False
+) -> list[dict[str, Any]]:
+    """Run a study (a built-in name or a study file) into ``out`` on local worker processes, as
+    ``mjforce sweep`` does (results.csv, theory, figures); its results rows (results.csv's)."""
+    import os
 
-    from mjforce import cli, sweeps
     from mjforce import study as studies
+    from mjforce import sweeps
 
-    args = argparse.Namespace(study=str(study), out=str(out), workers=workers, ray=None, keep_series=False,
-                              resume=resume, force=force, quiet=True)  # fmt: skip
-    code = cli._cmd_sweep(args)
-    if code not in (cli.EXIT_OK, cli.EXIT_FAILED):
-        raise KeyboardInterrupt("the study was interrupted; sweep(..., resume=True) runs the rest")
-    return sweeps.results(studies.load(str(study)), Path(out))
+    st = studies.load(str(study))  # every point's scenario checked before anything runs
+    folder = Path(out)
+    todo, _ = sweeps.prepare(st, folder, resume, force)
+    pool = sweeps.LocalPool(workers or os.cpu_count() or 1, False)
+    try:
+        sweeps.run_local(st, folder, pool, todo, lambda index, status: None, lambda: False)
+    except BaseException:
+        pool.terminate()  # Ctrl-C: the finished points stay; resume=True runs the rest
+        raise
+    pool.close()
+    return sweeps.finish(st, folder)[0]

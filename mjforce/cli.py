@@ -344,21 +344,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> int:
     from mjforce import study as studies
     from mjforce import sweeps as sweep
-    from mjforce.figures import study_figures
 
     st = studies.load(args.study)  # every point's scenario checked (and built) before anything runs
     out = Path(args.out) if args.out else _default_out(f"sweep-{st.source.stem}")
     if out.exists() and not (args.resume or args.force):
         raise InputError(f"{out}: output folder already exists (use --resume to finish it, --force to overwrite)")
-    from mjforce.outputs import prepare_folder
-
     if args.ray is not None:  # before anything is written
         sweep.connect_ray(args.ray)
-    prepare_folder(out, True)
-    sweep.write_study(st, out / "study.toml")
-    done = sweep.done_points(st, out) if args.resume else set()
-    todo = [p.index for p in st.points if p.index not in done]
-    print(f"{st.source.name}: {len(st.points)} points ({len(done)} already done), {workers} workers -> {out}")
+    todo, done = sweep.prepare(st, out, args.resume, args.force)
+    print(f"{st.source.name}: {len(st.points)} points ({done} already done), {workers} workers -> {out}")
     bar, close = _progress(args.quiet, "points")
     finished = [0]
 
@@ -375,29 +369,11 @@ def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> in
                 sweep.run_local(st, out, pool, todo, tick, interrupt)
         finally:
             close()
-    rows = sweep.results(st, out)
-    sweep.write_results(rows, out / "results.csv")
-    overlay, metrics = None, sweep.MAIN_METRICS
-    if st.theory is not None and rows:
+    rows, theory = sweep.finish(st, out)
+    if theory is not None:
         from mjforce import theories
-        from mjforce.figures import theory_scatter
 
-        theory = theories.run(st, rows)
-        overlay, metrics = theory.overlay, (*metrics, *theory.metrics)
-        sweep.write_results(theory.table, out / "theory.csv")
-        for i, pairs in enumerate(theory.pairs):
-            theory_scatter(*pairs, out / "figures" / f"theory-{i}.png")
         print(theories.summary(st.theory, theory))
-    axes = [a.key for a in st.axes if len(a.values) > 1]
-    if st.seeds > 1:
-        sweep.write_results(sweep.seed_stats(rows, axes), out / "seeds.csv")
-    if studies.SCENARIO_AXIS in axes and len(axes) > 1:  # one set of figures per scenario
-        others = [a for a in axes if a != studies.SCENARIO_AXIS]
-        for name in next(a.values for a in st.axes if a.key == studies.SCENARIO_AXIS):
-            mine = [r for r in rows if r[studies.SCENARIO_AXIS] == name]
-            study_figures(mine, others, metrics, out / "figures" / Path(name).stem, overlay, name)
-    else:
-        study_figures(rows, axes, metrics, out / "figures", overlay)
     for line in sweep.warning_lines(rows):
         print(line, file=sys.stderr)
     print(sweep.summary(rows))

@@ -389,3 +389,48 @@ def run_ray(
             except Exception as e:
                 _fail(out / "points" / study.points[i].name, f"{type(e).__name__}: {str(e).splitlines()[0]}")
                 tick(i, "failed")
+
+
+def prepare(study: Study, out: Path, resume: bool, force: bool) -> tuple[list[int], int]:
+    """The study folder made ready (study.toml written; an existing folder only with resume or
+    force); (the points still to run, how many were done)."""
+    from mjforce.errors import InputError
+    from mjforce.outputs import prepare_folder
+
+    if out.exists() and not (resume or force):
+        raise InputError(f"{out}: output folder already exists (resume to finish it, force to overwrite)")
+    prepare_folder(out, True)
+    write_study(study, out / "study.toml")
+    done = done_points(study, out) if resume else set()
+    return [p.index for p in study.points if p.index not in done], len(done)
+
+
+def finish(study: Study, out: Path) -> tuple[list[dict[str, Any]], Any]:
+    """After the points: results.csv, the theory (theory.csv and its figures), seeds.csv, and
+    the study's figures; (the rows, the theory or None). The CLI and ``mjforce.sweep`` both end here."""
+    from mjforce.figures import study_figures
+    from mjforce.study import SCENARIO_AXIS
+
+    rows = results(study, out)
+    write_results(rows, out / "results.csv")
+    overlay, metrics, theory = None, MAIN_METRICS, None
+    if study.theory is not None and rows:
+        from mjforce import theories
+        from mjforce.figures import theory_scatter
+
+        theory = theories.run(study, rows)
+        overlay, metrics = theory.overlay, (*metrics, *theory.metrics)
+        write_results(theory.table, out / "theory.csv")
+        for i, pairs in enumerate(theory.pairs):
+            theory_scatter(*pairs, out / "figures" / f"theory-{i}.png")
+    axes = [a.key for a in study.axes if len(a.values) > 1]
+    if study.seeds > 1:
+        write_results(seed_stats(rows, axes), out / "seeds.csv")
+    if SCENARIO_AXIS in axes and len(axes) > 1:  # one set of figures per scenario
+        others = [a for a in axes if a != SCENARIO_AXIS]
+        for name in next(a.values for a in study.axes if a.key == SCENARIO_AXIS):
+            mine = [r for r in rows if r[SCENARIO_AXIS] == name]
+            study_figures(mine, others, metrics, out / "figures" / Path(name).stem, overlay, name)
+    else:
+        study_figures(rows, axes, metrics, out / "figures", overlay)
+    return rows, theory
