@@ -260,6 +260,13 @@ def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
     return sensors, actuators
 
 
+def _keyed(sc: Scenario, section: str, e: ValueError) -> InputError:
+    """A ValueError that starts with a key of ``section`` ("radius_scale: ...") as the one-line
+    error naming where that key was set."""
+    key = f"{section}.{str(e).split(':', 1)[0]}"
+    return InputError(f"{sc.where(key)}: {section}.{e}")
+
+
 def surface_error_of(sc: Scenario) -> surface_error.SurfaceError:
     """The scenario's surface error (mjforce.surface_error)."""
     return surface_error.SurfaceError(
@@ -280,8 +287,7 @@ def _planned(sc: Scenario, robot: Robot, surface: Surface) -> tuple[Surface, Tas
     try:
         plan_surface = surface_error.assumed(surface, start, end, err)
     except ValueError as e:
-        key = "surface_error." + str(e).split(":", 1)[0]
-        raise InputError(f"{sc.where(key)}: surface_error.{e}") from None
+        raise _keyed(sc, "surface_error", e) from None
     task = build_task(sc, robot, plan_surface, plan_surface.closest_point(start), plan_surface.closest_point(end))
     q0 = surface_error.start_posture(robot.dynamics, task.reference(0.0).qd, surface.closest_point(start))
     return plan_surface, task, q0
@@ -312,8 +318,7 @@ def _model_error(sc: Scenario, robot: Robot) -> Robot:
             model_error.add_payload(robot.mj, robot.tip_site, err.payload_kg, err.payload_offset_m)
         return dataclasses.replace(robot, dynamics=model_error.perturbed(robot.dynamics, err))
     except ValueError as e:
-        key = "model_error." + str(e).split(":", 1)[0]
-        raise InputError(f"{sc.where(key)}: model_error.{e}") from None
+        raise _keyed(sc, "model_error", e) from None
 
 
 def contact_model(sc: Scenario) -> ContactModel:

@@ -54,6 +54,11 @@ def _window(sim: Simulation, step_s: float = 0.01) -> np.ndarray:
     return np.arange(cfg.t_eval_s, cfg.duration_s + 1e-9, step_s)
 
 
+def _row(rows: list[dict], index: int) -> dict | None:
+    """The results row of point ``index``, or None if it has none (not finished)."""
+    return next((r for r in rows if r.get("index") == index), None)
+
+
 def _label(p: Any) -> str:
     from mjforce.study import SCENARIO_AXIS
 
@@ -97,7 +102,7 @@ def contact_lift(study: Study, rows: list[dict]) -> Theory:
         row = {"point": p.index, "case": _label(p), "friction": mu, "predicted_max_rho": mu * per_mu,
                "predicted_lift": bool(mu * per_mu > 1.0),
                "predicted_tilt_deg": math.degrees(math.atan(mu))}  # fmt: skip
-        got = next((r for r in rows if r.get("index") == p.index), None)
+        got = _row(rows, p.index)
         if got is not None:
             row["simulated_contact_lost_s"] = got.get("contact_lost_s")
             row["simulated_rms_normal_estimate_error_deg"] = got.get("rms_normal_estimate_error_deg")
@@ -123,7 +128,7 @@ def model_error_bias(study: Study, rows: list[dict]) -> Theory:
     for p in study.points:
         sim = build(p.scenario)
         row: dict[str, Any] = {"point": p.index, "case": _label(p)}
-        got = next((r for r in rows if r.get("index") == p.index), None)
+        got = _row(rows, p.index)
         if got is not None:
             row["simulated_mean_force_error_N"] = got.get("mean_force_error_N")
         if sim.config.force_source != "estimator":  # a measured force: nothing to predict
@@ -178,7 +183,7 @@ def surface_error_floor(study: Study, rows: list[dict]) -> Theory:
             K = np.diag(np.broadcast_to(np.asarray(Kp, dtype=float), (sim.robot.n,)))
             row["predicted_start_push_N"] = gap * float(n0 @ np.linalg.solve(J.T, K @ np.linalg.solve(J, n0)))
             row["desired_start_force_N"] = sim.task.reference(0.0).force_N
-        got = next((r for r in rows if r.get("index") == p.index), None)
+        got = _row(rows, p.index)
         if got is not None:
             row["simulated_rms_position_error_m"] = got.get("rms_position_error_m")
             row["simulated_rms_tangential_position_error_m"] = got.get("rms_tangential_position_error_m")
@@ -207,7 +212,7 @@ def stiffness(study: Study, rows: list[dict]) -> Theory:
         f_max = float(np.max(sim.task.table(_window(sim)).force_N))
         row = {"point": p.index, "case": _label(p), "stiffness_N_per_m": K, "predicted_static_penetration_m": f_max / K,
                "stiffness_limit_N_per_m": limit}  # fmt: skip
-        got = next((r for r in rows if r.get("index") == p.index), None)
+        got = _row(rows, p.index)
         if got is not None:
             row["simulated_max_penetration_m"] = got.get("max_penetration_m")
         table.append(row)
