@@ -35,11 +35,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce import signals as S
-from mjforce.controller import ControlInput, Controller, ControllerContext
-from mjforce.kernel import Kernel, jit, part
-from mjforce.linalg import dot, matvec
-from mjforce.params import per_joint, positive, positive_number
+from mjforce.compiled import signals as S
+from mjforce.compiled.kernel import Kernel, jit, part
+from mjforce.compiled.linalg import dot, matvec
+from mjforce.plugins.controller import ControlInput, Controller, ControllerContext
+from mjforce.plugins.params import per_joint, positive, positive_number
 
 
 @dataclass(frozen=True)

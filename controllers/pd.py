@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce import signals as S
-from mjforce.controller import ControlInput, Controller, ControllerContext
-from mjforce.kernel import Kernel, jit, part
-from mjforce.params import per_joint, positive
+from mjforce.compiled import signals as S
+from mjforce.compiled.kernel import Kernel, jit, part
+from mjforce.plugins.controller import ControlInput, Controller, ControllerContext
+from mjforce.plugins.params import per_joint, positive
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce import signals as S
-from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.kernel import Kernel, jit, part
-from mjforce.params import positive_number
+from mjforce.compiled import signals as S
+from mjforce.compiled.kernel import Kernel, jit, part
+from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.plugins.params import positive_number
 
 
 @dataclass(frozen=True)

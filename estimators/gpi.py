@@ -57,11 +57,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from mjforce import signals as S
-from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.kernel import Kernel, jit, part, solve_into
-from mjforce.linalg import dot, matvec, solve
-from mjforce.params import flag, floats, per_joint, positive, positive_number
+from mjforce.compiled import signals as S
+from mjforce.compiled.kernel import Kernel, jit, part, solve_into
+from mjforce.compiled.linalg import dot, matvec, solve
+from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.plugins.params import flag, floats, per_joint, positive, positive_number
 
 #: the most extended states: beyond it (s + Lambda)^(p+2) has coefficients that span so many
 #: decades that the observer's discretisation loses its precision
@@ -236,7 +236,7 @@ class GPIObserver(Estimator):
         # J^T w = Hz: square, or in the least-squares sense, (J J^T) w = J Hz
         if dim == n:
             w_x = solve(J.T, Hz)
-        else:  # summed in the kernel's order (mjforce.linalg), so both paths give the same bits
+        else:  # summed in the kernel's order (mjforce.compiled.linalg), so both paths give the same bits
             JJ = np.array([[dot(J[a], J[b]) for b in range(dim)] for a in range(dim)])
             w_x = solve(JJ, matvec(J, Hz))
         adapt = self.config.estimate_normal and not first

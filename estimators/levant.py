@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce import signals as S
-from mjforce.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.kernel import Kernel, jit, part
-from mjforce.params import per_joint, positive
+from mjforce.compiled import signals as S
+from mjforce.compiled.kernel import Kernel, jit, part
+from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, Measurement
+from mjforce.plugins.params import per_joint, positive
 
 #: Levant (2003)'s recommended lambda_0 .. lambda_5
 LEVANT_2003 = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)

@@ -6,7 +6,7 @@ The Python API (``mjforce.api``): ``load``, ``run``, ``compare``, ``sweep``, ``R
 
 from typing import Any
 
-from mjforce.mujoco_warnings import install as _install_mujoco_warnings
+from mjforce.engine.mujoco_warnings import install as _install_mujoco_warnings
 
 __version__ = "0.1.0"
 __all__ = ["InputError", "Run", "__version__", "compare", "load", "run", "sweep"]

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from mjforce.errors import InputError
-from mjforce.scenario import Scenario
+from mjforce.scenario.scenario import Scenario
 
 __all__ = ["InputError", "Run", "compare", "load", "run", "sweep"]
 
@@ -34,7 +34,7 @@ def _overrides(set_: Overrides) -> list[str]:
     if set_ is None:
         return []
     if isinstance(set_, Mapping):
-        from mjforce.study import _literal
+        from mjforce.study.study import _literal
 
         return [f"{k}={_literal(v)}" for k, v in set_.items()]
     if isinstance(set_, str):
@@ -44,7 +44,7 @@ def _overrides(set_: Overrides) -> list[str]:
 
 def load(name_or_path: str | Path, set: Overrides = None) -> Scenario:
     """A checked scenario: a built-in name or a .toml file, with overrides."""
-    from mjforce import scenario
+    from mjforce.scenario import scenario
 
     return scenario.load(str(name_or_path), _overrides(set))
 
@@ -68,7 +68,7 @@ class Run:
     series: dict[str, np.ndarray] = field(repr=False)
     warnings: list[str]
     folder: Path | None = None
-    outcome: Any = field(default=None, repr=False)  #: the written run (mjforce.outputs.RunOutcome), with ``out``
+    outcome: Any = field(default=None, repr=False)  #: the written run (mjforce.outputs.files.RunOutcome), with ``out``
 
     def dataframe(self) -> Any:
         """The series as a pandas DataFrame indexed by time, one column per component (as
@@ -91,7 +91,7 @@ def run(scenario: Scenario | str | Path, out: str | Path | None = None, *, set: 
         force: bool = False) -> Run:  # fmt: skip
     """Run a scenario (a loaded one, or a name or file with ``set``). With ``out``, write the
     files ``mjforce run`` writes there (``force`` to write into an existing folder)."""
-    from mjforce.build import build
+    from mjforce.scenario.build import build
 
     sc = scenario if isinstance(scenario, Scenario) else load(scenario, set)
     return _run_built(sc, build(sc), out, force)
@@ -99,7 +99,7 @@ def run(scenario: Scenario | str | Path, out: str | Path | None = None, *, set: 
 
 def _run_built(sc: Scenario, sim: Any, out: str | Path | None, force: bool) -> Run:
     """``run`` for a scenario already built (compare builds every one first, to check them)."""
-    from mjforce.outputs import run_metrics, run_scenario
+    from mjforce.outputs.files import run_metrics, run_scenario
 
     if out is not None:
         o = run_scenario(sc, Path(out), force=force, sim=sim)
@@ -113,8 +113,8 @@ def compare(scenarios: Iterable[Scenario | str | Path], out: str | Path | None =
             force: bool = False) -> dict[str, Run]:  # fmt: skip
     """Run several scenarios (the same overrides for each), by name. With ``out``, each run's
     files in ``out/<name>`` and comparison.md/csv beside them."""
-    from mjforce.build import build
-    from mjforce.outputs import prepare_folder, write_comparison
+    from mjforce.outputs.files import prepare_folder, write_comparison
+    from mjforce.scenario.build import build
 
     loaded = [s if isinstance(s, Scenario) else load(s, set) for s in scenarios]
     names = [sc.name for sc in loaded]
@@ -137,8 +137,8 @@ def sweep(
     ``mjforce sweep`` does (results.csv, theory, figures); its results rows (results.csv's)."""
     import os
 
-    from mjforce import study as studies
-    from mjforce import sweeps
+    from mjforce.study import study as studies
+    from mjforce.study import sweeps
 
     st = studies.load(str(study))  # every point's scenario checked before anything runs
     folder = Path(out)

@@ -21,7 +21,7 @@ them from numba's cache): that time is reported apart, as ``compile_s``. For
 each case: the median wall time, its ratio to (a), the real-time factor, the
 peak memory the run allocated (tracemalloc; numpy's arrays included, MuJoCo's
 and Pinocchio's own C buffers not), whether it ran the fast path, and a
-breakdown in microseconds per control step (each stage of ``mjforce.stages``,
+breakdown in microseconds per control step (each stage of ``mjforce.engine.stages``,
 and the recording).
 """
 
@@ -41,10 +41,10 @@ from typing import Any
 
 import mujoco
 
-from mjforce.build import build
-from mjforce.recording import Recorder, RecordingOptions
-from mjforce.scenario import Scenario, load
-from mjforce.simulation import STAGES, Result, Simulation
+from mjforce.engine.simulation import STAGES, Result, Simulation
+from mjforce.outputs.recording import Recorder, RecordingOptions
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import Scenario, load
 
 SCHEMES = ("paper-gpi", "paper-levant")
 UR5 = ("ur5-sphere-gpi", "ur5-sphere-levant")

@@ -22,16 +22,16 @@ from typing import TYPE_CHECKING
 from mjforce.errors import InputError, OutputError
 
 if TYPE_CHECKING:
-    from mjforce.sweeps import LocalPool
+    from mjforce.study.sweeps import LocalPool
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _validate_model(args: argparse.Namespace) -> int:
-    from mjforce.build import load_model
-    from mjforce.model import EXAMPLE_ROBOTS, load_robot
-    from mjforce.scenario import built_in_names, load
-    from mjforce.validate import TOLERANCE, compare
+    from mjforce.scenario.build import load_model
+    from mjforce.scenario.scenario import built_in_names, load
+    from mjforce.world.model import EXAMPLE_ROBOTS, load_robot
+    from mjforce.world.validate import TOLERANCE, compare
 
     def robot_of(name: str):  # a scenario's composed scene, or a robot
         if name in built_in_names() or name.endswith(".toml"):
@@ -108,7 +108,7 @@ def _default_out(name: str) -> Path:
 
 
 def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt, recorder):
-    from mjforce.outputs import run_scenario
+    from mjforce.outputs.files import run_scenario
 
     update, close = _progress(quiet, sc.name)
     try:
@@ -142,7 +142,7 @@ def _check_rrd(args: argparse.Namespace) -> None:
 
 def _check_viewer(args: argparse.Namespace) -> None:
     """--spawn needs the viewer, --connect one listening: find out before anything is written."""
-    from mjforce.recording import viewer_executable, viewer_reachable
+    from mjforce.outputs.recording import viewer_executable, viewer_reachable
 
     _check_rrd(args)
     if args.spawn and viewer_executable() is None:
@@ -158,7 +158,7 @@ def _rrd_path(args: argparse.Namespace, out: Path) -> Path | None:
 
 def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, name: str, dim: int = 2):
     """The Rerun recording the options ask for, or None."""
-    from mjforce.recording import Recorder, RecordingOptions
+    from mjforce.outputs.recording import Recorder, RecordingOptions
 
     opts = RecordingOptions(path=_rrd_path(args, out), spawn=args.spawn, connect=args.connect)
     return Recorder(opts, prefixes, n, name, dim) if opts.enabled else None
@@ -185,7 +185,7 @@ def _add_run_flags(p: argparse.ArgumentParser, default_out: str) -> None:
 
 def _say_before_run(sc, sim) -> None:
     """The scenario's warnings (dropped parameters, ...) and a very long run's, once each."""
-    from mjforce.budget import long_run
+    from mjforce.scenario.budget import long_run
 
     for w in [*sc.warnings, long_run(sc, sim)]:
         if w:
@@ -228,10 +228,10 @@ def _summary(o) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from mjforce import budget
-    from mjforce.build import build
-    from mjforce.outputs import prepare_folder
-    from mjforce.scenario import load
+    from mjforce.outputs.files import prepare_folder
+    from mjforce.scenario import budget
+    from mjforce.scenario.build import build
+    from mjforce.scenario.scenario import load
 
     sc = load(args.scenario, args.set)
     sim = build(sc)
@@ -264,10 +264,10 @@ PAPER = ("paper-gpi", "paper-levant")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from mjforce import budget
-    from mjforce.build import build
-    from mjforce.outputs import prepare_folder, write_comparison
-    from mjforce.scenario import load
+    from mjforce.outputs.files import prepare_folder, write_comparison
+    from mjforce.scenario import budget
+    from mjforce.scenario.build import build
+    from mjforce.scenario.scenario import load
 
     names = [n for arg in args.scenarios for n in (PAPER if arg == "paper" else (arg,))]
     scenarios = []
@@ -325,7 +325,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from mjforce import sweeps as sweep
+    from mjforce.study import sweeps as sweep
 
     workers = args.workers or os.cpu_count() or 1
     # the local workers start (and import MuJoCo, Pinocchio, numba) while the study is checked
@@ -342,8 +342,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> int:
-    from mjforce import study as studies
-    from mjforce import sweeps as sweep
+    from mjforce.study import study as studies
+    from mjforce.study import sweeps as sweep
 
     st = studies.load(args.study)  # every point's scenario checked (and built) before anything runs
     out = Path(args.out) if args.out else _default_out(f"sweep-{st.source.stem}")
@@ -371,7 +371,7 @@ def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> in
             close()
     rows, theory = sweep.finish(st, out)
     if theory is not None:
-        from mjforce import theories
+        from mjforce.study import theories
 
         print(theories.summary(st.theory, theory))
     for line in sweep.warning_lines(rows):
@@ -396,10 +396,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from mjforce import registry
-    from mjforce.scenario import built_in_names, load, read_toml
-    from mjforce.study import built_in_studies
-    from mjforce.study import resolve as resolve_study
+    from mjforce.plugins import registry
+    from mjforce.scenario.scenario import built_in_names, load, read_toml
+    from mjforce.study.study import built_in_studies
+    from mjforce.study.study import resolve as resolve_study
 
     print("built-in scenarios:")
     for name in built_in_names():
@@ -420,8 +420,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from mjforce.scenario import load
-    from mjforce.show import scenario_toml
+    from mjforce.scenario.scenario import load
+    from mjforce.scenario.show import scenario_toml
 
     print(scenario_toml(load(args.scenario, args.set)), end="")
     return EXIT_OK
@@ -454,12 +454,12 @@ def _positive_float(text: str) -> float:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
-    """The GPI scheme's loop in contact, linearised along the scenario's plan (mjforce.stability)."""
+    """The GPI scheme's loop in contact, linearised along the scenario's plan (mjforce.study.stability)."""
     import numpy as np
 
-    from mjforce.build import build
-    from mjforce.scenario import load
-    from mjforce.stability import critical_Lambda, normal_gain, plan_postures, predict, scheme
+    from mjforce.scenario.build import build
+    from mjforce.scenario.scenario import load
+    from mjforce.study.stability import critical_Lambda, normal_gain, plan_postures, predict, scheme
 
     sc = load(args.scenario, args.set)
     sim = build(sc)

@@ -1,4 +1,4 @@
-"""The GPI loop's stability, predicted (mjforce.stability) against MuJoCo.
+"""The GPI loop's stability, predicted (mjforce.study.stability) against MuJoCo.
 
 For each control period: the critical Lambda the linearised loop predicts along
 paper-gpi's path, and at the path's least stable posture; then MuJoCo, holding
@@ -17,12 +17,12 @@ import math
 
 import numpy as np
 
-from mjforce.build import build
 from mjforce.controllers.hybrid import HybridConfig
+from mjforce.engine.simulation import Simulation
 from mjforce.estimators.gpi import GPIConfig
-from mjforce.scenario import load
-from mjforce.simulation import Simulation
-from mjforce.stability import critical_Lambda, fit_mode, least_stable, predict
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
+from mjforce.study.stability import critical_Lambda, fit_mode, least_stable, predict
 
 HOLD_S = 30.0
 FIT_FROM_S = 10.0

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from mjforce.model import EXAMPLE_ROBOTS, Robot, load_robot
+from mjforce.world.model import EXAMPLE_ROBOTS, Robot, load_robot
 
 
 @pytest.fixture(scope="session")

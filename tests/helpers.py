@@ -7,7 +7,7 @@ import numpy as np
 
 
 def two_link_ik(p: np.ndarray, l1: float = 0.38, l2: float = 0.38) -> np.ndarray:
-    """Elbow-up inverse kinematics of the planar two-link arm (independent of mjforce.task)."""
+    """Elbow-up inverse kinematics of the planar two-link arm (independent of mjforce.world.task)."""
     x, y = p
     q2 = -np.arccos((x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2))
     q1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
@@ -69,8 +69,8 @@ def multiplier_matches_mujoco(robot, d, tries: int, seed: int) -> int:
     that would lift the tip off leaves nothing to compare)."""
     import pytest
 
-    from mjforce.rigid import contact_multiplier
-    from mjforce.sensors import read_contact
+    from mjforce.engine.readout import read_contact
+    from mjforce.world.rigid import contact_multiplier
 
     tau0 = d.ctrl.copy()
     rng = np.random.default_rng(seed)

@@ -1,4 +1,4 @@
-"""The loop's compiled memory (mjforce.arena): parts of one vector, one view of MuJoCo's data."""
+"""The loop's compiled memory (mjforce.compiled.arena): parts of one vector, one view of MuJoCo's data."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjforce.arena import mujoco_view, pack, piece
+from mjforce.compiled.arena import mujoco_view, pack, piece
 
 _XML = """<mujoco><worldbody><body><joint name="j" type="hinge"/><geom size="0.1"/>
 <site name="s"/></body></worldbody><actuator><motor joint="j"/></actuator>

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjforce.stages import FUSED
+from mjforce.engine.stages import FUSED
 
 
 @pytest.mark.slow
@@ -51,8 +51,8 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
 def test_record_every_bounds_the_rows(tmp_path: Path) -> None:
     """Memory grows with what is recorded: one row in ten recorded gives a tenth of the rows,
     and the last step is always kept."""
-    from mjforce.build import build
-    from mjforce.scenario import load
+    from mjforce.scenario.build import build
+    from mjforce.scenario.scenario import load
 
     sim = build(load("paper-levant-1khz", ["simulation.duration_s=0.5", "simulation.record_every=10"]))
     r = sim.run()

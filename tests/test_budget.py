@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from mjforce import budget
-from mjforce.build import build
 from mjforce.cli import main
 from mjforce.errors import InputError
-from mjforce.scenario import load
+from mjforce.scenario import budget
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
 
 QUIET = ["--quiet", "--set", "outputs.figures=false"]
 

@@ -89,7 +89,7 @@ def test_measured_force_gives_null_estimate_error(tmp_path: Path) -> None:
 
 
 def test_run_from_an_edited_copy_of_a_built_in(tmp_path: Path) -> None:
-    src = Path(__file__).resolve().parent.parent / "mjforce" / "scenarios" / "paper-levant-1khz.toml"
+    src = Path(__file__).resolve().parent.parent / "mjforce" / "scenario" / "built_in" / "paper-levant-1khz.toml"
     text = src.read_text().replace("lipschitz = 1.0", "lipschitz = 2.0")
     # the model file is found in models/ even from a copy elsewhere
     (tmp_path / "mine.toml").write_text(text)

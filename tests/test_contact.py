@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from helpers import multiplier_matches_mujoco, press, surface_point, two_link_ik
 
-from mjforce.model import PAPER_MODEL, Robot, load_mjcf
-from mjforce.rigid import contact_multiplier
-from mjforce.sensors import read_contact
+from mjforce.engine.readout import read_contact
+from mjforce.world.model import PAPER_MODEL, Robot, load_mjcf
+from mjforce.world.rigid import contact_multiplier
 
 
 @pytest.mark.parametrize("angle", [60.0, 90.0, 130.0])
@@ -133,7 +133,7 @@ def _in_and_out(robot: Robot, steps: int = 3000, sideways: np.ndarray | None = N
 def test_the_only_pair_shortcut_reads_the_same_contact(paper) -> None:
     """The paper's model can only make tip-surface contacts, so the loop skips the search."""
 
-    from mjforce.sensors import contact_force, only_pair_collides
+    from mjforce.engine.readout import contact_force, only_pair_collides
 
     m, g = paper.mj, (paper.surface_geom, paper.tip_geom)
     assert only_pair_collides(m, *g)
@@ -150,7 +150,7 @@ def test_the_contact_sensor_reads_what_the_contact_list_does(friction: float) ->
     """The loop reads MuJoCo's contact sensor (a fixed slice of sensordata) where it sees every
     contact: found, the normal force and the distance, bit for bit those of the contact list,
     in and out of contact, frictionless (condim 1) and with friction (condim 3)."""
-    from mjforce.sensors import contact_force, sensor_reads_pair
+    from mjforce.engine.readout import contact_force, sensor_reads_pair
 
     def edit(spec: mujoco.MjSpec) -> None:
         for pair in spec.pairs:

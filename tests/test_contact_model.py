@@ -1,6 +1,6 @@
-"""Issue 19: the sliding contact with friction (mjforce.contact), held against MuJoCo.
+"""Issue 19: the sliding contact with friction (mjforce.world.contact), held against MuJoCo.
 
-The theory (mjforce.contact's docstring): a sliding friction row pushes the tip off the surface
+The theory (mjforce.world.contact's docstring): a sliding friction row pushes the tip off the surface
 with ~ mu b_f |v_t|, which the normal row absorbs up to (1 - d) / d A^ f_n; the contact chatters
 when their ratio rho passes ~1. The slides here are open loop: a press of f_n along the inward
 normal and a tangential speed loop, no estimator and no hybrid law, so only the contact is tested.
@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from helpers import press
 
-from mjforce import contact, scenario
-from mjforce.build import build, plan_inv_masses
 from mjforce.errors import InputError
+from mjforce.scenario import scenario
+from mjforce.scenario.build import build, plan_inv_masses
+from mjforce.world import contact
 
 
 @pytest.fixture(scope="module")
@@ -233,7 +234,7 @@ def test_friction_runs_keep_contact_and_meet_the_targets(name: str, sets: list[s
     """Issue 19's targets with friction (mu = 0.3 on the planar arm, 0.2 on the UR5 and the
     realistic runs): contact kept after 0.1 s, RMS force <= 2 N, position and its part along the
     surface <= 1 mm."""
-    from mjforce.metrics import meets_targets
+    from mjforce.engine.metrics import meets_targets
 
     r = build(scenario.load(name, sets)).run()
     m = {"status": r.status, **r.metrics}

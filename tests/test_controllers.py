@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjforce import registry
-from mjforce.controller import ControlInput, ControllerContext, Reference
 from mjforce.controllers.hybrid import HybridConfig, HybridController
 from mjforce.controllers.pd import JointPD, PDConfig
-from mjforce.model import Robot
+from mjforce.plugins import registry
+from mjforce.plugins.controller import ControlInput, ControllerContext, Reference
+from mjforce.world.model import Robot
 
 
 def test_built_ins_are_registered() -> None:

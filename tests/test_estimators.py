@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjforce import registry
-from mjforce.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
 from mjforce.estimators.baselines import DirtyDerivativeConfig
 from mjforce.estimators.gpi import GPIConfig, GPIObserver
 from mjforce.estimators.levant import LevantConfig, LevantDifferentiator
-from mjforce.model import Robot
-from mjforce.params import build_config
+from mjforce.plugins import registry
+from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
+from mjforce.plugins.params import build_config
+from mjforce.world.model import Robot
 
 BUILT_IN = ["dirty-derivative", "finite-difference", "gpi", "levant", "truth"]
 

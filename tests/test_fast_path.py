@@ -1,6 +1,6 @@
 """Issue 11: the compiled fast path against the Python reference path.
 
-The kernels and the references sum in the same order (mjforce.linalg) and use
+The kernels and the references sum in the same order (mjforce.compiled.linalg) and use
 the same compiled solve, so the two paths agree to the last bit; the tests
 hold them to 1e-9 relative, the issue's bound, per recorded series.
 """
@@ -12,15 +12,15 @@ import math
 import numpy as np
 import pytest
 
-from mjforce import registry
-from mjforce import signals as S
-from mjforce.build import build
-from mjforce.controller import ControlInput, ControllerContext, Reference
-from mjforce.estimator import EstimatorContext, GroundTruth, Measurement
+from mjforce.compiled import signals as S
+from mjforce.compiled.kernel import jit
+from mjforce.compiled.signals import Layout
 from mjforce.estimators.levant import LevantDifferentiator, _levant_step
-from mjforce.kernel import jit
-from mjforce.scenario import built_in_names, load
-from mjforce.signals import Layout
+from mjforce.plugins import registry
+from mjforce.plugins.controller import ControlInput, ControllerContext, Reference
+from mjforce.plugins.estimator import EstimatorContext, GroundTruth, Measurement
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import built_in_names, load
 
 TOL = 1e-9
 
@@ -69,7 +69,7 @@ def test_the_paper_rate_runs_the_same_on_both_paths() -> None:
 def test_a_run_across_blocks_of_references_and_noise_runs_the_same_on_both_paths() -> None:
     """References and noise are drawn BLOCK control steps at a time: a new block, a new array,
     handed to the compiled stages (by their entry points on the fast path)."""
-    from mjforce.stages import BLOCK
+    from mjforce.engine.stages import BLOCK
 
     noisy = ['sensors.noise="gaussian"', "sensors.position_noise_rad=1e-6", "sensors.force_noise_N=0.05"]
     a, b = _both("paper-levant", ["simulation.duration_s=1.25", *noisy])
@@ -258,7 +258,7 @@ def test_each_controller_kernel_matches_its_update_on_random_inputs(name: str, p
 
 def test_the_streamed_metrics_equal_those_of_the_recorded_series() -> None:
     """With every step recorded, the metrics summed in the loop equal metrics.compute on the series."""
-    from mjforce.metrics import compute
+    from mjforce.engine.metrics import compute
 
     sim = build(load("paper-gpi", ["simulation.duration_s=1.5", "simulation.record_every=1"]))
     r = sim.run()
@@ -275,11 +275,11 @@ def test_the_streamed_metrics_equal_those_of_the_recorded_series() -> None:
 def test_the_contact_sensor_and_the_contact_list_give_the_same_run(name: str, monkeypatch) -> None:
     """Where MuJoCo's contact sensor would miss contacts the sense stage searches the contact
     list instead; both give the same run, bit for bit."""
-    import mjforce.stages
+    import mjforce.engine.stages
 
     overrides = ["simulation.duration_s=0.5"]
     fast = build(load(name, overrides)).run()
-    monkeypatch.setattr(mjforce.stages, "sensor_reads_pair", lambda *a: False)
+    monkeypatch.setattr(mjforce.engine.stages, "sensor_reads_pair", lambda *a: False)
     sim = build(load(name, overrides))
     listed = sim.run()
     assert fast.status == listed.status == "ok"
@@ -299,9 +299,9 @@ def test_the_contact_sensor_and_the_contact_list_give_the_same_run(name: str, mo
 )
 def test_the_fused_step_is_the_split_one(name: str, overrides: list[str], monkeypatch: pytest.MonkeyPatch) -> None:
     """Two built-in kernels run the estimator to the record as one compiled call; a kernel not
-    in mjforce.dispatch (a third party's) runs them one call each. The same bits either way."""
-    from mjforce import dispatch
-    from mjforce.stages import FUSED
+    in mjforce.engine.dispatch (a third party's) runs them one call each. The same bits either way."""
+    from mjforce.engine import dispatch
+    from mjforce.engine.stages import FUSED
 
     runs = {}
     for label in ("fused", "split"):
@@ -323,9 +323,10 @@ _NOTHING_COMPILED_IN_THE_LOOP = """
 import json
 import sys
 from numba.core.dispatcher import Dispatcher
-from mjforce import dispatch, stages
-from mjforce.build import build
-from mjforce.scenario import load
+from mjforce.engine import dispatch
+from mjforce.engine import stages
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
 
 loop = sys.argv[1]
 if loop == "split":
@@ -363,7 +364,7 @@ def test_everything_is_compiled_before_the_clock_starts(loop: str) -> None:
     before the run's clock starts, so the run itself compiles nothing and its wall time (and
     real-time factor) is the loop's. In a fresh process, where every first call would
     otherwise compile or load from numba's cache. (On the Python path the plugins' own
-    update() may still compile the helpers it calls, mjforce.linalg's and the shared solve,
+    update() may still compile the helpers it calls, mjforce.compiled.linalg's and the shared solve,
     on first use.)"""
     import json
     import subprocess
@@ -375,13 +376,13 @@ def test_everything_is_compiled_before_the_clock_starts(loop: str) -> None:
     assert r.returncode == 0, r.stderr
     late = json.loads(r.stdout)
     if loop == "python":  # the plugins' update() may compile their own helpers on first use
-        late = [f for f in late if not f.startswith(("mjforce.linalg.", "mjforce.kernel.solve_into"))]
+        late = [f for f in late if not f.startswith(("mjforce.compiled.linalg.", "mjforce.compiled.kernel.solve_into"))]
     assert late == [], late
 
 
 _EVERY_BUILT_IN = """
-from mjforce.build import build
-from mjforce.scenario import built_in_names, load
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import built_in_names, load
 
 for name in built_in_names():
     for loop in ("fast", "python"):

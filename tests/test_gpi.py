@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from helpers import simulate, surface_point, two_link_ik
 
-from mjforce.estimator import EstimatorContext, Measurement
+from mjforce.engine.readout import read_contact
 from mjforce.estimators.gpi import GPIConfig, GPIObserver, clutch, hurwitz_gains
-from mjforce.model import PAPER_MODEL, Robot, load_mjcf
-from mjforce.sensors import read_contact
+from mjforce.plugins.estimator import EstimatorContext, Measurement
+from mjforce.world.model import PAPER_MODEL, Robot, load_mjcf
 
 
 def test_default_gains_are_the_binomial_of_s_plus_lambda() -> None:

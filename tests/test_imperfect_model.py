@@ -1,4 +1,4 @@
-"""Issue 19: model error (mjforce.model_error). The model the plugins see differs from the truth;
+"""Issue 19: model error (mjforce.world.model_error). The model the plugins see differs from the truth;
 a payload is the truth's; the GPI force estimate's bias from a payload follows J^-T Delta g."""
 
 from __future__ import annotations
@@ -7,9 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjforce import model_error, scenario
-from mjforce.build import build, load_model, model_error_of
 from mjforce.errors import InputError
+from mjforce.scenario import scenario
+from mjforce.scenario.build import build, load_model, model_error_of
+from mjforce.world import model_error
 
 
 def _mujoco_terms(mj: mujoco.MjModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

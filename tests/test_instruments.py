@@ -1,4 +1,4 @@
-"""Issue 12: each sensor and actuator effect against its definition (mjforce.instruments)."""
+"""Issue 12: each sensor and actuator effect against its definition (mjforce.instruments.sensors)."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from mjforce import signals as S
-from mjforce.build import build
-from mjforce.instruments import Actuators, Sensors, apply, command, measure
-from mjforce.scenario import load
-from mjforce.signals import Layout
+from mjforce.compiled import signals as S
+from mjforce.compiled.signals import Layout
+from mjforce.instruments.sensors import Actuators, Sensors, apply, command, measure
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
 
 SHORT = ["simulation.duration_s=0.5"]
 

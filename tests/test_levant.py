@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from mjforce.estimator import EstimatorContext, Measurement
 from mjforce.estimators.levant import LevantConfig, LevantDifferentiator
+from mjforce.plugins.estimator import EstimatorContext, Measurement
 
 
 @dataclass

@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjforce.model import PAPER_MODEL, Robot, load_robot
-from mjforce.validate import TOLERANCE, compare, relative_error
+from mjforce.world.model import PAPER_MODEL, Robot, load_robot
+from mjforce.world.validate import TOLERANCE, compare, relative_error
 
 STATES = 100
 
@@ -130,7 +130,7 @@ def test_properties_2_1_to_2_3(name: str) -> None:
 
 
 def test_acceleration_is_the_inverse_dynamics_without_friction(any_robot: Robot) -> None:
-    from mjforce.linalg import solve
+    from mjforce.compiled.linalg import solve
 
     dyn = any_robot.dynamics
     rng = np.random.default_rng(9)
@@ -145,8 +145,8 @@ def test_acceleration_is_the_inverse_dynamics_without_friction(any_robot: Robot)
 def test_scenario_joint_friction_reaches_both_engines() -> None:
     """model.joint_damping / joint_coulomb edit the MJCF before it is compiled (MuJoCo 4 keeps
     damping as a 3-vector whose first entry is the viscous coefficient)."""
-    from mjforce.build import build
-    from mjforce.scenario import load
+    from mjforce.scenario.build import build
+    from mjforce.scenario.scenario import load
 
     sim = build(load("paper-levant", ["model.joint_damping=[0.7, 0.3]", "model.joint_coulomb=[0.05, 0.06]"]))
     np.testing.assert_array_equal(sim.robot.mj.dof_damping, [0.7, 0.3])

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mjforce.errors import InputError
-from mjforce.model import PAPER_MODEL, load_mjcf
+from mjforce.world.model import PAPER_MODEL, load_mjcf
 
 
 def _variant(tmp_path: Path, old: str, new: str) -> Path:
@@ -72,9 +72,9 @@ def test_cli_validate_model_passes() -> None:
 
 def test_validation_catches_a_disagreement(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     """A MuJoCo model whose link 2 is 1 % heavier than Pinocchio's: the check fails, the CLI exits 1."""
-    from mjforce import model
     from mjforce.cli import main
-    from mjforce.validate import compare
+    from mjforce.world import model
+    from mjforce.world.validate import compare
 
     def heavier(name: str | None = None) -> model.Robot:
         robot = model.load_mjcf(PAPER_MODEL)

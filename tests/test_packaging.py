@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import mjforce
-from mjforce.mujoco_warnings import MuJoCoWarning
+from mjforce.engine.mujoco_warnings import MuJoCoWarning
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -80,7 +80,7 @@ def test_a_regular_install_exposes_no_estimators_or_controllers_module(wheel: Pa
     assert r.returncode == 0, r.stderr
     assert "gpi" in r.stdout and "hybrid" in r.stdout and "paper-levant" in r.stdout
     # the model file from the package's data, not the clone's models/
-    r = subprocess.run([py, "-c", "from mjforce.model import MODELS_DIR; print(MODELS_DIR)"],
+    r = subprocess.run([py, "-c", "from mjforce.world.model import MODELS_DIR; print(MODELS_DIR)"],
                        capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
     assert r.returncode == 0 and r.stdout.strip().startswith(str(site)), (r.stdout, r.stderr)
 
@@ -104,9 +104,9 @@ def test_a_run_lists_mujocos_warnings_and_writes_no_log_file(tmp_path: Path) -> 
     """A controller that asks for an absurd torque: MuJoCo warns, the run says so, no log file."""
     script = (
         "import sys, numpy as np\n"
-        "from mjforce.scenario import load\n"
-        "from mjforce.build import build\n"
-        "from mjforce.outputs import run_scenario\n"
+        "from mjforce.scenario.scenario import load\n"
+        "from mjforce.scenario.build import build\n"
+        "from mjforce.outputs.files import run_scenario\n"
         "sc = load('paper-levant', ['simulation.duration_s=0.2', 'outputs.figures=false'])\n"
         "sim = build(sc)\n"
         "sim.controller.update = lambda u: np.full(2, 1e200)\n"

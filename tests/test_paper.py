@@ -16,8 +16,8 @@ from typing import Any
 
 import pytest
 
-from mjforce.build import build
-from mjforce.scenario import load
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
 
 pytestmark = pytest.mark.slow
 RATES = pytest.mark.parametrize("rate", ["", "-1khz"], ids=["paper rate", "1 kHz"])
@@ -58,7 +58,7 @@ def test_paper_gpi_runs_to_the_end(rate: str) -> None:
 @RATES
 @pytest.mark.xfail(
     strict=True,
-    reason="Lambda = 20 < 23.6: the loop is unstable near the path's ends (mjforce.stability; docs/results.md)",
+    reason="Lambda = 20 < 23.6: the loop is unstable near the path's ends (mjforce.study.stability; docs/results.md)",
 )
 def test_paper_gpi_meets_the_targets(rate: str) -> None:
     _assert_targets(_metrics("paper-gpi" + rate))

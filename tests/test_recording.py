@@ -9,10 +9,10 @@ import pyarrow as pa
 import pytest
 import rerun.chunk as rc
 
-from mjforce.build import build
-from mjforce.outputs import run_scenario
-from mjforce.recording import WORLD_PERIOD_S, Recorder, RecordingOptions
-from mjforce.scenario import load
+from mjforce.outputs.files import run_scenario
+from mjforce.outputs.recording import WORLD_PERIOD_S, Recorder, RecordingOptions
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
 
 SHORT = ["simulation.duration_s=0.4", "simulation.t_eval_s=0.1", "outputs.figures=false"]
 

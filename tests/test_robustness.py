@@ -21,8 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjforce.cli import main
-from mjforce.model import PAPER_MODEL
-from mjforce.scenario import SCHEMA, resolve
+from mjforce.scenario.scenario import SCHEMA, resolve
+from mjforce.world.model import PAPER_MODEL
 
 BASE = resolve("paper-levant-1khz").read_text()  # the schema cases were written against its lines
 SHORT = ["--set", "simulation.duration_s=0.2", "--set", "outputs.figures=false", "--no-rrd", "--quiet"]
@@ -449,8 +449,8 @@ def test_contact_loss_warns_or_fails(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 
 def test_a_failing_plugin_ends_the_run_with_what_it_recorded() -> None:
-    from mjforce.build import build
-    from mjforce.scenario import load
+    from mjforce.scenario.build import build
+    from mjforce.scenario.scenario import load
 
     sim = build(load("paper-levant", ["simulation.duration_s=0.5"]))
     update = sim.estimator.update

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from helpers import multiplier_matches_mujoco, press
 
-from mjforce.build import build
-from mjforce.ik import PathIK, frame_along, solve_pose
-from mjforce.scenario import load
-from mjforce.scene import Tool, compose
-from mjforce.sensors import read_contact
-from mjforce.surface import Cylinder, Plane, Sphere, Surface3, unit_normal
-from mjforce.validate import TOLERANCE, compare
+from mjforce.engine.readout import read_contact
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
+from mjforce.world.ik import PathIK, frame_along, solve_pose
+from mjforce.world.scene import Tool, compose
+from mjforce.world.surface import Cylinder, Plane, Sphere, Surface3, unit_normal
+from mjforce.world.validate import TOLERANCE, compare
 
 HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])  # rad: the UR5 elbow up, wrist down
 
@@ -140,7 +140,7 @@ def test_general_ik_matches_the_two_link_closed_form() -> None:
     ik = PathIK(dyn, sim.surface, task.arc, task.reference(0.0).qd, orientation="free", dim=2)
     t = np.linspace(0.0, 10.0, 1001)
     closed = task.table(t)
-    from mjforce.task import quintic
+    from mjforce.world.task import quintic
 
     s, sd, sdd = quintic(t, task.tf)
     S = task.arc.length

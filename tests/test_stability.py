@@ -1,4 +1,4 @@
-"""Issue 13: the GPI loop's linearised stability (mjforce.stability), against its limits,
+"""Issue 13: the GPI loop's linearised stability (mjforce.study.stability), against its limits,
 README's normal-direction polynomial, and MuJoCo."""
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjforce.build import build
 from mjforce.controllers.hybrid import HybridConfig
 from mjforce.estimators.gpi import GPIConfig
-from mjforce.scenario import load
-from mjforce.stability import (
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
+from mjforce.study.stability import (
     critical_Lambda,
     fit_mode,
     least_damping,

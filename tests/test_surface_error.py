@@ -1,4 +1,4 @@
-"""Issue 19: surface error (mjforce.surface_error). The plan, the IK and the known normal assume a
+"""Issue 19: surface error (mjforce.world.surface_error). The plan, the IK and the known normal assume a
 surface moved off MuJoCo's; the tip starts on the true one; the truth is unchanged."""
 
 from __future__ import annotations
@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from mjforce import scenario
-from mjforce.build import build
 from mjforce.errors import InputError
-from mjforce.surface import Circle, Cylinder, Plane, Sphere
-from mjforce.surface_error import SurfaceError, assumed
+from mjforce.scenario import scenario
+from mjforce.scenario.build import build
+from mjforce.world.surface import Circle, Cylinder, Plane, Sphere
+from mjforce.world.surface_error import SurfaceError, assumed
 
 START, END = np.array([0.32, 0.06]), np.array([0.48, 0.06])
 CIRCLE = Circle((0.4, 0.0), 0.1)

@@ -16,8 +16,8 @@ import pytest
 
 from mjforce.cli import main
 from mjforce.errors import InputError
-from mjforce.outputs import TIMINGS
-from mjforce.study import built_in_studies, load
+from mjforce.outputs.files import TIMINGS
+from mjforce.study.study import built_in_studies, load
 
 STUDY = """
 description = "test"
@@ -136,7 +136,7 @@ def test_a_crashing_worker_costs_only_its_point(tmp_path: Path) -> None:
     (hook / "sitecustomize.py").write_text(
         "import os, sys\n"
         "if '--multiprocessing-fork' in sys.argv:\n"
-        "    import mjforce.sweeps as s\n"
+        "    import mjforce.study.sweeps as s\n"
         "    _run = s._run_point\n"
         "    def _crash(folder, scenario, keep):\n"
         "        if folder.endswith('point-0001'):\n"
@@ -217,7 +217,7 @@ def test_a_study_folder_runs_again_as_it_ran(tmp_path: Path) -> None:
     the points, and a scenario file beside the original study is named from anywhere."""
     (tmp_path / "mine").mkdir()
     scenario = tmp_path / "mine" / "lev.toml"
-    from mjforce.scenario import resolve
+    from mjforce.scenario.scenario import resolve
 
     text = resolve("paper-levant-1khz").read_text()
     scenario.write_text(text.replace('description = "Paper, Levant scheme', 'description = "mine', 1))

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from mjforce.surface import Circle
-from mjforce.task import ForceProfile, SurfaceTask, TwoLinkIK, quintic
+from mjforce.world.surface import Circle
+from mjforce.world.task import ForceProfile, SurfaceTask, TwoLinkIK, quintic
 
 
 def test_quintic_starts_and_ends_at_rest() -> None:

@@ -1,4 +1,4 @@
-"""Issue 19: what the new study theories (mjforce.theories) predict, against the points they
+"""Issue 19: what the new study theories (mjforce.study.theories) predict, against the points they
 run: small studies of short runs through ``mjforce sweep``."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 
 from mjforce.cli import main
 from mjforce.errors import InputError
-from mjforce.study import load as load_study
+from mjforce.study.study import load as load_study
 
 
 def _sweep(tmp_path: Path, scenario: str, theory: str, fixed: dict, axes: dict) -> tuple[list[dict], list[dict], Path]:

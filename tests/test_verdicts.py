@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjforce import scenario
-from mjforce.build import build
 from mjforce.cli import main
 from mjforce.errors import InputError, OutputError
-from mjforce.outputs import comparison_table, run_scenario
-from mjforce.sweeps import summary, warning_lines
+from mjforce.outputs.files import comparison_table, run_scenario
+from mjforce.scenario import scenario
+from mjforce.scenario.build import build
+from mjforce.study.sweeps import summary, warning_lines
 
 MJFORCE = [sys.executable, "-m", "mjforce"]
 
@@ -183,8 +183,9 @@ def test_show_prints_a_file_that_runs_as_the_original(tmp_path: Path, capsys, na
 
 # -- 4. long runs announce themselves -----------------------------------------------------------
 def test_long_runs_say_how_long(monkeypatch) -> None:
-    from mjforce import budget, simulation
-    from mjforce.stages import Stages
+    from mjforce.engine import simulation
+    from mjforce.engine.stages import Stages
+    from mjforce.scenario import budget
 
     long = scenario.load("paper-levant", ["simulation.duration_s=10000", "task.tf_s=10"])
     assert "about 22 min predicted" in budget.long_run(long, build(long))
@@ -249,7 +250,7 @@ def test_a_study_stopped_by_sigterm_keeps_its_points_and_resumes(tmp_path: Path)
 
 
 def test_a_truncated_recording_does_not_look_whole(tmp_path: Path) -> None:
-    from mjforce.recording import rrd_is_whole
+    from mjforce.outputs.recording import rrd_is_whole
 
     out = tmp_path / "run"
     assert main(["run", "paper-levant", "--set", "simulation.duration_s=0.3", "--out", str(out), "--quiet"]) == 0

@@ -1,0 +1,76 @@
+"""A run's compiled memory: its small arrays as parts of one vector, and one view of MuJoCo's.
+
+Calling a numba function from Python costs 0.15-0.2 us, plus 0.06-0.09 us
+for every array it is handed (numba checks and unpacks each one; measured on
+this machine), which at control = physics was a third of a control step. So
+the loop hands its compiled stages two vectors instead of twenty arrays:
+
+- the **arena**: the step vector, the plugins' parameters and states, the
+  sensor and actuator models', the surface's, the metrics' sums and the
+  run's settings, each a part of one float64 vector, found by ``where``
+  (part i is ``data[where[i]:where[i + 1]]``). The arrays Python code keeps
+  are views of it, so both sides read and write the same memory.
+- a **view of MuJoCo's data**: MuJoCo keeps every fixed-size array of an
+  ``MjData`` (qpos, qvel, ctrl, sensordata, site_xpos, xanchor, ...) in one
+  buffer, so one float64 view spanning the arrays a stage reads covers them
+  all, each at a fixed offset.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mjforce.compiled.kernel import jit
+
+
+@dataclass(frozen=True)
+class Arena:
+    """Parts of one float64 vector: part i is ``data[where[i]:where[i + 1]]``."""
+
+    data: np.ndarray
+    where: np.ndarray  #: int64, len(parts) + 1
+
+    def view(self, i: int) -> np.ndarray:
+        return self.data[int(self.where[i]) : int(self.where[i + 1])]
+
+
+def pack(parts: Sequence[np.ndarray]) -> Arena:
+    """One vector holding copies of the parts (float64, flattened), in order."""
+    sizes = [int(np.asarray(p).size) for p in parts]
+    where = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    data = np.empty(int(where[-1]))
+    for i, p in enumerate(parts):
+        data[where[i] : where[i + 1]] = np.asarray(p, dtype=float).ravel()
+    return Arena(data, where)
+
+
+@jit
+def piece(data: np.ndarray, where: np.ndarray, i: int) -> np.ndarray:
+    """Part i of an arena's vector (a view), in compiled code."""
+    return data[where[i] : where[i + 1]]
+
+
+def mujoco_view(d: mujoco.MjData, arrays: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(view, offsets): one float64 view of MuJoCo's data buffer spanning the given arrays (views
+    of ``d``'s float64 fields), and where each starts in it. The view is valid while ``d`` lives
+    (the loop keeps it); each array is checked to be the view's slice at its offset."""
+    starts = [a.ctypes.data for a in arrays]
+    base = min(starts)
+    end = max(a.ctypes.data + a.nbytes for a in arrays)
+    if (
+        end - base > d.nbuffer
+        or any((s - base) % 8 for s in starts)
+        or any(a.dtype != np.float64 or not a.flags.c_contiguous for a in arrays)
+    ):
+        raise RuntimeError("MuJoCo's arrays are not in one float64 buffer: cannot view them as one")
+    view = np.ctypeslib.as_array((ctypes.c_double * ((end - base) // 8)).from_address(base))
+    offsets = np.array([(s - base) // 8 for s in starts], dtype=np.int64)
+    for a, o in zip(arrays, offsets, strict=True):
+        if not np.shares_memory(view[o : o + a.size], a) or view[o : o + a.size].ctypes.data != a.ctypes.data:
+            raise RuntimeError("MuJoCo's arrays are not where the view puts them")
+    return view, offsets

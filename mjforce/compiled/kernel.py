@@ -1,0 +1,120 @@
+"""Compiled per-step kernels: what a plugin hands the loop's fast path, and their shared tools.
+
+A plugin's ``update()`` is its readable reference and the path every
+third-party plugin takes. A built-in plugin also offers ``kernel()``: the same
+update as a numba function
+
+    step(bus, L, params, state) -> None
+
+that reads its inputs from the step vector ``bus`` and writes its outputs
+into it, at the offsets ``L`` of ``mjforce.compiled.signals.Layout`` (so one compiled
+function serves any n and d), with its parameters and its state in two more
+float64 arrays. When both plugins of a run offer one (and neither's
+``update`` was replaced), the loop calls the kernels instead of ``update()``:
+no Python objects are made per step. The built-in kernels, listed in
+``mjforce.engine.dispatch``, are also fused with the loop's own compiled stages into
+one call a step; any other kernel is called on its own, with the same result.
+
+``terms`` names the model terms the kernel reads from the bus, which the loop
+computes once per control step with Pinocchio and shares: "H" (mass matrix),
+"J" (task rows of the tip Jacobian), "tip" (tip position), "g" (gravity) at
+the measured q, all before the estimator; and "bias", C(q, v) v + g(q) at the
+position and velocity the estimator wrote to Q_MODEL and V_MODEL in its last
+step, computed with the others, before its next step.
+
+Kernels are compiled with numba on first use and cached on disk
+(``cache=True``), so only the first run after an install pays the compilation.
+numba freezes the globals a kernel reads (the signal offsets of
+``mjforce.compiled.signals``, say) and keys its cache on the kernel's own file only, so
+the cache lives in a folder named for a hash of all of mjforce's sources
+(``cache_dir()``): change any of them and every kernel is compiled afresh.
+IEEE arithmetic is kept (no fastmath) so that a kernel and its reference agree
+to rounding; ``error_model="numpy"`` makes a division by zero give inf or NaN,
+which the loop's divergence check reports, instead of raising.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba
+import numpy as np
+
+
+def cache_dir() -> Path:
+    """Where numba keeps mjforce's compiled kernels: <cache>/mjforce/numba-<hash of the sources>,
+    <cache> being NUMBA_CACHE_DIR if set, else XDG_CACHE_HOME or ~/.cache."""
+    package = Path(__file__).resolve().parent.parent  # mjforce/, with its subpackages
+    roots = [package, package.parent / "estimators", package.parent / "controllers"]  # a checkout's plugins too
+    digest = hashlib.sha1()
+    for root in roots:
+        for f in sorted(root.rglob("*.py")) if root.is_dir() else []:
+            digest.update(str(f.relative_to(root)).encode())
+            digest.update(f.read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "mjforce" / f"numba-{digest.hexdigest()[:16]}"
+
+
+numba.config.CACHE_DIR = str(cache_dir())  # before any kernel below is defined
+
+#: the decorator of every per-step kernel
+jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+
+TERMS = frozenset({"H", "J", "tip", "g", "bias"})
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """A plugin's compiled step with its parameters and its state (fresh for each run)."""
+
+    step: Callable[..., None]
+    params: np.ndarray
+    state: np.ndarray
+    terms: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        unknown = set(self.terms) - TERMS
+        if unknown:
+            raise ValueError(f"unknown model terms {sorted(unknown)}; known: {sorted(TERMS)}")
+
+
+@jit
+def solve_into(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) -> None:
+    """x = A^-1 b for a small square A (Gaussian elimination with partial pivoting, no allocation).
+
+    ``work`` holds at least n (n + 1) floats; A and b are not changed.
+    """
+    n = b.shape[0]
+    M = work[: n * (n + 1)].reshape(n, n + 1)
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = A[i, j]
+        M[i, n] = b[i]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[p, c]):
+                p = r
+        if p != c:
+            for j in range(c, n + 1):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            for j in range(c, n + 1):
+                M[r, j] -= f * M[c, j]
+    for i in range(n - 1, -1, -1):
+        s = M[i, n]
+        for j in range(i + 1, n):
+            s -= M[i, j] * x[j]
+        x[i] = s / M[i, i]
+
+
+@jit
+def part(bus: np.ndarray, L: np.ndarray, signal: int, size: int) -> np.ndarray:
+    """The signal's slice of the step vector (a view: writing to it writes the bus)."""
+    a = L[signal]
+    return bus[a : a + size]

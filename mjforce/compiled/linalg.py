@@ -1,0 +1,46 @@
+"""Small dense algebra shared by the plugins' readable references and their compiled kernels.
+
+numpy's reductions (``@``, ``dot``) sum in an order of their own (BLAS, SIMD);
+these sum one term after the other, the order the kernels use, so that a
+plugin's ``update()`` and its kernel agree to the last bit. Without that, the
+stiff contact turns a last-bit difference in a torque into a visible one in
+the contact force within a few hundred steps. The solve is the kernels' own
+compiled Gaussian elimination (``mjforce.compiled.kernel.solve_into``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjforce.compiled.kernel import jit, solve_into
+
+
+@jit
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum_i a_i b_i, term after term."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+@jit
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x, each entry summed term after term."""
+    out = np.empty(A.shape[0])
+    for i in range(A.shape[0]):
+        s = 0.0
+        for j in range(A.shape[1]):
+            s += A[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with A x = b, for a small square, non-singular A."""
+    A = np.ascontiguousarray(A, dtype=float)
+    b = np.ascontiguousarray(b, dtype=float)
+    n = b.shape[0]
+    x = np.empty(n)
+    solve_into(A, b, x, np.empty(n * (n + 1)))
+    return x

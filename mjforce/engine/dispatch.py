@@ -1,0 +1,63 @@
+"""The built-in plugins' kernels by number, so that one compiled call runs a whole control step.
+
+numba can hand one compiled function to another, but a function that takes
+another as an argument is neither cached on disk nor cheap to call (it is
+compiled again in every process, and costs about 9 us a call). So the loop's
+fused step (``mjforce.engine.stages._step``) names its two kernels by their numbers
+in KERNELS, as compile-time constants (numba "literals"): each pair of
+built-in plugins gets its own compiled step holding just those two kernels,
+cached on disk like any other, and a run compiles only the kernels it uses.
+A kernel that is not listed here, a third party's, still runs on the fast
+path, as its own call between the compiled stages. A new built-in kernel is
+added to the tuple.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numba import types
+from numba.core.errors import TypingError
+from numba.extending import overload
+
+from mjforce.controllers.hybrid import _hybrid_step
+from mjforce.controllers.pd import _pd_step
+from mjforce.estimators.baselines import _dirty_derivative_step, _finite_difference_step, _truth_step
+from mjforce.estimators.gpi import _gpi_step
+from mjforce.estimators.levant import _levant_step
+
+#: every built-in kernel, estimators then controllers
+KERNELS = (
+    _gpi_step,
+    _levant_step,
+    _finite_difference_step,
+    _dirty_derivative_step,
+    _truth_step,
+    _hybrid_step,
+    _pd_step,
+)
+NOT_LISTED = -1
+
+
+def number(step: Callable[..., None]) -> int:
+    """The kernel's number in KERNELS, or NOT_LISTED."""
+    return next((i for i, s in enumerate(KERNELS) if s is step), NOT_LISTED)
+
+
+def run(kind: int, bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    """The kernel KERNELS[kind]; in compiled code, kind must be a compile-time constant."""
+    KERNELS[kind](bus, L, params, state)
+
+
+@overload(run)
+def _run(kind, bus, L, params, state):  # no annotations: numba holds this signature to impl's
+    """``run`` in compiled code: the kernel chosen when the caller is compiled, by kind's value."""
+    if not isinstance(kind, types.IntegerLiteral):
+        raise TypingError("dispatch.run needs the kernel's number as a compile-time constant")
+    step = KERNELS[kind.literal_value]
+
+    def impl(kind, bus, L, params, state):
+        step(bus, L, params, state)
+
+    return impl

@@ -1,0 +1,284 @@
+"""The simulation loop: MuJoCo physics, with estimator and controller plugins per control step.
+
+Each control step k, at t_k = k * control_dt, runs the stages of
+``mjforce.engine.stages`` in this order:
+
+1. sensors: MuJoCo is brought to t_k (``mj_forward`` with the torque still
+   held), the truth is read (joint positions and velocities, the contact),
+   and the measurements made from it (positions plus optional noise, the
+   contact force if the scenario has a force sensor);
+2. model terms: H, J, the tip and g at the measured positions (Pinocchio),
+   once, for every stage that reads them;
+3. the estimator updates;
+4. the task gives its references, and the force and normal the controller
+   uses are taken from their sources (sensor or estimator; the known surface
+   or an estimator);
+5. the controller computes the torque;
+6. record: the torque goes through the motor models to MuJoCo, the run is
+   checked (divergence, contact loss), the step is added to the metrics'
+   sums and, one step in ``record_every``, recorded, truth beside every
+   estimate;
+7. verdict: what the checks found, in words; Ctrl-C; whether the run ends;
+8. MuJoCo steps control_dt / physics_dt physics steps with the torque held.
+
+Every stage reads and writes one vector of the step's signals
+(``mjforce.compiled.signals``). The estimator and controller run either their
+``update()`` (the Python path) or their compiled kernels (the fast path,
+``mjforce.compiled.kernel``): the fast path is taken when both plugins offer a kernel,
+unless ``SimConfig.loop`` says otherwise; with two built-in kernels, stages
+3-6 run as one compiled call. The other stages are the same on both paths.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mjforce.compiled.signals import Layout
+from mjforce.engine.metrics import CONTACT_GRACE_S, finish
+from mjforce.engine.stages import FORCE_SOURCES, FUSED, NORMAL_SOURCES, Stages
+from mjforce.instruments.sensors import Actuators, Sensors
+from mjforce.plugins.controller import Controller
+from mjforce.plugins.estimator import Estimator
+from mjforce.world.model import Robot
+from mjforce.world.surface import Surface
+from mjforce.world.task import Task
+
+__all__ = ["CONTACT_GRACE_S", "FORCE_SOURCES", "LOOPS", "NORMAL_SOURCES", "Result", "SimConfig", "Simulation"]
+
+LOOPS = ("auto", "fast", "python")
+#: the stages a profile times, the fused one included (physics too)
+STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record", FUSED, "verdict")
+
+
+#: compiling that takes longer than this is said (a first run, or changed code), s
+COMPILE_NOTICE_S = 2.0
+COMPILE_NOTICE = "compiling kernels (first run only: numba caches them; up to about a minute)"
+#: the run measures its own rate over this long before it says how long it has to go, s
+RATE_AFTER_S = 3.0
+#: a run predicted (mjforce.scenario.budget) or measured to take longer than this says so, s
+LONG_RUN_S = 60.0
+
+
+def duration_text(seconds: float) -> str:
+    """A duration as a person reads it: seconds, minutes or hours."""
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.3g} hours"
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Rates, sources and safety limits of one run (SI).
+
+    Attributes:
+        physics_dt_s: MuJoCo's time step.
+        control_dt_s: control period; a whole multiple of physics_dt_s.
+        duration_s: simulated time.
+        force_source: where the controller's force comes from: "sensor", "estimator", "none".
+        normal_source: where its surface normal comes from: "surface" (known), "estimator", "none".
+        sensors, actuators: the measurement and motor models (``mjforce.instruments.sensors``).
+        seed: seed of the noise generators (one stream per signal).
+        max_joint_velocity_rad_s: a faster joint means the run diverged.
+        record_every: record one control step in this many (long runs); 1 records all.
+        contact_loss_limit_s: in a contact task, this much time out of contact in all (after the
+            first 0.1 s) is reported: a warning, or the end of the run if contact_loss_fails.
+        contact_loss_fails: losing contact that long ends the run with status "contact_lost".
+        t_eval_s: the metrics' window starts here, s.
+        loop: "auto" (the fast path when both plugins have a kernel), "fast" or "python".
+    """
+
+    physics_dt_s: float = 1e-4
+    control_dt_s: float = 1e-3
+    duration_s: float = 10.0
+    force_source: str = "sensor"
+    normal_source: str = "surface"
+    sensors: Sensors = field(default_factory=Sensors)
+    actuators: Actuators = field(default_factory=Actuators)
+    seed: int = 0
+    max_joint_velocity_rad_s: float = 50.0
+    record_every: int = 1
+    contact_loss_limit_s: float = 0.2
+    contact_loss_fails: bool = False
+    t_eval_s: float = 1.0
+    loop: str = "auto"
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_dt_s / self.physics_dt_s)
+
+    @property
+    def steps(self) -> int:
+        """Number of control periods; the run records steps + 1 samples (t = 0 included)."""
+        return round(self.duration_s / self.control_dt_s)
+
+
+@dataclass
+class Result:
+    """A finished (or stopped) run: its time series and how it ended."""
+
+    series: dict[str, np.ndarray]
+    status: str = "ok"  #: "ok", "diverged", "contact_lost", "failed" or "interrupted"
+    reason: str = ""
+    t_end_s: float = 0.0
+    wall_time_s: float = 0.0  #: the loop's wall time, compilation excepted
+    warnings: list[str] = field(default_factory=list)
+    metrics: dict[str, Any] = field(default_factory=dict)  #: from every control step (mjforce.engine.metrics)
+    fast_path: bool = False  #: the plugins ran as compiled kernels
+    compile_s: float = 0.0  #: compiling (or loading) the run's kernels, before the clock of wall_time_s
+
+
+class Simulation:
+    """One closed loop: robot, surface (MuJoCo's), task, estimator and controller."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        surface: Surface | None,
+        task: Task,
+        estimator: Estimator,
+        controller: Controller,
+        config: SimConfig,
+        q0: np.ndarray | None = None,
+        assumed_surface: Surface | None = None,
+    ) -> None:
+        self.robot, self.surface, self.task = robot, surface, task
+        #: the surface the plan and the known-surface normal assume (mjforce.world.surface_error); the
+        #: true one (``surface``) unless the scenario sets a surface error
+        self.assumed_surface = surface if assumed_surface is None else assumed_surface
+        self.estimator, self.controller, self.config = estimator, controller, config
+        m = robot.mj
+        m.opt.timestep = config.physics_dt_s
+        self.data = mujoco.MjData(m)
+        self.q0 = task.reference(0.0).qd if q0 is None else np.asarray(q0, dtype=float)
+        self.dim = surface.dim if surface is not None else 2
+        self.layout = Layout(robot.n, self.dim)
+
+    def series_spec(self) -> dict[str, tuple[tuple[int, ...], type]]:
+        """Every recorded series: (shape of one row, dtype)."""
+        return self.layout.series_spec()
+
+    @property
+    def record_rows(self) -> int:
+        """Rows the run records: one every ``record_every`` control steps, plus the last step."""
+        return self.config.steps // self.config.record_every + 2
+
+    def row_bytes(self) -> int:
+        """Bytes of one recorded row, every series together (the step vector's recorded part)."""
+        return 8 * self.layout.recorded
+
+    def kernels(self) -> tuple[Any, Any]:
+        """The plugins' compiled kernels (fresh state), or (None, None) if either has none."""
+        e, c = self.estimator.compiled(), self.controller.compiled()
+        return (e, c) if e is not None and c is not None else (None, None)
+
+    def run(
+        self,
+        progress: Callable[[int], None] | None = None,
+        stop: Callable[[], bool] | None = None,
+        rows: Callable[[dict[str, np.ndarray], int], None] | None = None,
+        rows_every: int = 0,
+        profile: dict[str, float] | None = None,
+        say: Callable[[str], None] | None = None,
+    ) -> Result:
+        """Run to the end, or until it diverges or ``stop()`` returns True.
+
+        ``progress(k)`` is called every 100 control steps with the step reached.
+        ``say(text)``, if given, is told when compiling the kernels takes a while, and, after the
+        run's first seconds, how long it has to go when that is more than a minute.
+        ``rows(series, j)`` is handed the record's first j rows as series, every ``rows_every``
+        control steps (if > 0) and once at the end: a live recording reads them.
+        ``profile``, if given, receives the seconds spent in each stage (for the benchmark).
+        """
+        cfg, m, d = self.config, self.robot.mj, self.data
+        est_k, ctrl_k = self.kernels() if cfg.loop != "python" else (None, None)
+        if cfg.loop == "fast" and est_k is None:
+            raise ValueError("simulation.loop = 'fast', but a plugin has no compiled kernel")
+        fast = est_k is not None
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = self.q0
+        self.estimator.reset()
+        self.controller.reset()
+        st = Stages(self, fast, est_k, ctrl_k)
+        st.stop = stop
+        named = st.stages()
+        stages = [f for _, f in named]
+        physics = st.physics
+        clock = time.perf_counter
+        spent: dict[str, float] = {}
+        if profile is not None:
+            spent = dict.fromkeys([*(name for name, _ in named), "physics"], 0.0)
+            stages = [_timed(f, spent, name) for name, f in named]
+            physics = _timed(physics, spent, "physics")
+        notice = None
+        if say is not None:  # said only if compiling takes a while: a first run, or changed code
+            notice = threading.Timer(COMPILE_NOTICE_S, say, [COMPILE_NOTICE])
+            notice.daemon = True
+            notice.start()
+        compile_s = st.compile()
+        if notice is not None:
+            notice.cancel()
+        N, k_done = st.N, -1
+        wall0 = clock()
+        told = say is None
+        for k in range(N):
+            try:
+                for stage in stages:
+                    stage(k)
+                k_done = k
+                if st.last:
+                    break
+                if k % 100 == 0:
+                    if progress is not None:
+                        progress(k)
+                    if not told and clock() - wall0 > RATE_AFTER_S:  # the run's own rate, said once
+                        told = True
+                        left = (N - k) * (clock() - wall0) / (k + 1)
+                        if left > LONG_RUN_S:
+                            say(f"about {duration_text(left)} to go at this run's rate (step {k} of {N})")
+                if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
+                    rows(self._series(st, st.rows), st.rows)
+                physics(k)
+            except Exception as e:  # a plugin (or the physics) failed: keep what is recorded
+                st.status, st.reason = "failed", f"{type(e).__name__} at t = {k * cfg.control_dt_s:.4f} s: {e}"
+                break
+        wall = clock() - wall0
+        if progress is not None:
+            progress(k_done)
+        series = self._series(st, st.rows)
+        if rows is not None:
+            rows(series, st.rows)
+        if profile is not None:
+            profile.update(spent)
+        metrics = finish(st.acc, self.robot.n, cfg.t_eval_s, cfg.control_dt_s, self.task.in_contact)
+        return Result(
+            series, st.status, st.reason, k_done * cfg.control_dt_s, wall, st.warnings, metrics, fast, compile_s
+        )
+
+    def _series(self, st: Stages, rows: int) -> dict[str, np.ndarray]:
+        """The first ``rows`` recorded rows as named series (views), with the surface distance."""
+        series = self.layout.series(st.rec[:rows])
+        x = series["x_m"]
+        surf = self.surface
+        series["surface_distance_m"] = surf.distances(x) if surf is not None else np.full(rows, np.nan)
+        return series
+
+
+def _timed(f: Callable[[int], None], spent: dict[str, float], name: str) -> Callable[[int], None]:
+    """f, adding the seconds it takes to spent[name] (the benchmark's breakdown)."""
+    clock = time.perf_counter
+
+    def timed(k: int) -> None:
+        t0 = clock()
+        f(k)
+        spent[name] += clock() - t0
+
+    return timed

@@ -1,0 +1,420 @@
+"""From a checked scenario to a ready ``Simulation``: model, surface, task and plugins.
+
+Every problem that can be found before the run starts is found here, as an
+``InputError`` naming the scenario file and the key: a model file that is
+missing or lacks the tip site or the surface, plugin names that are not
+installed, plugin parameters their Config rejects, task points off the
+surface or out of reach.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mjforce.engine.simulation import SimConfig, Simulation
+from mjforce.errors import InputError
+from mjforce.instruments.sensors import Actuators, Sensors
+from mjforce.plugins import registry
+from mjforce.plugins.controller import ControllerContext
+from mjforce.plugins.estimator import EstimatorContext
+from mjforce.plugins.params import build_config
+from mjforce.scenario.scenario import Scenario
+from mjforce.world import contact, model_error, surface_error
+from mjforce.world.contact import ContactModel
+from mjforce.world.ik import PathIK
+from mjforce.world.model import MODELS_DIR, Robot, load_mjcf, set_joint
+from mjforce.world.surface import Circle, Cylinder, Plane, Sphere, Surface, Surface3
+from mjforce.world.task import ForceProfile, FreeTask, SurfaceTask, Task, TwoLinkIK
+
+
+def _surface3(sc: Scenario) -> Surface3:
+    """The scenario's 3-D surface (surface.kind plane, sphere or cylinder)."""
+    kind = sc["surface.kind"]
+    need = {"plane": ("surface.position", "surface.normal"), "sphere": ("surface.position", "surface.radius"),
+            "cylinder": ("surface.position", "surface.axis", "surface.radius")}[kind]  # fmt: skip
+    for key in need:
+        if sc[key] is None:
+            raise InputError(f"{sc.where(key)}: {key}: a {kind} needs it")
+    try:
+        if kind == "plane":
+            return Plane(sc["surface.position"], sc["surface.normal"])
+        if kind == "sphere":
+            return Sphere(sc["surface.position"], sc["surface.radius"])
+        return Cylinder(sc["surface.position"], sc["surface.axis"], sc["surface.radius"])
+    except ValueError as e:
+        key = "surface.normal" if "normal" in str(e) else "surface.axis" if "axis" in str(e) else "surface.radius"
+        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
+
+
+def load_scene(sc: Scenario) -> Robot:
+    """A URDF robot (robot.name) with its tool and the 3-D surface (mjforce.world.scene)."""
+    from mjforce.world.scene import Tool, compose
+
+    if sc["surface.kind"] == "circle":
+        raise InputError(f"{sc.where('surface.kind')}: surface.kind: a URDF robot needs a plane, sphere or cylinder")
+    if sc["robot.tool_link"] is None:
+        raise InputError(f"{sc.where('robot.tool_link')}: robot.tool_link: missing (the link that carries the tip)")
+    tool = Tool(sc["robot.tool_link"], sc["robot.tool_offset"], sc["robot.tip_radius"])
+    name = sc["robot.name"]
+    beside = sc.source.parent / name if sc.source is not None else None
+    if beside is not None and not Path(name).is_absolute() and beside.is_file():
+        name = str(beside)  # a robot file beside the scenario
+    try:
+        return compose(name, tool, _surface3(sc), sc["model.joint_damping"], sc["model.joint_coulomb"],
+                       sc["surface.friction"])  # fmt: skip
+    except InputError as e:  # "<key>: <problem>" for the scenario's keys, else the robot file's problem
+        msg = str(e)
+        keys = ("model.joint_damping", "model.joint_coulomb", "surface.radius", "robot.tool_link", "robot.tip_radius")
+        key = next((k for k in keys if msg.startswith(k)), None)
+        said = msg if key is not None else f"robot.name: {msg}"
+        raise InputError(f"{sc.where(key or 'robot.name')}: {said}") from None
+
+
+class _Said(InputError):
+    """A problem that already names its file and key (not to be put under model.file)."""
+
+
+#: keys that belong to one kind of robot: a URDF robot's scene, or the MJCF planar arm
+_URDF_ONLY = ("robot.tool_link", "robot.tool_offset", "robot.tip_radius", "surface.position", "surface.normal",
+              "surface.axis", "task.orientation", "task.q_guess")  # fmt: skip
+_MJCF_ONLY = ("model.file", "surface.centre", "task.elbow")
+
+
+def load_model(sc: Scenario) -> Robot:
+    """The model file, with the scenario's surface and friction written into it; or the
+    composed scene of a URDF robot (``load_scene``)."""
+    urdf = sc["robot.name"] is not None
+    for key in _MJCF_ONLY if urdf else _URDF_ONLY:
+        if key in sc.origins:
+            what = "the MJCF planar arm (no robot.name)" if urdf else "a URDF robot (robot.name)"
+            raise InputError(f"{sc.where(key)}: {key}: only for {what}")
+    if urdf:
+        return load_scene(sc)
+    if sc["surface.kind"] != "circle":
+        raise InputError(
+            f"{sc.where('surface.kind')}: surface.kind: the MJCF model carries its circle; "
+            "3-D surfaces go with a URDF robot (robot.name)"
+        )
+    path = sc.model_path()
+    if not path.is_file():
+        beside = f"beside {sc.source.parent} nor " if sc.source is not None else ""
+        raise InputError(
+            f"{sc.where('model.file')}: model.file: {sc['model.file']!r} not found {beside}in {MODELS_DIR}"
+        )
+
+    def edit(spec: mujoco.MjSpec) -> None:
+        joints = [j for j in spec.joints]
+        for key, attr in (
+            ("model.joint_damping", "damping"),
+            ("model.joint_coulomb", "frictionloss"),
+        ):
+            vals = sc[key]
+            if vals is None:
+                continue
+            if len(vals) != len(joints):
+                raise _Said(f"{sc.where(key)}: {key}: {len(vals)} values for {len(joints)} joints")
+            for j, val in zip(joints, vals, strict=True):
+                set_joint(j, attr, val)
+        geom = spec.geom("surface")
+        tip = spec.geom("tip")
+        tip_r = float(tip.size[0]) if tip is not None else 0.0
+        if geom is not None:
+            if sc["surface.centre"] is not None:
+                geom.pos = [*sc["surface.centre"], geom.pos[2]]
+            if sc["surface.radius"] is not None:
+                if sc["surface.radius"] <= tip_r:
+                    raise _Said(f"{sc.where('surface.radius')}: surface.radius: must exceed the tip radius {tip_r:g} m")
+                geom.size = [sc["surface.radius"] - tip_r, *geom.size[1:]]
+        mu = sc["surface.friction"]
+        for pair in spec.pairs:
+            pair.friction = [mu, mu, *pair.friction[2:]]
+            pair.condim = 3 if mu > 0 else 1
+
+    try:
+        return load_mjcf(path, edit=edit)
+    except _Said:
+        raise
+    except InputError as e:
+        raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
+
+
+def build_task(
+    sc: Scenario, robot: Robot, surface: Surface, start: np.ndarray | None = None, end: np.ndarray | None = None
+) -> Task:
+    """The task on ``surface`` from task.start to task.end, or between the points given (a
+    surface error's plan)."""
+    if isinstance(surface, Surface3):
+        return _task3(sc, robot, surface, start, end)
+    try:
+        ik = TwoLinkIK(robot.dynamics, sc["task.elbow"])
+    except ValueError as e:
+        raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
+    start = np.asarray(sc["task.start"] if start is None else start)
+    end = np.asarray(sc["task.end"] if end is None else end)
+    for key, p in (("task.start", start), ("task.end", end)):
+        if not ik.reachable(p):
+            point = ", ".join(f"{float(c):g}" for c in p)
+            raise InputError(f"{sc.where(key)}: {key}: ({point}) m is out of the arm's reach")
+    if sc["task.kind"] == "free":
+        return FreeTask(start, end, sc["task.tf_s"], ik)
+    try:
+        arc = surface.arc(start, end)
+    except ValueError as e:
+        key = "task.start" if "start" in str(e) else "task.end"
+        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
+    prof = sc["force.profile"]
+    force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
+    return SurfaceTask(arc, sc["task.tf_s"], force, ik)
+
+
+def _task3(
+    sc: Scenario, robot: Robot, surface: Surface3, start: np.ndarray | None = None, end: np.ndarray | None = None
+) -> Task:
+    """A path on a 3-D surface, its joints by the inverse kinematics computed ahead."""
+    if sc["task.kind"] != "surface":
+        raise InputError(f"{sc.where('task.kind')}: task.kind: a URDF robot's task is on the surface")
+    pts = {}
+    for key in ("task.start", "task.end"):
+        if len(sc[key]) != 3:
+            raise InputError(f"{sc.where(key)}: {key}: a 3-D surface needs [x, y, z], got {len(sc[key])} numbers")
+        pts[key] = np.asarray(sc[key], dtype=float)
+    if start is not None and end is not None:
+        pts = {"task.start": np.asarray(start, dtype=float), "task.end": np.asarray(end, dtype=float)}
+    try:
+        curve = surface.path(pts["task.start"], pts["task.end"])
+    except ValueError as e:
+        key = "task.start" if "start" in str(e) else "task.end"
+        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
+    guess = sc["task.q_guess"]
+    if guess is None or len(guess) != robot.n:
+        got = "missing" if guess is None else f"{len(guess)} values"
+        raise InputError(f"{sc.where('task.q_guess')}: task.q_guess: {got}; give {robot.n} joint positions, rad")
+    try:
+        ik = PathIK(robot.dynamics, surface, curve, np.asarray(guess), sc["task.orientation"])
+    except ValueError as e:
+        raise InputError(f"{sc.where('task.start')}: task.start/task.end: {e} (see also task.q_guess)") from None
+    prof = sc["force.profile"]
+    force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
+    return SurfaceTask(curve, sc["task.tf_s"], force, ik)
+
+
+def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
+    where = sc.where(f"{kind}.params")
+    try:
+        cls = registry.load(group, sc[f"{kind}.name"])
+    except ValueError as e:
+        raise InputError(f"{sc.where(f'{kind}.name')}: {kind}.name: {e}") from None
+    params = dict(sc[f"{kind}.params"])
+    for k, v in params.items():
+        if isinstance(v, list):
+            params[k] = tuple(v)
+    try:
+        return cls(build_config(cls.Config, params, repr(sc[f"{kind}.name"])), context)
+    except (ValueError, TypeError) as e:
+        msg = str(e)
+        unknown = re.match(r"unknown parameter '([^']+)'", msg)
+        first = msg.split()[0].rstrip(":") if msg else ""
+        fields = {f.name for f in dataclasses.fields(cls.Config)}
+        name = unknown.group(1) if unknown else first if first in fields else ""
+        w = sc.where(f"{kind}.params.{name}") if name else where
+        key = f"{kind}.params.{name}" if name else f"{kind}.params"
+        raise InputError(f"{w}: {key}: {msg}") from None
+
+
+def _per_joint(sc: Scenario, key: str, n: int, default: float) -> tuple[float, ...]:
+    v = sc[key]
+    if v is None:
+        return (default,) * n
+    if len(v) not in (1, n):
+        raise InputError(f"{sc.where(key)}: {key}: {len(v)} values for {n} joints (give one, or one per joint)")
+    return tuple(v) * (n if len(v) == 1 else 1)
+
+
+def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
+    """The sensor and actuator models of the scenario (mjforce.instruments.sensors)."""
+    sensors = Sensors(
+        force_sensor=sc["sensors.force_sensor"],
+        encoder_counts_per_rev=_per_joint(sc, "sensors.encoder_counts_per_rev", n, 0.0),
+        noise=sc["sensors.noise"],
+        position_noise_rad=sc["sensors.position_noise_rad"],
+        force_noise_N=sc["sensors.force_noise_N"],
+        force_bias_N=sc["sensors.force_bias_N"],
+        force_bandwidth_hz=sc["sensors.force_bandwidth_hz"],
+        force_range_N=math.inf if sc["sensors.force_range_N"] is None else sc["sensors.force_range_N"],
+        force_resolution_N=sc["sensors.force_resolution_N"],
+        position_delay_steps=sc["sensors.position_delay_steps"],
+        force_delay_steps=sc["sensors.force_delay_steps"],
+    )
+    actuators = Actuators(
+        torque_limit_Nm=_per_joint(sc, "actuators.torque_limit_Nm", n, math.inf),
+        torque_resolution_Nm=sc["actuators.torque_resolution_Nm"],
+        bandwidth_hz=sc["actuators.bandwidth_hz"],
+        delay_steps=sc["actuators.delay_steps"],
+    )
+    return sensors, actuators
+
+
+def _keyed(sc: Scenario, section: str, e: ValueError) -> InputError:
+    """A ValueError that starts with a key of ``section`` ("radius_scale: ...") as the one-line
+    error naming where that key was set."""
+    key = f"{section}.{str(e).split(':', 1)[0]}"
+    return InputError(f"{sc.where(key)}: {section}.{e}")
+
+
+def surface_error_of(sc: Scenario) -> surface_error.SurfaceError:
+    """The scenario's surface error (mjforce.world.surface_error)."""
+    return surface_error.SurfaceError(
+        offset_m=sc["surface_error.offset_m"],
+        radius_scale=sc["surface_error.radius_scale"],
+        tilt_deg=sc["surface_error.tilt_deg"],
+    )
+
+
+def _planned(sc: Scenario, robot: Robot, surface: Surface) -> tuple[Surface, Task, np.ndarray | None]:
+    """The surface the plan assumes, the task on it, and the start posture (None: the plan's).
+    With a surface error the plan runs on the assumed surface between the points nearest the
+    task's ends, and the tip starts on the true surface (mjforce.world.surface_error)."""
+    err = surface_error_of(sc)
+    if err.exact or sc["task.kind"] != "surface":
+        return surface, build_task(sc, robot, surface), None
+    start, end = np.asarray(sc["task.start"], dtype=float), np.asarray(sc["task.end"], dtype=float)
+    try:
+        plan_surface = surface_error.assumed(surface, start, end, err)
+    except ValueError as e:
+        raise _keyed(sc, "surface_error", e) from None
+    task = build_task(sc, robot, plan_surface, plan_surface.closest_point(start), plan_surface.closest_point(end))
+    q0 = surface_error.start_posture(robot.dynamics, task.reference(0.0).qd, surface.closest_point(start))
+    return plan_surface, task, q0
+
+
+def model_error_of(sc: Scenario) -> model_error.ModelError:
+    """The scenario's model error (mjforce.world.model_error)."""
+    damping, coulomb = sc["model_error.joint_damping"], sc["model_error.joint_coulomb"]
+    return model_error.ModelError(
+        payload_kg=sc["model_error.payload_kg"],
+        payload_offset_m=tuple(sc["model_error.payload_offset_m"]),
+        mass_scale=tuple(sc["model_error.mass_scale"]),
+        inertia_scale=tuple(sc["model_error.inertia_scale"]),
+        com_offset_m=tuple(sc["model_error.com_offset_m"]),
+        joint_damping=None if damping is None else tuple(damping),
+        joint_coulomb=None if coulomb is None else tuple(coulomb),
+    )
+
+
+def _model_error(sc: Scenario, robot: Robot) -> Robot:
+    """The robot with the model its plugins see made to differ from the truth, if the scenario says so."""
+    err = model_error_of(sc)
+    try:
+        model_error.check(err, robot.n)
+        if err.exact:
+            return robot
+        if err.payload_kg:  # the truth carries it (mjforce.world.model_error)
+            model_error.add_payload(robot.mj, robot.tip_site, err.payload_kg, err.payload_offset_m)
+        return dataclasses.replace(robot, dynamics=model_error.perturbed(robot.dynamics, err))
+    except ValueError as e:
+        raise _keyed(sc, "model_error", e) from None
+
+
+def contact_model(sc: Scenario) -> ContactModel:
+    """The scenario's tip-surface contact (mjforce.world.contact)."""
+    return ContactModel(
+        friction=sc["surface.friction"],
+        cone=sc["contact.cone"],
+        impratio=sc["contact.impratio"],
+        noslip_iterations=sc["contact.noslip_iterations"],
+        friction_damping_per_s=sc["contact.friction_damping_per_s"],
+        impedance=sc["contact.impedance"],
+        stiffness_N_per_m=sc["surface.stiffness_N_per_m"],
+        damping_ratio=sc["surface.damping_ratio"],
+    )
+
+
+def plan_inv_masses(robot: Robot, surface: Surface, task: Task, samples: int = 101) -> tuple[float, float]:
+    """The tip's inverse effective normal mass A_nn (1/kg) at the plan's start posture, and its
+    largest value along the plan (``samples`` postures): what a set stiffness is tuned on and
+    what bounds it (mjforce.world.contact)."""
+    qs = task.table(np.linspace(0.0, task.tf, samples)).qd
+    masses = []
+    for q in qs:
+        x = robot.dynamics.tip_position(q)[: surface.dim]
+        masses.append(contact.normal_inv_mass(robot.mj, q, robot.tip_site, surface.normal(x)))
+    return masses[0], max(masses)
+
+
+def _contact(sc: Scenario, robot: Robot, surface: Surface, task: Task) -> None:
+    """Write the scenario's contact model into the robot's MuJoCo model (a set stiffness needs the
+    tip's effective mass along the plan, so this comes after the task)."""
+    pair = contact.pair_of(robot.mj, robot.surface_geom, robot.tip_geom)
+    if pair < 0:
+        return  # a model without the tip-surface pair: nothing to tune
+    cm = contact_model(sc)
+    inv_mass = None
+    if cm.stiffness_N_per_m is not None:
+        inv_mass, lightest = plan_inv_masses(robot, surface, task)
+        limit = contact.stiffness_limit_N_per_m(inv_mass, sc["simulation.physics_dt_s"], lightest, cm.damping_ratio)
+        if cm.stiffness_N_per_m > limit:
+            key = "surface.stiffness_N_per_m"
+            raise InputError(
+                f"{sc.where(key)}: {key}: {cm.stiffness_N_per_m:g} N/m is too stiff to integrate at "
+                f"simulation.physics_dt_s = {sc['simulation.physics_dt_s']:g} s (at most {limit:.3g} N/m); "
+                "leave it unset for the rigid contact"
+            )
+    contact.apply(robot.mj, pair, cm, inv_mass)
+
+
+def build(sc: Scenario) -> Simulation:
+    """Everything a run needs, checked."""
+    robot = load_model(sc)
+    if robot.surface is None:
+        raise InputError(f"{sc.where('model.file')}: model.file: the model has no surface")
+    if isinstance(robot.surface, Circle) and (len(sc["task.start"]) != 2 or len(sc["task.end"]) != 2):
+        key = "task.start" if len(sc["task.start"]) != 2 else "task.end"
+        raise InputError(f"{sc.where(key)}: {key}: the planar arm's points are [x, y]")
+    surface = robot.surface
+    plan_surface, task, q0 = _planned(sc, robot, surface)
+    robot = _model_error(sc, robot)  # after the plan: the kinematics are the truth's either way
+    dt = sc["simulation.control_dt_s"]
+    estimator = _plugin(sc, "estimator", registry.ESTIMATORS, EstimatorContext(robot.dynamics, dt, surface.dim))
+    controller = _plugin(sc, "controller", registry.CONTROLLERS, ControllerContext(robot.dynamics, dt, surface.dim))
+    where = sc.where("controller.force_source")
+    if sc["controller.force_source"] == "estimator" and not type(estimator).estimates_force:
+        raise InputError(
+            f"{where}: controller.force_source: the estimator {sc['estimator.name']!r} does not estimate the force"
+        )
+    if sc["controller.normal_source"] == "estimator" and not type(estimator).estimates_normal:
+        where = sc.where("controller.normal_source")
+        raise InputError(
+            f"{where}: controller.normal_source: the estimator {sc['estimator.name']!r} does not estimate the normal"
+        )
+    if type(controller).needs_force and sc["controller.force_source"] == "none":
+        where = sc.where("controller.force_source")
+        raise InputError(f"{where}: controller.force_source: {sc['controller.name']!r} needs a force")
+    if type(controller).needs_normal and sc["controller.normal_source"] == "none":
+        where = sc.where("controller.normal_source")
+        raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
+    _contact(sc, robot, surface, task)
+    sensors, actuators = _instruments(sc, robot.n)
+    cfg = SimConfig(
+        physics_dt_s=sc["simulation.physics_dt_s"],
+        control_dt_s=dt,
+        duration_s=sc["simulation.duration_s"],
+        force_source=sc["controller.force_source"],
+        normal_source=sc["controller.normal_source"],
+        sensors=sensors,
+        actuators=actuators,
+        seed=sc["seed"],
+        max_joint_velocity_rad_s=sc["simulation.max_joint_velocity_rad_s"],
+        record_every=sc["simulation.record_every"],
+        contact_loss_limit_s=sc["simulation.contact_loss_limit_s"],
+        contact_loss_fails=sc["simulation.contact_loss_fails"],
+        t_eval_s=sc["simulation.t_eval_s"],
+        loop=sc["simulation.loop"],
+    )
+    return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface)

@@ -1,0 +1,260 @@
+"""What a study's ``theory`` key draws: the prediction for each point beside what it measured.
+
+Each theory takes the study and its results (results.csv's rows) and returns
+``Theory``: the rows of theory.csv, lines and curves to draw on the study's figures, the
+extra metrics to plot, and predicted-against-measured pairs for a scatter figure.
+
+- ``gpi-stability`` (mjforce.study.stability): the GPI loop's critical Lambda and damping lines.
+- ``contact-lift`` (mjforce.world.contact): along the plan, the largest lift ratio
+  rho = mu b_f |v_t| / ((1 - d)/d A^ f_n) of the point's contact, the friction at which it
+  reaches 1 (with the point's contact and with MuJoCo's default friction damping), and
+  atan(mu), the tilt of the sliding contact force that the paper's gradient estimate follows.
+- ``model-error`` (mjforce.world.model_error): the GPI force estimate's static bias
+  -n . J^-T (g_truth - g_model), averaged over the plan, against the measured mean.
+- ``surface-error`` (mjforce.world.surface_error): the planned path's RMS distance from the true
+  surface, a floor under the position error (the tip stays on the true surface), and the push
+  along the normal that the hybrid law's unprojected -Kp e1 makes from a plan off the surface.
+- ``stiffness`` (mjforce.world.contact): the stiffest surface the physics step integrates, and the
+  static penetration max(lambda_d) / K against the measured largest penetration.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from mjforce.engine.simulation import Simulation
+    from mjforce.study.study import Study
+
+
+@dataclass
+class Theory:
+    """What a theory adds to a study's outputs.
+
+    Attributes:
+        table: the rows of theory.csv.
+        overlay: for the figures: {"axis": key, "lines": {label: {other axis value: position}},
+            "curves": {metric: {label: (xs, ys)}}} (mjforce.outputs.figures.study_figures).
+        metrics: metrics to plot beside the study's main ones.
+        pairs: (title, x label, y label, [(predicted, measured, label)]) for a scatter figure.
+    """
+
+    table: list[dict[str, Any]]
+    overlay: dict[str, Any] | None = None
+    metrics: tuple[str, ...] = ()
+    pairs: list[tuple[str, str, str, list[tuple[float, float, str]]]] = field(default_factory=list)
+
+
+def _window(sim: Simulation, step_s: float = 0.01) -> np.ndarray:
+    cfg = sim.config
+    return np.arange(cfg.t_eval_s, cfg.duration_s + 1e-9, step_s)
+
+
+def _row(rows: list[dict], index: int) -> dict | None:
+    """The results row of point ``index``, or None if it has none (not finished)."""
+    return next((r for r in rows if r.get("index") == index), None)
+
+
+def _label(p: Any) -> str:
+    from mjforce.study.study import SCENARIO_AXIS
+
+    return ", ".join(f"{k}={v}" if k != SCENARIO_AXIS else str(v) for k, v in p.values.items())
+
+
+def contact_lift(study: Study, rows: list[dict]) -> Theory:
+    from mjforce.scenario.build import build, contact_model
+    from mjforce.world import contact
+
+    table, lines, mus = [], {}, set()
+    lift_own, lift_default = (
+        "predicted lift-off, this contact (rho = 1)",
+        "predicted lift-off, MuJoCo's friction damping",
+    )
+    for p in study.points:
+        sim = build(p.scenario)
+        cm = contact_model(p.scenario)
+        mj, site = sim.robot.mj, sim.robot.tip_site
+        ref = sim.task.table(_window(sim))
+        dyn = sim.robot.dynamics
+        speed = np.array(
+            [np.linalg.norm(dyn.tip_jacobian(q)[: sim.dim] @ v) for q, v in zip(ref.qd, ref.qd_dot, strict=True)]
+        )
+        # the impedance with friction (a frictionless point keeps the model's, but its line is
+        # where friction would lift this contact)
+        d = cm.impedance if cm.impedance is not None else contact.FRICTION_IMPEDANCE
+        a_hat = float(mj.body_invweight0[int(mj.site_bodyid[site]), 0])
+        mu = float(p.scenario["surface.friction"])
+        mus.add(mu)
+        # rho is linear in mu: its largest value along the plan per unit of friction
+        per_mu = max(
+            contact.lift_ratio(1.0, cm.friction_damping_per_s, v, d, a_hat, f)
+            for v, f in zip(speed, ref.force_N, strict=True)
+        )
+        # MuJoCo's own friction damping: the normal row's b = 2 / (d t_c), t_c = 2 dt, d = 0.99
+        b_default = 2.0 / (0.99 * 2.0 * mj.opt.timestep)
+        per_mu_default = max(
+            contact.lift_ratio(1.0, b_default, v, 0.99, a_hat, f) for v, f in zip(speed, ref.force_N, strict=True)
+        )
+        row = {"point": p.index, "case": _label(p), "friction": mu, "predicted_max_rho": mu * per_mu,
+               "predicted_lift": bool(mu * per_mu > 1.0),
+               "predicted_tilt_deg": math.degrees(math.atan(mu))}  # fmt: skip
+        got = _row(rows, p.index)
+        if got is not None:
+            row["simulated_contact_lost_s"] = got.get("contact_lost_s")
+            row["simulated_rms_normal_estimate_error_deg"] = got.get("rms_normal_estimate_error_deg")
+        table.append(row)
+        lines.setdefault(lift_own, {None: 1.0 / per_mu})
+        lines.setdefault(lift_default, {None: 1.0 / per_mu_default})
+    xs = np.linspace(0.0, max(mus), 50)
+    curves = {
+        "rms_normal_estimate_error_deg": {
+            "atan(mu): the sliding force's tilt (eq. 20 follows it)": (xs, np.degrees(np.arctan(xs)))
+        }
+    }
+    overlay = {"axis": "surface.friction", "lines": lines, "curves": curves}
+    return Theory(table, overlay, ("rms_normal_estimate_error_deg", "rms_tangential_position_error_m"))
+
+
+def model_error_bias(study: Study, rows: list[dict]) -> Theory:
+    from mjforce.engine.metrics import failed_or_lost
+    from mjforce.scenario.build import build, load_model, model_error_of
+    from mjforce.study import stability
+    from mjforce.world import model_error
+
+    table, pairs = [], []
+    for p in study.points:
+        sim = build(p.scenario)
+        row: dict[str, Any] = {"point": p.index, "case": _label(p)}
+        got = _row(rows, p.index)
+        if got is not None:
+            row["simulated_mean_force_error_N"] = got.get("mean_force_error_N")
+        if sim.config.force_source != "estimator":  # a measured force: nothing to predict
+            table.append(row)
+            continue
+        err = model_error_of(p.scenario)
+        truth = model_error.with_payload(load_model(p.scenario).dynamics, err.payload_kg, err.payload_offset_m)
+        ref = sim.task.table(_window(sim))
+        normals = np.array([sim.surface.normal(x[: sim.dim]) for x in ref.xd])
+        predicted = model_error.mean_force_bias_N(truth, sim.robot.dynamics, ref.qd, normals)
+        row["predicted_force_estimate_bias_N"] = predicted
+        try:  # the linearised loop with the arm as it is and the observer's model as given
+            gpi, hybrid, source = stability.scheme(sim)
+            dt = sim.config.control_dt_s
+            preds = [stability.predict(sim.robot.dynamics, sim.surface, q, gpi, hybrid, dt, source, plant=truth)
+                     for q in stability.plan_postures(sim)]  # fmt: skip
+            row["predicted_least_damping"] = min(min(m.damping for m in pr.modes) for pr in preds)
+        except ValueError:  # not the GPI scheme: no loop theory
+            pass
+        if got is not None:
+            measured = got.get("mean_force_estimate_error_N")
+            row["simulated_mean_force_estimate_error_N"] = measured
+            if isinstance(measured, float) and not failed_or_lost(got):
+                pairs.append((predicted, measured, _label(p)))
+        table.append(row)
+    scatter = (
+        "GPI force estimate bias from a model error",
+        "predicted -n . J^-T Delta g [N]",
+        "measured mean [N]",
+        pairs,
+    )
+    return Theory(table, None, ("mean_force_estimate_error_N", "mean_force_error_N"), [scatter] if pairs else [])
+
+
+def surface_error_floor(study: Study, rows: list[dict]) -> Theory:
+    from mjforce.scenario.build import build
+
+    table, pairs = [], []
+    for p in study.points:
+        sim = build(p.scenario)
+        ref = sim.task.table(_window(sim))
+        floor = float(np.sqrt(np.mean(sim.surface.distances(ref.xd[:, : sim.dim]) ** 2)))
+        row = {"point": p.index, "case": _label(p), "predicted_position_error_floor_m": floor}
+        # eq. (29)'s -Kp e1 is not projected: a plan off the surface by delta along n pushes the
+        # tip along n with n . J^-T Kp J^-1 n delta at the start, against the force law's lambda_d
+        q0 = sim.task.reference(0.0).qd
+        J = sim.robot.dynamics.tip_jacobian(q0)[: sim.dim]
+        Kp = getattr(sim.controller.config, "Kp", None)
+        if Kp is not None and J.shape[0] == J.shape[1]:
+            n0 = sim.surface.normal(sim.robot.dynamics.tip_position(sim.q0)[: sim.dim])
+            gap = float(sim.surface.distance(sim.task.reference(0.0).xd[: sim.dim]))  # the plan's start
+            K = np.diag(np.broadcast_to(np.asarray(Kp, dtype=float), (sim.robot.n,)))
+            row["predicted_start_push_N"] = gap * float(n0 @ np.linalg.solve(J.T, K @ np.linalg.solve(J, n0)))
+            row["desired_start_force_N"] = sim.task.reference(0.0).force_N
+        got = _row(rows, p.index)
+        if got is not None:
+            row["simulated_rms_position_error_m"] = got.get("rms_position_error_m")
+            row["simulated_rms_tangential_position_error_m"] = got.get("rms_tangential_position_error_m")
+            measured = got.get("rms_position_error_m")
+            if isinstance(measured, float) and got.get("status") == "ok":
+                pairs.append((1e3 * floor, 1e3 * measured, _label(p)))
+        table.append(row)
+    scatter = ("position error against the plan's distance from the true surface",
+               "predicted floor: RMS distance of the plan from MuJoCo's surface [mm]",
+               "measured RMS position error [mm]", pairs)  # fmt: skip
+    return Theory(table, None, ("rms_tangential_position_error_m",), [scatter] if pairs else [])
+
+
+def stiffness(study: Study, rows: list[dict]) -> Theory:
+    from mjforce.scenario.build import build, plan_inv_masses
+    from mjforce.world import contact
+
+    table, limit, stiff = [], None, set()
+    for p in study.points:
+        sim = build(p.scenario)
+        K = float(p.scenario["surface.stiffness_N_per_m"])
+        stiff.add(K)
+        a_start, a_max = plan_inv_masses(sim.robot, sim.surface, sim.task)
+        zeta = float(p.scenario["surface.damping_ratio"])
+        limit = contact.stiffness_limit_N_per_m(a_start, sim.config.physics_dt_s, a_max, zeta)
+        f_max = float(np.max(sim.task.table(_window(sim)).force_N))
+        row = {"point": p.index, "case": _label(p), "stiffness_N_per_m": K, "predicted_static_penetration_m": f_max / K,
+               "stiffness_limit_N_per_m": limit}  # fmt: skip
+        got = _row(rows, p.index)
+        if got is not None:
+            row["simulated_max_penetration_m"] = got.get("max_penetration_m")
+        table.append(row)
+    f_max = max(r["predicted_static_penetration_m"] * r["stiffness_N_per_m"] for r in table)
+    xs = np.geomspace(min(stiff), max(stiff), 50)
+    overlay = {"axis": "surface.stiffness_N_per_m",
+               "lines": {"the stiffest the physics step integrates": {None: limit}},
+               "curves": {"max_penetration_m": {"static: max(lambda_d) / K": (xs, f_max / xs)}}}  # fmt: skip
+    return Theory(table, overlay, ("max_penetration_m",))
+
+
+def gpi_stability(study: Study, rows: list[dict]) -> Theory:
+    from mjforce.study.stability import study_theory
+
+    table, overlay = study_theory(study, rows)
+    return Theory(table, overlay)
+
+
+THEORIES = {
+    "gpi-stability": gpi_stability,
+    "contact-lift": contact_lift,
+    "model-error": model_error_bias,
+    "surface-error": surface_error_floor,
+    "stiffness": stiffness,
+}
+
+
+def run(study: Study, rows: list[dict]) -> Theory:
+    """The study's theory (its ``theory`` key) for these results."""
+    return THEORIES[study.theory](study, rows)
+
+
+def summary(name: str, theory: Theory) -> str:
+    """theory.csv in a few lines."""
+    if name == "gpi-stability":
+        from mjforce.study.sweeps import theory_summary
+
+        return theory_summary(theory.table)
+    lines = [f"theory ({name}) against the points:"]
+    for row in theory.table:
+        said = [f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()
+                if k.startswith(("predicted", "simulated"))]  # fmt: skip
+        lines.append(f"  {row['case']}: " + ", ".join(said))
+    return "\n".join(lines)
