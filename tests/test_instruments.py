@@ -1,4 +1,4 @@
-"""Issue 12: each sensor and actuator effect against its definition (mjforce.instruments.sensors)."""
+"""Issue 12: each sensor and actuator effect against its definition (mjforce.instruments)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import pytest
 
 from mjforce.compiled import signals as S
 from mjforce.compiled.signals import Layout
-from mjforce.instruments.sensors import Actuators, Sensors, apply, command, measure
+from mjforce.instruments.actuators import Actuators, apply, command
+from mjforce.instruments.sensors import Sensors, measure
 from mjforce.scenario.build import build
 from mjforce.scenario.scenario import load
 

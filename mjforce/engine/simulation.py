@@ -41,18 +41,17 @@ import mujoco
 import numpy as np
 
 from mjforce.compiled.signals import Layout
-from mjforce.engine.metrics import CONTACT_GRACE_S, finish
-from mjforce.engine.stages import FORCE_SOURCES, FUSED, NORMAL_SOURCES, Stages
-from mjforce.instruments.sensors import Actuators, Sensors
+from mjforce.engine.config import SimConfig
+from mjforce.engine.metrics import finish
+from mjforce.engine.stages import FUSED, Stages
 from mjforce.plugins.controller import Controller
 from mjforce.plugins.estimator import Estimator
 from mjforce.world.model import Robot
 from mjforce.world.surface import Surface
 from mjforce.world.task import Task
 
-__all__ = ["CONTACT_GRACE_S", "FORCE_SOURCES", "LOOPS", "NORMAL_SOURCES", "Result", "SimConfig", "Simulation"]
+__all__ = ["Result", "Simulation"]
 
-LOOPS = ("auto", "fast", "python")
 #: the stages a profile times, the fused one included (physics too)
 STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record", FUSED, "verdict")
 
@@ -73,52 +72,6 @@ def duration_text(seconds: float) -> str:
     if seconds < 7200:
         return f"{seconds / 60:.0f} min"
     return f"{seconds / 3600:.3g} hours"
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """Rates, sources and safety limits of one run (SI).
-
-    Attributes:
-        physics_dt_s: MuJoCo's time step.
-        control_dt_s: control period; a whole multiple of physics_dt_s.
-        duration_s: simulated time.
-        force_source: where the controller's force comes from: "sensor", "estimator", "none".
-        normal_source: where its surface normal comes from: "surface" (known), "estimator", "none".
-        sensors, actuators: the measurement and motor models (``mjforce.instruments.sensors``).
-        seed: seed of the noise generators (one stream per signal).
-        max_joint_velocity_rad_s: a faster joint means the run diverged.
-        record_every: record one control step in this many (long runs); 1 records all.
-        contact_loss_limit_s: in a contact task, this much time out of contact in all (after the
-            first 0.1 s) is reported: a warning, or the end of the run if contact_loss_fails.
-        contact_loss_fails: losing contact that long ends the run with status "contact_lost".
-        t_eval_s: the metrics' window starts here, s.
-        loop: "auto" (the fast path when both plugins have a kernel), "fast" or "python".
-    """
-
-    physics_dt_s: float = 1e-4
-    control_dt_s: float = 1e-3
-    duration_s: float = 10.0
-    force_source: str = "sensor"
-    normal_source: str = "surface"
-    sensors: Sensors = field(default_factory=Sensors)
-    actuators: Actuators = field(default_factory=Actuators)
-    seed: int = 0
-    max_joint_velocity_rad_s: float = 50.0
-    record_every: int = 1
-    contact_loss_limit_s: float = 0.2
-    contact_loss_fails: bool = False
-    t_eval_s: float = 1.0
-    loop: str = "auto"
-
-    @property
-    def substeps(self) -> int:
-        return round(self.control_dt_s / self.physics_dt_s)
-
-    @property
-    def steps(self) -> int:
-        """Number of control periods; the run records steps + 1 samples (t = 0 included)."""
-        return round(self.duration_s / self.control_dt_s)
 
 
 @dataclass
@@ -169,7 +122,7 @@ class Simulation:
     @property
     def record_rows(self) -> int:
         """Rows the run records: one every ``record_every`` control steps, plus the last step."""
-        return self.config.steps // self.config.record_every + 2
+        return self.config.record_rows
 
     def row_bytes(self) -> int:
         """Bytes of one recorded row, every series together (the step vector's recorded part)."""
@@ -207,7 +160,8 @@ class Simulation:
         d.qpos[:] = self.q0
         self.estimator.reset()
         self.controller.reset()
-        st = Stages(self, fast, est_k, ctrl_k)
+        st = Stages(self.robot, d, self.layout, cfg, self.task, self.surface, self.assumed_surface, self.estimator,
+                    self.controller, (est_k, ctrl_k) if fast else None)  # fmt: skip
         st.stop = stop
         named = st.stages()
         stages = [f for _, f in named]

@@ -1,4 +1,4 @@
-"""Realistic sensors and actuators: what stands between MuJoCo's truth and the plugins.
+"""Realistic sensors: what stands between MuJoCo's truth and the estimator.
 
 The defaults are ideal: today's measurements and torques pass unchanged.
 
@@ -13,15 +13,6 @@ Measured contact force, each control step:
     plus bias, plus noise, saturated to [-range, range], quantized to the resolution;
     then delayed like the positions.
 Before a delayed signal's first sample arrives, the estimator gets the first measurement.
-
-Applied torque, per joint: the torque computed at t_k is applied from t_(k+d) (zero before
-the first one arrives), quantized to the resolution, saturated at the limit, then lags
-behind that target as a first-order system of bandwidth f_a, integrated exactly at the
-physics step h:  tau_applied <- b tau_applied + (1 - b) target,  b = exp(-2 pi f_a h),
-MuJoCo receiving the value at the start of each physics step.
-
-The estimator's "last torque" is the torque the controller commanded: a real robot knows
-what it sent, not what the motor made of it.
 """
 
 from __future__ import annotations
@@ -91,39 +82,8 @@ class Sensors:
         return np.zeros(2 + (self.position_delay_steps + 1) * n + self.force_delay_steps + 1)
 
 
-@dataclass(frozen=True)
-class Actuators:
-    """The joint motors (SI). Attributes: torque_limit_Nm per joint (inf: none),
-    torque_resolution_Nm (0: none), bandwidth_hz (0: the torque is applied at once),
-    delay_steps (control periods between a torque's computation and its application)."""
-
-    torque_limit_Nm: tuple[float, ...] = (math.inf,)
-    torque_resolution_Nm: float = 0.0
-    bandwidth_hz: float = 0.0
-    delay_steps: int = 0
-
-    @property
-    def ideal(self) -> bool:
-        return (
-            all(math.isinf(x) for x in self.torque_limit_Nm)
-            and self.torque_resolution_Nm == 0
-            and self.bandwidth_hz == 0
-            and self.delay_steps == 0
-        )
-
-    def params(self, n: int, physics_dt: float) -> np.ndarray:
-        """[resolution, b, delay, limit per joint (n)]."""
-        b = math.exp(-2 * math.pi * self.bandwidth_hz * physics_dt) if self.bandwidth_hz > 0 else 0.0
-        limit = np.broadcast_to(np.asarray(self.torque_limit_Nm, dtype=float), (n,))
-        return np.concatenate([[self.torque_resolution_Nm, b, self.delay_steps], limit])
-
-    def state(self, n: int) -> np.ndarray:
-        """[steps so far, the applied torque (n), the target (n), ring buffer (delay + 1) x n]."""
-        return np.zeros(1 + 2 * n + (self.delay_steps + 1) * n)
-
-
 @jit
-def _quantize(x: float, step: float) -> float:
+def quantize(x: float, step: float) -> float:
     return x if step <= 0.0 else math.floor(x / step + 0.5) * step  # to the nearest grid point
 
 
@@ -144,7 +104,7 @@ def measure(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarra
     for j in range(n):
         v = q[j]
         if grid[j] > 0.0:
-            v = _quantize(v, grid[j])
+            v = quantize(v, grid[j])
         if b_q != 0.0:
             v += b_q * noise[i, j]
         ring_q[slot, j] = v
@@ -165,47 +125,10 @@ def measure(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarra
         if b_f != 0.0:
             v += b_f * noise[i, n]
         v = min(max(v, -f_range), f_range)
-        v = _quantize(v, f_res)
+        v = quantize(v, f_res)
         slot_f = k % (df + 1)
         ring_f[slot_f] = v
         if k == 0:
             ring_f[:] = v
         bus[L[S.F_MEAS]] = ring_f[(k + 1) % (df + 1)]
     state[0] = k + 1
-
-
-@jit
-def command(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
-    """TAU (computed now) -> the target the motor follows from now on: the torque computed
-    delay steps ago (zero before the first), quantized, saturated."""
-    n = L[S.N_JOINTS]
-    res, d = params[0], int(params[2])
-    limit = params[3 : 3 + n]
-    k = int(state[0])
-    target = state[1 + n : 1 + 2 * n]
-    ring = state[1 + 2 * n : 1 + 2 * n + (d + 1) * n].reshape(d + 1, n)
-    tau = part(bus, L, S.TAU, n)
-    ring[k % (d + 1), :] = tau
-    for j in range(n):
-        v = _quantize(ring[(k + 1) % (d + 1), j], res)  # computed d steps ago; zero before the first
-        target[j] = min(max(v, -limit[j]), limit[j])
-    state[0] = k + 1
-
-
-@jit
-def apply(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray, ctrl: np.ndarray, first: bool) -> None:
-    """The torque MuJoCo gets for the next physics step: the target at once (no bandwidth) or
-    the lag's value, then the lag one physics step on. The first physics step of a control
-    period is recorded as TAU_APPLIED."""
-    n = L[S.N_JOINTS]
-    b = params[1]
-    applied, target = state[1 : 1 + n], state[1 + n : 1 + 2 * n]
-    out = part(bus, L, S.TAU_APPLIED, n)
-    for j in range(n):
-        if b == 0.0:
-            applied[j] = target[j]
-        ctrl[j] = applied[j]
-        if first:
-            out[j] = applied[j]
-        if b != 0.0:
-            applied[j] = b * applied[j] + (1.0 - b) * target[j]

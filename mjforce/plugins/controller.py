@@ -18,23 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from mjforce.plugins.plugin import Plugin, PluginContext
-
-
-@dataclass(frozen=True)
-class Reference:
-    """The task's references at one instant (SI).
-
-    Attributes:
-        qd, qd_dot, qd_ddot: desired joint position (rad), velocity, acceleration.
-        xd: desired tip position in task space, m.
-        force_N: desired contact force lambda_d, N (0 in free motion).
-    """
-
-    qd: np.ndarray
-    qd_dot: np.ndarray
-    qd_ddot: np.ndarray
-    xd: np.ndarray
-    force_N: float
+from mjforce.world.task import Reference
 
 
 @dataclass(frozen=True)

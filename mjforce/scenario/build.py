@@ -18,9 +18,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjforce.engine.simulation import SimConfig, Simulation
+from mjforce.engine.config import SimConfig
+from mjforce.engine.simulation import Simulation
 from mjforce.errors import InputError
-from mjforce.instruments.sensors import Actuators, Sensors
+from mjforce.instruments.actuators import Actuators
+from mjforce.instruments.sensors import Sensors
 from mjforce.plugins import registry
 from mjforce.plugins.controller import ControllerContext
 from mjforce.plugins.estimator import EstimatorContext
@@ -238,7 +240,7 @@ def _per_joint(sc: Scenario, key: str, n: int, default: float) -> tuple[float, .
 
 
 def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
-    """The sensor and actuator models of the scenario (mjforce.instruments.sensors)."""
+    """The sensor and actuator models of the scenario (mjforce.instruments)."""
     sensors = Sensors(
         force_sensor=sc["sensors.force_sensor"],
         encoder_counts_per_rev=_per_joint(sc, "sensors.encoder_counts_per_rev", n, 0.0),

@@ -29,8 +29,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mjforce.engine.config import FORCE_SOURCES, LOOPS, NORMAL_SOURCES
 from mjforce.engine.metrics import MIN_WINDOW_STEPS
-from mjforce.engine.simulation import FORCE_SOURCES, LOOPS, NORMAL_SOURCES
 from mjforce.errors import InputError, did_you_mean
 from mjforce.instruments.sensors import NOISES
 from mjforce.world.contact import CONES

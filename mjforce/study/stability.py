@@ -487,3 +487,17 @@ def _first_crossing(x: np.ndarray, y: np.ndarray, level: float) -> float:
         if y[i - 1] < level <= y[i]:
             return float(x[i - 1] + (level - y[i - 1]) * (x[i] - x[i - 1]) / (y[i] - y[i - 1]))
     return float(x[0]) if y[0] >= level else math.nan
+
+
+def summary(table: list[dict[str, Any]]) -> str:
+    """The gpi-stability theory's theory.csv in a few lines: predicted against simulated, per row."""
+    lines = ["theory (mjforce.study.stability) against the points:"]
+    for row in table:
+        head = ", ".join(f"{k} = {v:g}" for k, v in row.items() if not k.startswith(("predicted", "simulated")))
+        lines.append(
+            f"  {head or 'all points'}: predicted critical Lambda {row['predicted_critical_Lambda']:.3g}; "
+            f"simulated: fails up to {row['simulated_largest_Lambda_failed']:.3g}, misses the targets up to "
+            f"{row['simulated_largest_Lambda_missing_targets']:.3g}, meets them from "
+            f"{row['simulated_smallest_Lambda_meeting_targets_from_on']:.3g} on"
+        )
+    return "\n".join(lines)

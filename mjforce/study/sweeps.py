@@ -305,20 +305,6 @@ def seed_stats(rows: list[dict[str, Any]], axes: list[str]) -> list[dict[str, An
     return out
 
 
-def theory_summary(table: list[dict[str, Any]]) -> str:
-    """theory.csv in a few lines: predicted against simulated, per row."""
-    lines = ["theory (mjforce.study.stability) against the points:"]
-    for row in table:
-        head = ", ".join(f"{k} = {v:g}" for k, v in row.items() if not k.startswith(("predicted", "simulated")))
-        lines.append(
-            f"  {head or 'all points'}: predicted critical Lambda {row['predicted_critical_Lambda']:.3g}; "
-            f"simulated: fails up to {row['simulated_largest_Lambda_failed']:.3g}, misses the targets up to "
-            f"{row['simulated_largest_Lambda_missing_targets']:.3g}, meets them from "
-            f"{row['simulated_smallest_Lambda_meeting_targets_from_on']:.3g} on"
-        )
-    return "\n".join(lines)
-
-
 def write_study(study: Study, path: Path) -> None:
     """study.toml: the study as run, with every point (an array of tables)."""
     from mjforce.study.study import _literal

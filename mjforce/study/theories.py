@@ -249,9 +249,9 @@ def run(study: Study, rows: list[dict]) -> Theory:
 def summary(name: str, theory: Theory) -> str:
     """theory.csv in a few lines."""
     if name == "gpi-stability":
-        from mjforce.study.sweeps import theory_summary
+        from mjforce.study import stability
 
-        return theory_summary(theory.table)
+        return stability.summary(theory.table)
     lines = [f"theory ({name}) against the points:"]
     for row in theory.table:
         said = [f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()

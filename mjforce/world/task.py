@@ -25,10 +25,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.plugins.controller import Reference
 from mjforce.world.dynamics import Dynamics
 from mjforce.world.ik import PathIK
 from mjforce.world.surface import Arc, Curve
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The task's references at one instant (SI).
+
+    Attributes:
+        qd, qd_dot, qd_ddot: desired joint position (rad), velocity, acceleration.
+        xd: desired tip position in task space, m.
+        force_N: desired contact force lambda_d, N (0 in free motion).
+    """
+
+    qd: np.ndarray
+    qd_dot: np.ndarray
+    qd_ddot: np.ndarray
+    xd: np.ndarray
+    force_N: float
 
 
 def quintic(t: np.ndarray | float, tf: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

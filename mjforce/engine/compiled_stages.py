@@ -1,0 +1,298 @@
+"""The compiled stages of one control step (numba), over the run's memory.
+
+The stages of ``mjforce.engine.stages`` call these functions: this module holds
+what compiles, that one what orchestrates (MuJoCo's and Pinocchio's calls, the
+plugins' Python path, the verdict in words). Each function takes the run's memory
+as two vectors (``mjforce.compiled.arena``: the arena of the run's own arrays,
+its parts below, and one view of MuJoCo's data), because each array handed to a
+compiled function costs about 0.09 us a call. With two built-in plugins,
+``fused`` runs the model terms, the estimator, the sources, the controller and
+the record as one call (the same functions in the same order, so the result is
+the same to the bit: tests/test_fast_path.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numba
+import numpy as np
+
+from mjforce.compiled import signals as S
+from mjforce.compiled.arena import Arena, pack, piece
+from mjforce.compiled.kernel import Kernel, jit, part
+from mjforce.engine import dispatch
+from mjforce.engine.config import FORCE_SOURCES, NORMAL_SOURCES, SimConfig
+from mjforce.engine.metrics import CONTACT_GRACE_S, accumulate, accumulator
+from mjforce.instruments.actuators import apply, command
+from mjforce.instruments.sensors import measure
+from mjforce.world.surface import Surface, unit_normal
+
+# the arena's parts (``mjforce.compiled.arena``), in this order
+# (SURFACE is MuJoCo's, for the truth; ASSUMED the one the known-surface normal assumes)
+(BUS, SURFACE, SENSORS, SENSOR_STATE, ACTUATORS, ACTUATOR_STATE, ACC, LOSS, COUNTS, CONTACT, SETTINGS,
+ EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE, ASSUMED) = range(16)  # fmt: skip
+N_PARTS = 16
+#: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
+MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_SENSOR = range(N_PARTS + 1, N_PARTS + 7)
+#: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
+DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE = range(8)
+
+
+@jit
+def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise: np.ndarray, k: int, i: int) -> None:
+    """MuJoCo's truth into the step vector and the true normal at MuJoCo's tip point; then
+    what the estimator sees, through the sensor models (``mjforce.instruments.sensors.measure``). The
+    contact is MuJoCo's contact sensor's data (``mjforce.world.model.CONTACT_SENSOR_DATA``: found,
+    the contact-frame force, dist), or the same filled in from the contact list (CONTACT)."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    contact = mj[A[MJ_SENSOR] : A[MJ_SENSOR] + 5] if s[FROM_SENSOR] != 0.0 else piece(arena, A, CONTACT)
+    bus[L[S.T]] = k * s[DT]
+    active = contact[0] > 0.0
+    bus[L[S.F]] = contact[1] if active else 0.0
+    bus[L[S.PENETRATION]] = -contact[4] if active else 0.0
+    bus[L[S.IN_CONTACT]] = 1.0 if active else 0.0
+    q, qdot = part(bus, L, S.Q, n), part(bus, L, S.QDOT, n)
+    for j in range(n):
+        q[j], qdot[j] = mj[A[MJ_QPOS] + j], mj[A[MJ_QVEL] + j]
+    x = part(bus, L, S.X, d)
+    for a in range(d):
+        x[a] = mj[A[MJ_TIP] + a]
+    joints = part(bus, L, S.JOINTS, 3 * n)
+    for j in range(3 * n):
+        joints[j] = mj[A[MJ_ANCHORS] + j]
+    surface = piece(arena, A, SURFACE)
+    unit_normal(surface, x, part(bus, L, S.NORMAL, d))
+    measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
+
+
+@jit
+def terms(
+    bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np.ndarray, g: np.ndarray, bias: np.ndarray
+) -> None:
+    """Pinocchio's terms into the step vector (those given: an empty array is a term not asked
+    for): H with its lower triangle from the upper (as Dynamics.mass_matrix), the tip
+    Jacobian's d task rows, the tip's d coordinates, g, and C(q, v) v + g(q) at the estimator's
+    (Q_MODEL, V_MODEL)."""
+    n, d = L[S.N_JOINTS], L[S.DIM]
+    if H.size:
+        out = part(bus, L, S.H, n * n).reshape(n, n)
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = H[i, j] if j >= i else H[j, i]
+    if J.size:
+        out = part(bus, L, S.J, d * n).reshape(d, n)
+        for a in range(d):
+            for j in range(n):
+                out[a, j] = J[a, j]
+    if tip.size:
+        part(bus, L, S.TIP, d)[:] = tip[:d]
+    if g.size:
+        part(bus, L, S.G, n)[:] = g
+    if bias.size:
+        part(bus, L, S.BIAS, n)[:] = bias
+
+
+@jit
+def terms_in(
+    arena: np.ndarray,
+    A: np.ndarray,
+    L: np.ndarray,
+    H: np.ndarray,
+    J: np.ndarray,
+    tip: np.ndarray,
+    g: np.ndarray,
+    bias: np.ndarray,
+) -> None:
+    terms(piece(arena, A, BUS), L, H, J, tip, g, bias)
+
+
+@jit
+def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i: int) -> None:
+    """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
+    force and normal the controller uses, from the source the scenario names: force 0 sensor,
+    1 estimator, 2 none; normal 0 surface (at the model's tip), 1 estimator, 2 none."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    d = L[S.DIM]
+    a = L[S.QD]
+    for c in range(refs.shape[1]):
+        bus[a + c] = refs[i, c]
+    fm = s[FORCE_MODE]
+    bus[L[S.F_USED]] = bus[L[S.F_MEAS]] if fm == 0.0 else bus[L[S.F_HAT]] if fm == 1.0 else np.nan
+    out = part(bus, L, S.NORMAL_USED, d)
+    if s[NORMAL_MODE] == 0.0:
+        unit_normal(piece(arena, A, ASSUMED), part(bus, L, S.TIP, d), out)
+    elif s[NORMAL_MODE] == 1.0:
+        out[:] = part(bus, L, S.NORMAL_HAT, d)
+    else:
+        out[:] = np.nan
+
+
+#: what post returns: nothing to say, a state or estimate not finite, a joint too fast, the
+#: contact lost for the limit's length (the first time), MuJoCo's clock set back (it resets the
+#: data on a bad state)
+OK, NOT_FINITE, TOO_FAST, CONTACT_LOST, RESET = 0, 1, 2, 3, 4
+
+
+@jit
+def post(
+    bus: np.ndarray,
+    L: np.ndarray,
+    acc: np.ndarray,
+    t_eval_s: float,
+    vmax: float,
+    loss: np.ndarray,
+    ctrl: np.ndarray,
+    ideal_actuators: bool,
+    rec: np.ndarray,
+    rows: np.ndarray,
+    mujoco_time: float,
+    physics_dt: float,
+) -> int:
+    """After the controller: the divergence checks, the time out of contact, the torque to
+    MuJoCo (with ideal actuators) and as the estimator's "last torque", the metrics' sums.
+    loss = [seconds out of contact, limit s, contact task, dt s, already said]."""
+    n = L[S.N_JOINTS]
+    q, qdot, tau, qhat = (
+        part(bus, L, S.Q, n),
+        part(bus, L, S.QDOT, n),
+        part(bus, L, S.TAU, n),
+        part(bus, L, S.QDOT_HAT, n),
+    )
+    code = OK
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(qdot[j]) and math.isfinite(tau[j]) and math.isfinite(qhat[j])):
+            code = NOT_FINITE
+        elif abs(qdot[j]) > vmax and code == OK:
+            code = TOO_FAST
+    if code == OK and abs(mujoco_time - bus[L[S.T]]) > 0.5 * physics_dt:
+        code = RESET
+    if loss[2] != 0.0 and bus[L[S.T]] >= CONTACT_GRACE_S and bus[L[S.IN_CONTACT]] == 0.0:
+        loss[0] += loss[3]  # counted like the metric contact_lost_s
+        if loss[0] >= loss[1] - 1e-12 and loss[4] == 0.0 and code == OK:
+            loss[4] = 1.0
+            code = CONTACT_LOST
+    prev, applied = part(bus, L, S.TAU_PREV, n), part(bus, L, S.TAU_APPLIED, n)
+    for j in range(n):
+        prev[j] = tau[j]  # what the estimator will know was commanded
+        if ideal_actuators:  # else the physics stage applies it through the actuator models
+            ctrl[j] = tau[j]
+            applied[j] = tau[j]
+    accumulate(bus, L, acc, t_eval_s)
+    # one step in rows[1] into the record (rows[0]: rows so far; rows[2]: the step's index);
+    # the step that ends a run is recorded by the loop, which knows it ends
+    if int(rows[2]) % int(rows[1]) == 0:
+        rec[int(rows[0]), :] = bus[: L[S.RECORDED]]
+        rows[0] += 1
+    rows[2] += 1
+    return code
+
+
+@jit
+def record(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, rec: np.ndarray, mujoco_time: float) -> int:
+    """After the controller: the torque through the motor models (unless ideal), then ``post``."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    n = L[S.N_JOINTS]
+    ctrl = mj[A[MJ_CTRL] : A[MJ_CTRL] + n]
+    ideal = s[IDEAL] != 0.0
+    if not ideal:
+        act, act_state = piece(arena, A, ACTUATORS), piece(arena, A, ACTUATOR_STATE)
+        command(bus, L, act, act_state)
+        apply(bus, L, act, act_state, ctrl, True)
+    return post(bus, L, piece(arena, A, ACC), s[T_EVAL], s[VMAX], piece(arena, A, LOSS), ctrl, ideal, rec,
+                 piece(arena, A, COUNTS), mujoco_time, s[PHYSICS_DT])  # fmt: skip
+
+
+@jit
+def fused(
+    est_kind: int,
+    ctrl_kind: int,
+    arena: np.ndarray,
+    A: np.ndarray,
+    L: np.ndarray,
+    mj: np.ndarray,
+    refs: np.ndarray,
+    rec: np.ndarray,
+    H: np.ndarray,
+    J: np.ndarray,
+    tip: np.ndarray,
+    g: np.ndarray,
+    bias: np.ndarray,
+    i: int,
+    mujoco_time: float,
+) -> int:
+    """The fused stages of two built-in plugins (their numbers in ``dispatch.KERNELS``, compiled
+    in as constants: ``fused_step``), in the loop's order: the model terms into the step vector,
+    the estimator, the sources, the controller, the record; returns post's code."""
+    bus = piece(arena, A, BUS)
+    terms(bus, L, H, J, tip, g, bias)
+    dispatch.run(est_kind, bus, L, piece(arena, A, EST_PARAMS), piece(arena, A, EST_STATE))
+    sources(arena, A, L, refs, i)
+    dispatch.run(ctrl_kind, bus, L, piece(arena, A, CTRL_PARAMS), piece(arena, A, CTRL_STATE))
+    return record(arena, A, L, mj, rec, mujoco_time)
+
+
+def types_of(*args: object) -> tuple:
+    """numba's types of the arguments."""
+    return tuple(numba.typeof(a) for a in args)
+
+
+def entry_point(f: numba.core.registry.CPUDispatcher, types: tuple) -> Callable[..., object]:
+    """f compiled for exactly these argument types (or loaded from numba's cache), as the compiled
+    function itself: called with arguments of those types, it skips numba's dispatch (~0.2 us a
+    call), and checks nothing, so the caller keeps the types (``Stages.step`` checks them twice)."""
+    f.compile(types)
+    return f.overloads[types].entry_point
+
+
+def fused_step(est_kind: int, ctrl_kind: int, args: tuple) -> Callable[..., int]:
+    """``fused`` for this pair of kernels (compile-time constants) and these arguments: called
+    with (est_kind, ctrl_kind, *args)."""
+    literals = (numba.types.literal(est_kind), numba.types.literal(ctrl_kind))
+    return entry_point(fused, (*literals, *types_of(*args)))
+
+
+def run_arena(
+    layout_new: np.ndarray,
+    cfg: SimConfig,
+    n: int,
+    surface: Surface | None,
+    assumed: Surface | None,
+    contact_task: bool,
+    from_sensor: bool,
+    estimator: Kernel | None,
+    controller: Kernel | None,
+) -> Arena:
+    """The run's own arrays as the arena's parts, in the order of the part indices above: the
+    step vector, the surfaces' kernel parameters (-1: none), the instruments' parameters and
+    states, the metrics' sums, the contact-loss clock, the record's counters, the contact
+    read from the contact list, the settings, and the kernels' parameters and states (empty on
+    the Python path)."""
+    settings = np.zeros(8)
+    settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE]] = (
+        cfg.control_dt_s, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(cfg.actuators.ideal), cfg.physics_dt_s,
+        float(from_sensor), FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source),
+    )  # fmt: skip
+    none = np.zeros(0)
+    return pack(
+        [
+            layout_new,
+            surface.kernel_params() if surface is not None else np.array([-1.0]),
+            cfg.sensors.params(n, cfg.control_dt_s),
+            cfg.sensors.state(n),
+            cfg.actuators.params(n, cfg.physics_dt_s),
+            cfg.actuators.state(n),
+            accumulator(n),
+            [0.0, cfg.contact_loss_limit_s, float(contact_task), cfg.control_dt_s, 0.0],
+            [0.0, cfg.record_every, 0.0],  # rows recorded, record_every, steps
+            np.zeros(5),
+            settings,
+            estimator.params if estimator is not None else none,
+            estimator.state if estimator is not None else none,
+            controller.params if controller is not None else none,
+            controller.state if controller is not None else none,
+            assumed.kernel_params() if assumed is not None else np.array([-1.0]),
+        ]
+    )

@@ -1,0 +1,66 @@
+"""The settings of one run of the loop: rates, sources, instruments and safety limits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mjforce.instruments.actuators import Actuators
+from mjforce.instruments.sensors import Sensors
+
+#: how the estimator and controller run: "auto" (the fast path when both have a kernel), or one
+LOOPS = ("auto", "fast", "python")
+#: where the controller's force comes from
+FORCE_SOURCES = ("sensor", "estimator", "none")
+#: where its surface normal comes from: the (assumed) surface, the estimator, none
+NORMAL_SOURCES = ("surface", "estimator", "none")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Rates, sources and safety limits of one run (SI).
+
+    Attributes:
+        physics_dt_s: MuJoCo's time step.
+        control_dt_s: control period; a whole multiple of physics_dt_s.
+        duration_s: simulated time.
+        force_source: where the controller's force comes from: "sensor", "estimator", "none".
+        normal_source: where its surface normal comes from: "surface" (known), "estimator", "none".
+        sensors, actuators: the measurement and motor models (``mjforce.instruments``).
+        seed: seed of the noise generators (one stream per signal).
+        max_joint_velocity_rad_s: a faster joint means the run diverged.
+        record_every: record one control step in this many (long runs); 1 records all.
+        contact_loss_limit_s: in a contact task, this much time out of contact in all (after the
+            first 0.1 s) is reported: a warning, or the end of the run if contact_loss_fails.
+        contact_loss_fails: losing contact that long ends the run with status "contact_lost".
+        t_eval_s: the metrics' window starts here, s.
+        loop: "auto" (the fast path when both plugins have a kernel), "fast" or "python".
+    """
+
+    physics_dt_s: float = 1e-4
+    control_dt_s: float = 1e-3
+    duration_s: float = 10.0
+    force_source: str = "sensor"
+    normal_source: str = "surface"
+    sensors: Sensors = field(default_factory=Sensors)
+    actuators: Actuators = field(default_factory=Actuators)
+    seed: int = 0
+    max_joint_velocity_rad_s: float = 50.0
+    record_every: int = 1
+    contact_loss_limit_s: float = 0.2
+    contact_loss_fails: bool = False
+    t_eval_s: float = 1.0
+    loop: str = "auto"
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_dt_s / self.physics_dt_s)
+
+    @property
+    def steps(self) -> int:
+        """Number of control periods; the run records steps + 1 samples (t = 0 included)."""
+        return round(self.duration_s / self.control_dt_s)
+
+    @property
+    def record_rows(self) -> int:
+        """Rows the run records: one every ``record_every`` control steps, plus the last step."""
+        return self.steps // self.record_every + 2
