@@ -35,11 +35,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import Kernel, jit, part
-from mjforce.compiled.linalg import dot, matvec
-from mjforce.plugins.controller import ControlInput, Controller, ControllerContext
-from mjforce.plugins.params import per_joint, positive, positive_number
+from mjforce.plugins import (
+    ControlInput,
+    Controller,
+    ControllerContext,
+    Kernel,
+    dot,
+    jit,
+    matvec,
+    part,
+    per_joint,
+    positive,
+    positive_number,
+)
+from mjforce.plugins import signals as S
 
 
 @dataclass(frozen=True)

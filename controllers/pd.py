@@ -9,10 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import Kernel, jit, part
-from mjforce.plugins.controller import ControlInput, Controller, ControllerContext
-from mjforce.plugins.params import per_joint, positive
+from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, jit, part, per_joint, positive
+from mjforce.plugins import signals as S
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import Kernel, jit, part
-from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.plugins.params import positive_number
+from mjforce.plugins import Estimate, Estimator, EstimatorContext, Kernel, Measurement, jit, part, positive_number
+from mjforce.plugins import signals as S
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,9 @@ model leaves out, e.g. Coulomb friction),
     z^_p'  = lambda_0 q~_1                                           (17)
 
 with N^ = C(q_1, q^_2) q^_2 + D q^_2 + g(q_1) (eq. 13 uses the estimated
-velocity; docs/design.md, "Choices where the paper is silent"). The gains are the coefficients of a Hurwitz polynomial
-s^{p+2} + lambda_{p+1} s^{p+1} + ... + lambda_0, by default (s + Lambda)^{p+2}.
+velocity; docs/design.md, "The paper's equations as implemented"). The gains
+are the coefficients of a Hurwitz polynomial s^{p+2} + lambda_{p+1} s^{p+1} + ... +
+lambda_0, by default (s + Lambda)^{p+2}.
 
 Force (eq. 19): lambda^ = || J^-T(q_1) H(q_1) z^_1 ||.
 Surface gradient (eq. 20): d/dt J^_phix^T = gamma / (lambda^ + epsilon) Q^_x J^-T H z^_1,
@@ -57,11 +58,25 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import Kernel, jit, part, solve_into
-from mjforce.compiled.linalg import dot, matvec, solve
-from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.plugins.params import flag, floats, per_joint, positive, positive_number
+from mjforce.plugins import (
+    Estimate,
+    Estimator,
+    EstimatorContext,
+    Kernel,
+    Measurement,
+    dot,
+    flag,
+    floats,
+    jit,
+    matvec,
+    part,
+    per_joint,
+    positive,
+    positive_number,
+    solve,
+    solve_into,
+)
+from mjforce.plugins import signals as S
 
 #: the most extended states: beyond it (s + Lambda)^(p+2) has coefficients that span so many
 #: decades that the observer's discretisation loses its precision

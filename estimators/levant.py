@@ -7,7 +7,7 @@ Per joint, with f(t) the measured position and v_{-1} = f,
     zdot_k = -lambda_0 L sign(z_k - v_{k-1}),
 
 so that z_i -> f^(i) in finite time when |f^(k+1)| <= L. The paper's eq. (24)
-prints the exponent (k+1)/k; that is a typo (docs/design.md, "Choices where the paper is silent"): the homogeneous
+prints the exponent (k+1)/k; that is a typo (docs/design.md, "The paper's equations as implemented"): the homogeneous
 exponent is (k-i)/(k+1-i).
 
 Discrete time, step tau = the control period, sample f_j = f(t_j):
@@ -29,14 +29,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import Kernel, jit, part
-from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, Measurement
-from mjforce.plugins.params import per_joint, positive
+from mjforce.plugins import Estimate, Estimator, EstimatorContext, Kernel, Measurement, jit, part, per_joint, positive
+from mjforce.plugins import signals as S
 
 #: Levant (2003)'s recommended lambda_0 .. lambda_5
 LEVANT_2003 = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
-#: a newer recommended recursive set, lambda_0 .. lambda_7 (docs/design.md, "Choices where the paper is silent")
+#: a newer recommended recursive set, lambda_0 .. lambda_7 (docs/design.md, "The paper's equations as implemented")
 NEWER = (1.1, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0, 12.0)
 GAIN_SETS = {"levant2003": LEVANT_2003, "newer": NEWER}
 

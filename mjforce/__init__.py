@@ -1,7 +1,7 @@
 """mjforce: hybrid position/force control of robots in contact, on MuJoCo ground truth.
 
-The Python API (``mjforce.api``): ``load``, ``run``, ``compare``, ``sweep``, ``Run``,
-``InputError``; for plugin authors, ``mjforce.plugins``.
+The Python API (``mjforce.api``): ``load``, ``run``, ``compare``, ``sweep``, ``check``, ``build``,
+``Run``, ``InputError``; for plugin authors, ``mjforce.plugins``.
 """
 
 from typing import Any
@@ -9,8 +9,8 @@ from typing import Any
 from mjforce.engine.mujoco_warnings import install as _install_mujoco_warnings
 
 __version__ = "0.1.0"
-__all__ = ["InputError", "Run", "__version__", "compare", "load", "run", "sweep"]
-_API = {"InputError", "Run", "compare", "load", "run", "sweep"}
+__all__ = ["InputError", "Run", "__version__", "build", "check", "compare", "load", "run", "sweep"]
+_API = {"InputError", "Run", "build", "check", "compare", "load", "run", "sweep"}
 
 
 def __getattr__(name: str) -> Any:

@@ -6,6 +6,7 @@
     r = mjforce.run("paper-levant", out="runs/lev")   # the same outputs as ``mjforce run``
     runs = mjforce.compare(["paper-gpi", "paper-levant"], out="runs/paper")
     rows = mjforce.sweep("gpi-rate", out="runs/gpi-rate")
+    pairs = mjforce.check(["paper-gpi", "my.toml"])   # load and build, to find problems first
 
 Overrides (``set``) are a dict of dotted keys to Python values, or ``mjforce run``'s
 "key=value" strings. Errors are the CLI's: ``InputError`` with the same one-line message.
@@ -14,17 +15,21 @@ The command line (``mjforce.cli``) calls these functions' parts; runs are the sa
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mjforce.errors import InputError
 from mjforce.scenario.scenario import Scenario
 
-__all__ = ["InputError", "Run", "compare", "load", "run", "sweep"]
+if TYPE_CHECKING:
+    from mjforce.engine.simulation import Simulation
+    from mjforce.outputs.recording import Recorder
+
+__all__ = ["InputError", "Run", "build", "check", "compare", "load", "run", "sweep"]
 
 Overrides = Mapping[str, Any] | Sequence[str] | None
 
@@ -87,46 +92,99 @@ class Run:
         return pd.DataFrame(cols).set_index("t_s")
 
 
-def run(scenario: Scenario | str | Path, out: str | Path | None = None, *, set: Overrides = None,
-        force: bool = False) -> Run:  # fmt: skip
+def run(
+    scenario: Scenario | str | Path,
+    out: str | Path | None = None,
+    *,
+    set: Overrides = None,
+    force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+    say: Callable[[str], None] | None = None,
+    recorder: Recorder | None = None,
+    simulation: Simulation | None = None,
+) -> Run:
     """Run a scenario (a loaded one, or a name or file with ``set``). With ``out``, write the
-    files ``mjforce run`` writes there (``force`` to write into an existing folder)."""
-    from mjforce.scenario.build import build
+    files ``mjforce run`` writes there (``force`` to write into an existing folder).
 
-    sc = scenario if isinstance(scenario, Scenario) else load(scenario, set)
-    return _run_built(sc, build(sc), out, force)
-
-
-def _run_built(sc: Scenario, sim: Any, out: str | Path | None, force: bool) -> Run:
-    """``run`` for a scenario already built (compare builds every one first, to check them)."""
+    Optional hooks: ``progress(step, steps)`` every 100 control steps; ``stop()`` asked each
+    step, True ends the run as "interrupted" (what is recorded is kept); ``say(text)`` told of
+    a slow first compile and of a long run's time to go; ``recorder`` (with ``out``) a Rerun
+    recording (``mjforce.outputs.recording.Recorder``) the run is logged into; ``simulation``
+    the scenario already built (``check``), not built again."""
     from mjforce.outputs.files import run_metrics, run_scenario
 
+    sc = scenario if isinstance(scenario, Scenario) else load(scenario, set)
+    sim = build(sc) if simulation is None else simulation
     if out is not None:
-        o = run_scenario(sc, Path(out), force=force, sim=sim)
+        o = run_scenario(sc, Path(out), force=force, progress=progress, stop=stop, recorder=recorder, sim=sim, say=say)
         return Run(sc, o.metrics["status"], o.metrics, o.result.series, o.metrics["warnings"], Path(out), o)
-    result = sim.run()
+    if recorder is not None:
+        raise ValueError("run: a recorder needs an output folder (out)")
+    steps = sim.config.steps
+    result = sim.run(progress=(lambda k: progress(k, steps)) if progress else None, stop=stop, say=say)
     metrics = run_metrics(sc, sim, result)
     return Run(sc, result.status, metrics, result.series, metrics["warnings"])
 
 
-def compare(scenarios: Iterable[Scenario | str | Path], out: str | Path | None = None, *, set: Overrides = None,
-            force: bool = False) -> dict[str, Run]:  # fmt: skip
-    """Run several scenarios (the same overrides for each), by name. With ``out``, each run's
-    files in ``out/<name>`` and comparison.md/csv beside them."""
-    from mjforce.outputs.files import prepare_folder, write_comparison
-    from mjforce.scenario.build import build
+def build(scenario: Scenario) -> Simulation:
+    """A loaded scenario as a runnable ``Simulation``: every check that can be made before a
+    run (model, surface, task, plugins and their parameters) made, an ``InputError`` if one fails."""
+    from mjforce.scenario.build import build as build_simulation
 
-    loaded = [s if isinstance(s, Scenario) else load(s, set) for s in scenarios]
+    return build_simulation(scenario)
+
+
+def check(scenarios: Iterable[Scenario | str | Path], set: Overrides = None) -> list[tuple[Scenario, Simulation]]:
+    """Load (with ``set``) and build several scenarios, as ``compare`` does before it runs any:
+    an ``InputError`` naming the scenario a problem is in, and one if two share a name."""
+    loaded = []
+    for s in scenarios:
+        if isinstance(s, Scenario):
+            loaded.append(s)
+            continue
+        try:
+            loaded.append(load(s, set))
+        except InputError as e:  # an override can fit one scenario and not another: say which
+            raise InputError(f"{s}: {e}" if not str(e).startswith(str(s)) else str(e)) from None
     names = [sc.name for sc in loaded]
     if len(dict.fromkeys(names)) != len(names):
         raise InputError(f"compare: two scenarios share a name: {names}")
-    sims = [build(sc) for sc in loaded]  # every scenario checked before any run, as the CLI does
+    built = []
+    for sc in loaded:
+        try:
+            built.append((sc, build(sc)))
+        except InputError as e:
+            raise InputError(f"{sc.name}: {e}" if not str(e).startswith(str(sc.source)) else str(e)) from None
+    return built
+
+
+def compare(
+    scenarios: Iterable[Scenario | str | Path],
+    out: str | Path | None = None,
+    *,
+    set: Overrides = None,
+    force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> dict[str, Run]:
+    """Run several scenarios (the same overrides for each), every one checked first
+    (``check``), by name. With ``out``, each run's files in ``out/<name>`` and
+    comparison.md/csv beside them. ``progress`` and ``stop`` as in ``run``; once ``stop()``
+    says so, the scenarios not yet run are left out."""
+    from mjforce.outputs.files import prepare_folder, write_comparison
+
+    checked = check(scenarios, set)
     if out is not None:
         prepare_folder(Path(out), force)
-    runs = {sc.name: _run_built(sc, sim, None if out is None else Path(out) / sc.name, True)
-            for sc, sim in zip(loaded, sims, strict=True)}  # fmt: skip
+    runs: dict[str, Run] = {}
+    for sc, sim in checked:
+        if stop is not None and stop():
+            break
+        folder = None if out is None else Path(out) / sc.name
+        runs[sc.name] = run(sc, folder, force=True, progress=progress, stop=stop, simulation=sim)
     if out is not None:
-        write_comparison({n: r.outcome for n, r in runs.items()}, Path(out), loaded[0]["simulation.t_eval_s"])
+        write_comparison({n: r.outcome for n, r in runs.items()}, Path(out), checked[0][0]["simulation.t_eval_s"])
     return runs
 
 

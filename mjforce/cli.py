@@ -107,8 +107,9 @@ def _default_out(name: str) -> Path:
     return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt, recorder):
-    from mjforce.outputs.files import run_scenario
+def _run_one(sc, sim, out: Path, quiet: bool, interrupt: _Interrupt, recorder):
+    """``mjforce.run`` into ``out`` with a progress bar, Ctrl-C and the recording."""
+    from mjforce import api
 
     update, close = _progress(quiet, sc.name)
     try:
@@ -116,7 +117,7 @@ def _run_one(sc, sim, out: Path, force: bool, quiet: bool, interrupt: _Interrupt
         def say(text: str) -> None:  # a slow compile, a long run's time to go: even when not a terminal
             print(f"mjforce: {sc.name}: {text}", file=sys.stderr, flush=True)
 
-        return run_scenario(sc, out, force=force, progress=update, stop=interrupt, recorder=recorder, sim=sim, say=say)
+        return api.run(sc, out, force=True, progress=update, stop=interrupt, say=say, recorder=recorder, simulation=sim)
     finally:
         close()
 
@@ -192,9 +193,10 @@ def _say_before_run(sc, sim) -> None:
             print(f"mjforce: warning: {w}", file=sys.stderr)
 
 
-def _warn(o) -> None:
-    for w in o.result.warnings:
-        print(f"mjforce: warning: {o.scenario.name}: {w}", file=sys.stderr)
+def _warn(r) -> None:
+    """The run's own warnings (the scenario's were said before it started)."""
+    for w in r.outcome.result.warnings:
+        print(f"mjforce: warning: {r.scenario.name}: {w}", file=sys.stderr)
 
 
 def _status_code(status: str) -> int:
@@ -228,13 +230,12 @@ def _summary(o) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from mjforce import api
     from mjforce.outputs.files import prepare_folder
     from mjforce.scenario import budget
-    from mjforce.scenario.build import build
-    from mjforce.scenario.scenario import load
 
-    sc = load(args.scenario, args.set)
-    sim = build(sc)
+    sc = api.load(args.scenario, args.set)
+    sim = api.build(sc)
     _check_viewer(args)
     out = Path(args.out) if args.out else _default_out(sc.name)
     budget.check([(sc, sim)], out, _rrd_path(args, out))
@@ -245,7 +246,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         prepare_folder(out, args.force)
         recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name, sim.surface.dim)
         try:
-            o = _run_one(sc, sim, out, True, args.quiet, interrupt, recorder)
+            o = _run_one(sc, sim, out, args.quiet, interrupt, recorder)
         finally:
             if recorder is not None and (problem := recorder.close()):
                 print(f"mjforce: warning: {problem}", file=sys.stderr)
@@ -264,27 +265,14 @@ PAPER = ("paper-gpi", "paper-levant")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    from mjforce import api
     from mjforce.outputs.files import prepare_folder, write_comparison
     from mjforce.scenario import budget
-    from mjforce.scenario.build import build
-    from mjforce.scenario.scenario import load
 
     names = [n for arg in args.scenarios for n in (PAPER if arg == "paper" else (arg,))]
-    scenarios = []
-    for n in names:
-        try:
-            scenarios.append(load(n, args.set))
-        except InputError as e:  # name the scenario the problem is in (an override can fit one and not another)
-            raise InputError(f"{n}: {e}" if not str(e).startswith(n) else str(e)) from None
+    checked = api.check(names, args.set)  # every scenario loaded and built before any run
+    scenarios, sims = [sc for sc, _ in checked], [sim for _, sim in checked]
     labels = [sc.name for sc in scenarios]
-    if len(set(labels)) != len(labels):
-        raise InputError(f"compare: two scenarios share a name: {labels}")
-    sims = []
-    for sc in scenarios:  # every scenario checked before any run
-        try:
-            sims.append(build(sc))
-        except InputError as e:
-            raise InputError(f"{sc.name}: {e}" if not str(e).startswith(str(sc.source)) else str(e)) from None
     _check_viewer(args)
     out = Path(args.out) if args.out else _default_out("compare")
     budget.check(list(zip(scenarios, sims, strict=True)), out, _rrd_path(args, out))
@@ -301,7 +289,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 if interrupt():
                     break
                 try:
-                    o = _run_one(sc, sim, out / sc.name, True, args.quiet, interrupt, recorder)
+                    o = _run_one(sc, sim, out / sc.name, args.quiet, interrupt, recorder)
                 except Exception as e:  # one failing scheme does not stop the others
                     if args.debug:
                         raise
@@ -309,7 +297,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                     outcomes[sc.name] = {"status": "failed", "reason": f"{type(e).__name__}: {e}"}
                     code = max(code, EXIT_FAILED) if code != EXIT_INTERRUPTED else code
                     continue
-                outcomes[sc.name] = o
+                outcomes[sc.name] = o.outcome
                 _warn(o)
                 print(_summary(o))
                 status_code = _status_code(o.metrics["status"])

@@ -21,7 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjforce.cli import main
-from mjforce.scenario.scenario import SCHEMA, resolve
+from mjforce.scenario.scenario import resolve
+from mjforce.scenario.schema import SCHEMA
 from mjforce.world.model import PAPER_MODEL
 
 BASE = resolve("paper-levant-1khz").read_text()  # the schema cases were written against its lines

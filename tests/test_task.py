@@ -34,7 +34,7 @@ def test_paper_force_profile_eq_36() -> None:
 
 def test_arc_length_parametrisation() -> None:
     c = Circle((0.4, 0.0), 0.1)
-    arc = c.arc(np.array([0.32, 0.06]), np.array([0.48, 0.06]))
+    arc = c.path(np.array([0.32, 0.06]), np.array([0.48, 0.06]))
     sweep = math.atan2(0.06, -0.08) - math.atan2(0.06, 0.08)
     assert arc.length == pytest.approx(0.1 * sweep)
     assert np.allclose(arc.point(0.0), [0.32, 0.06]) and np.allclose(arc.point(arc.length), [0.48, 0.06])
@@ -44,7 +44,7 @@ def test_arc_length_parametrisation() -> None:
     h = 1e-7
     assert np.linalg.norm(arc.point(0.05 + h) - arc.point(0.05 - h)) / (2 * h) == pytest.approx(1.0)
     with pytest.raises(ValueError, match=r"start point .* from the surface"):
-        c.arc(np.array([0.32, 0.07]), np.array([0.48, 0.06]))
+        c.path(np.array([0.32, 0.07]), np.array([0.48, 0.06]))
 
 
 def test_surface_layer(paper) -> None:
@@ -62,7 +62,7 @@ def test_surface_layer(paper) -> None:
 def test_inverse_kinematics_round_trip_and_derivatives(paper) -> None:
     ik = TwoLinkIK(paper.dynamics)
     assert ik.l1 == pytest.approx(0.38) and ik.l2 == pytest.approx(0.38)
-    task = SurfaceTask(paper.surface.arc(np.array([0.32, 0.06]), np.array([0.48, 0.06])), 10.0, ForceProfile(), ik)
+    task = SurfaceTask(paper.surface.path(np.array([0.32, 0.06]), np.array([0.48, 0.06])), 10.0, ForceProfile(), ik)
     h = 1e-5
     for t in (0.5, 2.0, 5.0, 9.0):
         r = task.reference(t)

@@ -3,7 +3,7 @@
 numba can hand one compiled function to another, but a function that takes
 another as an argument is neither cached on disk nor cheap to call (it is
 compiled again in every process, and costs about 9 us a call). So the loop's
-fused step (``mjforce.engine.stages._step``) names its two kernels by their numbers
+fused step (``mjforce.engine.compiled_stages.fused``) names its two kernels by their numbers
 in KERNELS, as compile-time constants (numba "literals"): each pair of
 built-in plugins gets its own compiled step holding just those two kernels,
 cached on disk like any other, and a run compiles only the kernels it uses.

@@ -55,7 +55,7 @@ def _surface3(sc: Scenario) -> Surface3:
         raise InputError(f"{sc.where(key)}: {key}: {e}") from None
 
 
-def load_scene(sc: Scenario) -> Robot:
+def _urdf_scene(sc: Scenario) -> Robot:
     """A URDF robot (robot.name) with its tool and the 3-D surface (mjforce.world.scene)."""
     from mjforce.world.scene import Tool, compose
 
@@ -90,15 +90,15 @@ _MJCF_ONLY = ("model.file", "surface.centre", "task.elbow")
 
 
 def load_model(sc: Scenario) -> Robot:
-    """The model file, with the scenario's surface and friction written into it; or the
-    composed scene of a URDF robot (``load_scene``)."""
+    """The scenario's robot and surface: the composed scene of a URDF robot (robot.name), or
+    the MJCF model file with the scenario's surface and friction written into it."""
     urdf = sc["robot.name"] is not None
     for key in _MJCF_ONLY if urdf else _URDF_ONLY:
         if key in sc.origins:
             what = "the MJCF planar arm (no robot.name)" if urdf else "a URDF robot (robot.name)"
             raise InputError(f"{sc.where(key)}: {key}: only for {what}")
     if urdf:
-        return load_scene(sc)
+        return _urdf_scene(sc)
     if sc["surface.kind"] != "circle":
         raise InputError(
             f"{sc.where('surface.kind')}: surface.kind: the MJCF model carries its circle; "
@@ -151,60 +151,45 @@ def build_task(
     sc: Scenario, robot: Robot, surface: Surface, start: np.ndarray | None = None, end: np.ndarray | None = None
 ) -> Task:
     """The task on ``surface`` from task.start to task.end, or between the points given (a
-    surface error's plan)."""
-    if isinstance(surface, Surface3):
-        return _task3(sc, robot, surface, start, end)
+    surface error's plan): the path on the surface (``Surface.path``), the force profile, and
+    the joints by inverse kinematics, in closed form for the planar arm (which may also move
+    freely, task.kind = "free"), or computed ahead along the path for a URDF robot."""
+    planar = not isinstance(surface, Surface3)
+    if not planar:
+        if sc["task.kind"] != "surface":
+            raise InputError(f"{sc.where('task.kind')}: task.kind: a URDF robot's task is on the surface")
+        for key in ("task.start", "task.end"):
+            if len(sc[key]) != 3:
+                raise InputError(f"{sc.where(key)}: {key}: a 3-D surface needs [x, y, z], got {len(sc[key])} numbers")
+    start = np.asarray(sc["task.start"] if start is None else start, dtype=float)
+    end = np.asarray(sc["task.end"] if end is None else end, dtype=float)
+    if planar:
+        try:
+            ik = TwoLinkIK(robot.dynamics, sc["task.elbow"])
+        except ValueError as e:
+            raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
+        for key, p in (("task.start", start), ("task.end", end)):
+            if not ik.reachable(p):
+                point = ", ".join(f"{float(c):g}" for c in p)
+                raise InputError(f"{sc.where(key)}: {key}: ({point}) m is out of the arm's reach")
+        if sc["task.kind"] == "free":
+            return FreeTask(start, end, sc["task.tf_s"], ik)
     try:
-        ik = TwoLinkIK(robot.dynamics, sc["task.elbow"])
-    except ValueError as e:
-        raise InputError(f"{sc.where('model.file')}: model.file: {e}") from None
-    start = np.asarray(sc["task.start"] if start is None else start)
-    end = np.asarray(sc["task.end"] if end is None else end)
-    for key, p in (("task.start", start), ("task.end", end)):
-        if not ik.reachable(p):
-            point = ", ".join(f"{float(c):g}" for c in p)
-            raise InputError(f"{sc.where(key)}: {key}: ({point}) m is out of the arm's reach")
-    if sc["task.kind"] == "free":
-        return FreeTask(start, end, sc["task.tf_s"], ik)
-    try:
-        arc = surface.arc(start, end)
-    except ValueError as e:
-        key = "task.start" if "start" in str(e) else "task.end"
-        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
-    prof = sc["force.profile"]
-    force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
-    return SurfaceTask(arc, sc["task.tf_s"], force, ik)
-
-
-def _task3(
-    sc: Scenario, robot: Robot, surface: Surface3, start: np.ndarray | None = None, end: np.ndarray | None = None
-) -> Task:
-    """A path on a 3-D surface, its joints by the inverse kinematics computed ahead."""
-    if sc["task.kind"] != "surface":
-        raise InputError(f"{sc.where('task.kind')}: task.kind: a URDF robot's task is on the surface")
-    pts = {}
-    for key in ("task.start", "task.end"):
-        if len(sc[key]) != 3:
-            raise InputError(f"{sc.where(key)}: {key}: a 3-D surface needs [x, y, z], got {len(sc[key])} numbers")
-        pts[key] = np.asarray(sc[key], dtype=float)
-    if start is not None and end is not None:
-        pts = {"task.start": np.asarray(start, dtype=float), "task.end": np.asarray(end, dtype=float)}
-    try:
-        curve = surface.path(pts["task.start"], pts["task.end"])
+        path = surface.path(start, end)
     except ValueError as e:
         key = "task.start" if "start" in str(e) else "task.end"
         raise InputError(f"{sc.where(key)}: {key}: {e}") from None
-    guess = sc["task.q_guess"]
-    if guess is None or len(guess) != robot.n:
-        got = "missing" if guess is None else f"{len(guess)} values"
-        raise InputError(f"{sc.where('task.q_guess')}: task.q_guess: {got}; give {robot.n} joint positions, rad")
-    try:
-        ik = PathIK(robot.dynamics, surface, curve, np.asarray(guess), sc["task.orientation"])
-    except ValueError as e:
-        raise InputError(f"{sc.where('task.start')}: task.start/task.end: {e} (see also task.q_guess)") from None
-    prof = sc["force.profile"]
-    force = ForceProfile(prof, sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
-    return SurfaceTask(curve, sc["task.tf_s"], force, ik)
+    if not planar:
+        guess = sc["task.q_guess"]
+        if guess is None or len(guess) != robot.n:
+            got = "missing" if guess is None else f"{len(guess)} values"
+            raise InputError(f"{sc.where('task.q_guess')}: task.q_guess: {got}; give {robot.n} joint positions, rad")
+        try:
+            ik = PathIK(robot.dynamics, surface, path, np.asarray(guess), sc["task.orientation"])
+        except ValueError as e:
+            raise InputError(f"{sc.where('task.start')}: task.start/task.end: {e} (see also task.q_guess)") from None
+    force = ForceProfile(sc["force.profile"], sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
+    return SurfaceTask(path, sc["task.tf_s"], force, ik)
 
 
 def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:

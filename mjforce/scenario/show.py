@@ -13,7 +13,8 @@ import re
 from typing import Any
 
 from mjforce.plugins import registry
-from mjforce.scenario.scenario import SCHEMA, Scenario
+from mjforce.scenario.scenario import Scenario
+from mjforce.scenario.schema import SCHEMA
 from mjforce.study.study import _literal
 
 #: sections in the order a reader meets them

@@ -6,8 +6,8 @@ drift apart, even when a scenario edits the model. URDF files (the
 example-robot-data robots) are loaded by each engine's own URDF parser, with
 their meshes dropped: only inertial data matter here.
 
-Pinocchio quirks handled here (docs/design.md, "Choices where the paper is silent"): it ignores <option gravity>, so the
-gravity is copied from MuJoCo; it reads only the first top-level body, so
+Pinocchio quirks handled here (docs/design.md, "What our dependencies do that
+matters"): it ignores <option gravity>, so the gravity is copied from MuJoCo; it reads only the first top-level body, so
 the surface must be a worldbody geom; every body needs an explicit
 <inertial> because contype=0/conaffinity=0 geoms count as visual.
 """

@@ -72,6 +72,11 @@ class Surface(ABC):
         surface's bending adds to the second derivative of the distance (``mjforce.world.rigid``)."""
         raise NotImplementedError
 
+    @abstractmethod
+    def path(self, start: np.ndarray, end: np.ndarray, tol: float = 1e-6) -> Arc | Curve:
+        """The shortest path on the surface from start to end (both on it within tol m); a
+        ValueError naming "start" or "end" if one is not on it."""
+
     def check_on(self, name: str, p: np.ndarray, tol: float = 1e-6) -> None:
         """ValueError unless p is on the surface within tol metres."""
         if abs(self.distance(p)) > tol:
@@ -137,7 +142,7 @@ class Circle(Surface):
         d = np.asarray(x[:2], dtype=float) - self._c
         return math.atan2(d[1], d[0])
 
-    def arc(self, start: np.ndarray, end: np.ndarray, tol: float = 1e-6) -> Arc:
+    def path(self, start: np.ndarray, end: np.ndarray, tol: float = 1e-6) -> Arc:
         """The shorter arc from start to end, both on the circle within tol metres."""
         for name, p in (("start", start), ("end", end)):
             self.check_on(name, p, tol)
