@@ -43,6 +43,35 @@ def test_compare_and_sweep_from_python(tmp_path: Path) -> None:
     assert [r["simulation.duration_s"] for r in rows] == [0.2, 0.3] and all("meets_targets" in r for r in rows)
 
 
+def test_check_names_the_scenario_and_runs_take_hooks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """check() loads and builds several scenarios as compare does (the CLI's very message, naming
+    the scenario); run()'s progress and stop hooks: an asked stop ends the run "interrupted",
+    with what it recorded."""
+    from mjforce.cli import main
+
+    pairs = mjforce.check(["paper-gpi", "paper-levant"], set={"simulation.duration_s": 0.2})
+    assert [sc.name for sc, _ in pairs] == ["paper-gpi", "paper-levant"]
+    assert all(sim.config.duration_s == 0.2 for _, sim in pairs)
+    bad = {"estimator.params.Lambda": 50.0}  # a GPI parameter: fits paper-gpi, not paper-levant's estimator
+    with pytest.raises(mjforce.InputError) as e:
+        mjforce.check(["paper-gpi", "paper-levant"], set=bad)
+    assert str(e.value).startswith("paper-levant") and "Lambda" in str(e.value)
+    with pytest.raises(mjforce.InputError, match="share a name"):
+        mjforce.check(["paper-gpi", "paper-gpi"])
+    capsys.readouterr()
+    assert main(["compare", "paper-gpi", "paper-levant", "--set", "estimator.params.Lambda=50", "--quiet",
+                 "--no-rrd", "--out", str(tmp_path / "c")]) == 2  # fmt: skip
+    assert capsys.readouterr().err.strip() == f"mjforce: error: {e.value}" and not (tmp_path / "c").exists()
+    seen: list[tuple[int, int]] = []
+    r = mjforce.run("paper-levant", set={"simulation.duration_s": 0.5}, progress=lambda k, n: seen.append((k, n)),
+                    stop=lambda: len(seen) >= 3)  # fmt: skip
+    assert r.status == "interrupted" and seen == [(0, 5000), (100, 5000), (200, 5000), (201, 5000)]  # then the last
+    assert 0.02 <= r.series["t_s"][-1] <= 0.0202  # the step stop() said so at is the last
+    sc, sim = pairs[1]
+    again = mjforce.run(sc, simulation=sim)  # the scenario built by check(), not built again
+    assert again.status == "ok" and again.scenario is sc
+
+
 def test_importing_and_running_keeps_the_callers_matplotlib_backend(tmp_path: Path) -> None:
     matplotlib.use("svg")
     mjforce.run("paper-levant", out=tmp_path / "f", set={"simulation.duration_s": 0.2})

@@ -21,7 +21,6 @@ Only this module and ``mjforce.engine.readout`` touch MuJoCo.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 
@@ -36,10 +35,11 @@ from mjforce.compiled.signals import Layout
 from mjforce.engine import compiled_stages as cs
 from mjforce.engine import dispatch, verdict
 from mjforce.engine.config import SimConfig
+from mjforce.engine.python_path import PythonPath
 from mjforce.engine.readout import contact_force, only_pair_collides, sensor_reads_pair
 from mjforce.instruments.actuators import apply
-from mjforce.plugins.controller import ControlInput, Controller, Reference
-from mjforce.plugins.estimator import Estimator, GroundTruth, Measurement
+from mjforce.plugins.controller import Controller
+from mjforce.plugins.estimator import Estimator
 from mjforce.world.model import Robot
 from mjforce.world.surface import Surface
 from mjforce.world.task import Task
@@ -72,7 +72,7 @@ class Stages:
     ):
         cfg = config
         self.cfg, self.fast = cfg, kernels is not None
-        self.task, self.estimator, self.controller = task, estimator, controller
+        self.task = task
         self.m, self.d = robot.mj, data
         self.lay = layout
         self.L = layout.offsets
@@ -81,7 +81,20 @@ class Stages:
         self.rec = np.full((cfg.record_rows, layout.recorded), np.nan)
         self.status, self.reason, self.last = "ok", "", False
         self.warnings: list[str] = []
-        # the model terms to compute each step: what the kernels read, and the tip for a known surface
+        self._model_terms(robot, cfg, kernels)
+        self._memory(robot, data, layout, cfg, task, surface, assumed_surface, kernels)
+        # noise: one seeded stream per signal, drawn a block at a time
+        self.rng_q = np.random.default_rng([cfg.seed, 1])
+        self.rng_f = np.random.default_rng([cfg.seed, 2])
+        self.gaussian = cfg.sensors.noise == "gaussian"
+        self.lag = cfg.actuators.bandwidth_hz > 0
+        self.block_from = -BLOCK
+        self.python = PythonPath(estimator, controller, self.bus, self.L, self.sl, cfg)
+        self._calls(cfg, kernels)
+
+    def _model_terms(self, robot: Robot, cfg: SimConfig, kernels: tuple[Kernel, Kernel] | None) -> None:
+        """Which of Pinocchio's terms the run computes each step (what the kernels read, and the
+        tip for a known surface), and Pinocchio's handles."""
         terms: set[str] = set()
         if kernels is not None:
             terms |= kernels[0].terms | kernels[1].terms
@@ -95,6 +108,21 @@ class Stages:
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
+
+    def _memory(
+        self,
+        robot: Robot,
+        data: mujoco.MjData,
+        layout: Layout,
+        cfg: SimConfig,
+        task: Task,
+        surface: Surface | None,
+        assumed_surface: Surface | None,
+        kernels: tuple[Kernel, Kernel] | None,
+    ) -> None:
+        """The run's memory: the view of MuJoCo's data, the arena of its own arrays and the views
+        of both that the stages read and write."""
+        n = robot.n
         self.ctrl = data.ctrl  # a lagging motor sets it at every physics step (physics)
         self.geoms = (
             robot.surface_geom,
@@ -108,12 +136,6 @@ class Stages:
         if self.from_sensor:
             mj_arrays.append(data.sensordata[robot.contact_sensor : robot.contact_sensor + 5])
         self.mj, mj_at = mujoco_view(data, mj_arrays)
-        # noise: one seeded stream per signal, drawn a block at a time
-        self.rng_q = np.random.default_rng([cfg.seed, 1])
-        self.rng_f = np.random.default_rng([cfg.seed, 2])
-        self.gaussian = cfg.sensors.noise == "gaussian"
-        self.lag = cfg.actuators.bandwidth_hz > 0
-        self.block_from = -BLOCK
         # the run's own arrays as parts of one vector (mjforce.compiled.arena); the names below are views
         est_k, ctrl_k = kernels if kernels is not None else (None, None)
         arena = cs.run_arena(layout.new(), cfg, n, surface, assumed_surface, task.in_contact, self.from_sensor,
@@ -128,9 +150,12 @@ class Stages:
         self.bus[self.sl[S.TAU_PREV]] = 0.0  # nothing was applied before t = 0
         # views of the step vector that Pinocchio reads (the vector is never reallocated)
         self.v_qmeas, self.v_qmodel, self.v_vmodel = (self.bus[self.sl[s]] for s in (S.Q_MEAS, S.Q_MODEL, S.V_MODEL))
-        self.uses_truth = type(estimator).uses_truth
-        self.no_force, self.no_normal = cfg.force_source == "none", cfg.normal_source == "none"
-        # the arguments of the per-step calls that stay the same all run, bound once
+        self.arena_views = arena.view
+
+    def _calls(self, cfg: SimConfig, kernels: tuple[Kernel, Kernel] | None) -> None:
+        """The arguments of the per-step calls that stay the same all run, bound once; which
+        kernels the fused step holds."""
+        est_k, ctrl_k = kernels if kernels is not None else (None, None)
         self.contact_args = (self.m, self.d, *self.geoms)
         self.head = (self.arena, self.A, self.L)
         self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
@@ -139,7 +164,7 @@ class Stages:
         self.fused = self.fast and est_kind != dispatch.NOT_LISTED and ctrl_kind != dispatch.NOT_LISTED
         self.kinds = (est_kind, ctrl_kind)
         if est_k is not None and ctrl_k is not None:
-            views = arena.view
+            views = self.arena_views
             self.est_step, self.est_args = est_k.step, (self.bus, self.L, views(cs.EST_PARAMS), views(cs.EST_STATE))
             self.ctrl_step, self.ctrl_args = ctrl_k.step, (self.bus, self.L, views(cs.CTRL_PARAMS),
                                                            views(cs.CTRL_STATE))  # fmt: skip
@@ -242,21 +267,8 @@ class Stages:
     def estimate(self, k: int) -> None:
         if self.fast:
             self.est_step(*self.est_args)
-            return
-        b, sl, L = self.bus, self.sl, self.L
-        truth = None
-        if self.uses_truth:
-            truth = GroundTruth(
-                b[sl[S.QDOT]].copy(), float(b[L[S.F]]), b[sl[S.NORMAL]].copy(), bool(b[L[S.IN_CONTACT]])
-            )
-        f = float(b[L[S.F_MEAS]])
-        m = Measurement(
-            float(b[L[S.T]]), b[sl[S.Q_MEAS]].copy(), b[sl[S.TAU_PREV]].copy(), None if math.isnan(f) else f, truth
-        )
-        est = self.estimator.update(m)
-        b[sl[S.QDOT_HAT]] = est.qdot
-        b[L[S.F_HAT]] = np.nan if est.force_N is None else est.force_N
-        b[sl[S.NORMAL_HAT]] = np.nan if est.normal is None else est.normal
+        else:
+            self.python.estimate()
 
     # -- 4. references and sources ---------------------------------------------------------------
     def sources(self, k: int) -> None:
@@ -266,21 +278,8 @@ class Stages:
     def control(self, k: int) -> None:
         if self.fast:
             self.ctrl_step(*self.ctrl_args)
-            return
-        b, sl, L = self.bus, self.sl, self.L
-        f, normal = float(b[L[S.F_USED]]), b[sl[S.NORMAL_USED]]
-        ref = Reference(
-            b[sl[S.QD]].copy(), b[sl[S.QD_DOT]].copy(), b[sl[S.QD_DDOT]].copy(), b[sl[S.XD]].copy(), float(b[L[S.F_D]])
-        )
-        u = ControlInput(
-            float(b[L[S.T]]),
-            b[sl[S.Q_MEAS]].copy(),
-            b[sl[S.QDOT_HAT]].copy(),
-            None if self.no_force else f,
-            None if self.no_normal else normal.copy(),
-            ref,
-        )
-        b[sl[S.TAU]] = self.controller.update(u)
+        else:
+            self.python.control()
 
     # -- 6. record -----------------------------------------------------------------------------
     def record(self, k: int) -> None:
