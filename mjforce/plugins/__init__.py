@@ -4,7 +4,7 @@ An estimator turns a ``Measurement`` (measured joint positions, the last torque,
 if measured) into an ``Estimate`` (velocity; force and normal if it estimates them); a
 controller turns a ``ControlInput`` (estimates, reference, sources) into a torque. Both
 take a frozen ``Config`` dataclass of parameters and a context (the Pinocchio model
-terms, the control period, the task's dimension), and never see MuJoCo. A compiled
+terms, ``Dynamics``, the control period, the task's dimension), and never see MuJoCo. A compiled
 ``kernel()`` (a numba function over the step's signal vector, ``signals``) is optional; if
 a plugin has one it must give ``update()``'s bits (use ``dot``, ``matvec`` and ``solve``,
 which sum in the kernels' order). README, "Writing a plugin", shows one end to end.
@@ -24,11 +24,13 @@ from mjforce.plugins import registry
 from mjforce.plugins.controller import ControlInput, Controller, ControllerContext, Reference
 from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
 from mjforce.plugins.params import flag, floats, per_joint, positive, positive_number
+from mjforce.world.dynamics import Dynamics
 
 __all__ = [
     "ControlInput",
     "Controller",
     "ControllerContext",
+    "Dynamics",
     "Estimate",
     "Estimator",
     "EstimatorContext",
