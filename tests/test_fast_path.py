@@ -175,6 +175,7 @@ ESTIMATORS = {
     "finite-difference": {},
     "dirty-derivative": {"cutoff_hz": 30.0},
     "truth": {},
+    "kalman": {"spectral_density": 100.0, "position_std_rad": 1e-5},
 }
 
 

@@ -25,6 +25,7 @@ from mjforce.controllers.hybrid import _hybrid_step
 from mjforce.controllers.pd import _pd_step
 from mjforce.estimators.baselines import _dirty_derivative_step, _finite_difference_step, _truth_step
 from mjforce.estimators.gpi import _gpi_step
+from mjforce.estimators.kalman import _kalman_step
 from mjforce.estimators.levant import _levant_step
 
 #: every built-in kernel, estimators then controllers
@@ -34,6 +35,7 @@ KERNELS = (
     _finite_difference_step,
     _dirty_derivative_step,
     _truth_step,
+    _kalman_step,
     _hybrid_step,
     _pd_step,
 )

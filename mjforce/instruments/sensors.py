@@ -57,6 +57,15 @@ class Sensors:
     position_delay_steps: int = 0
     force_delay_steps: int = 0
 
+    def position_std_rad(self, n: int) -> tuple[float, ...]:
+        """Each joint's measured-position error as a standard deviation, rad: the encoder's
+        quantisation (Delta^2 / 12, Delta = 2 pi / counts) and the noise (b^2 / 3 uniform in
+        [-b, b], b^2 gaussian), independent; delays are not counted."""
+        counts = np.broadcast_to(np.asarray(self.encoder_counts_per_rev, dtype=float), (n,))
+        b = self.position_noise_rad
+        noise = b * b / 3.0 if self.noise == "uniform" else b * b
+        return tuple(math.sqrt((2 * math.pi / c) ** 2 / 12.0 + noise if c > 0 else noise) for c in counts.tolist())
+
     def params(self, n: int, dt: float) -> np.ndarray:
         """[gaussian, position noise, force noise, sensor, bias, a, range, resolution,
         position delay, force delay, grid step per joint (n; 0: exact)]."""

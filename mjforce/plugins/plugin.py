@@ -22,11 +22,15 @@ class PluginContext:
         dynamics: the analytic model (Pinocchio).
         dt: control period, s.
         task_dim: dimension of task space (2 for the planar arm).
+        position_std_rad: the standard deviation of each joint's measured position, rad, as
+            the scenario's sensor models make it (quantisation and noise; 0: exact), or empty
+            where not known; what an encoder's data sheet tells a real robot's designer.
     """
 
     dynamics: Dynamics
     dt: float
     task_dim: int = 2
+    position_std_rad: tuple[float, ...] = ()
 
     @property
     def n(self) -> int:

@@ -368,7 +368,9 @@ def build(sc: Scenario) -> Simulation:
     plan_surface, task, q0 = _planned(sc, robot, surface)
     robot = _model_error(sc, robot)  # after the plan: the kinematics are the truth's either way
     dt = sc["simulation.control_dt_s"]
-    estimator = _plugin(sc, "estimator", registry.ESTIMATORS, EstimatorContext(robot.dynamics, dt, surface.dim))
+    sensors, actuators = _instruments(sc, robot.n)  # the estimator is told the encoders' precision
+    context = EstimatorContext(robot.dynamics, dt, surface.dim, sensors.position_std_rad(robot.n))
+    estimator = _plugin(sc, "estimator", registry.ESTIMATORS, context)
     controller = _plugin(sc, "controller", registry.CONTROLLERS, ControllerContext(robot.dynamics, dt, surface.dim))
     where = sc.where("controller.force_source")
     if sc["controller.force_source"] == "estimator" and not type(estimator).estimates_force:
@@ -387,7 +389,6 @@ def build(sc: Scenario) -> Simulation:
         where = sc.where("controller.normal_source")
         raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
     _contact(sc, robot, surface, task)
-    sensors, actuators = _instruments(sc, robot.n)
     cfg = SimConfig(
         physics_dt_s=sc["simulation.physics_dt_s"],
         control_dt_s=dt,
