@@ -9,8 +9,8 @@ from typing import Any
 from mjforce.engine.mujoco_warnings import install as _install_mujoco_warnings
 
 __version__ = "0.1.0"
-__all__ = ["InputError", "Run", "__version__", "build", "check", "compare", "load", "run", "sweep"]
-_API = {"InputError", "Run", "build", "check", "compare", "load", "run", "sweep"}
+__all__ = ["InputError", "Run", "__version__", "build", "check", "compare", "load", "run", "sweep", "tune"]
+_API = {"InputError", "Run", "build", "check", "compare", "load", "run", "sweep", "tune"}
 
 
 def __getattr__(name: str) -> Any:

@@ -7,6 +7,7 @@
     runs = mjforce.compare(["paper-gpi", "paper-levant"], out="runs/paper")
     rows = mjforce.sweep("gpi-rate", out="runs/gpi-rate")
     pairs = mjforce.check(["paper-gpi", "my.toml"])   # load and build, to find problems first
+    best = mjforce.tune("examples/tune-gpi-1khz.toml", out="runs/tune")  # Optuna; best.toml
 
 Overrides (``set``) are a dict of dotted keys to Python values, or ``mjforce run``'s
 "key=value" strings. Errors are the CLI's: ``InputError`` with the same one-line message.
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
     from mjforce.engine.simulation import Simulation
     from mjforce.outputs.recording import Recorder
 
-__all__ = ["InputError", "Run", "build", "check", "compare", "load", "run", "sweep"]
+__all__ = ["InputError", "Run", "build", "check", "compare", "load", "run", "sweep", "tune"]
 
 Overrides = Mapping[str, Any] | Sequence[str] | None
 
@@ -209,3 +210,29 @@ def sweep(
         raise
     pool.close()
     return sweeps.finish(st, folder)[0]
+
+
+def tune(
+    space: str | Path,
+    out: str | Path,
+    workers: int | None = None,
+    *,
+    trials: int | None = None,
+    resume: bool = False,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Tune a scenario's keys as ``mjforce tune`` does (a space file: ``mjforce.study.tune``)
+    into ``out`` on local worker processes: trials.csv, best.toml, validate.csv, the plots.
+    Returns {"best": the best trial's keys, "objective": its score, "summary": the line the
+    CLI prints, "study": the Optuna study}."""
+    import os
+
+    from mjforce.study import tune as tuning
+
+    sp = tuning.load(str(space), trials)
+    study = tuning.tune(sp, Path(out), workers or os.cpu_count() or 1, None, resume, force)
+    line = tuning.finish(sp, study, Path(out))
+    complete = [t for t in study.trials if t.value is not None]
+    best = study.best_trial if complete else None
+    return {"best": dict(best.params) if best else {}, "objective": best.value if best else None, "summary": line,
+            "study": study}  # fmt: skip

@@ -372,6 +372,30 @@ def _sweep(args: argparse.Namespace, pool: LocalPool | None, workers: int) -> in
     return EXIT_OK if len(rows) == len(st.points) else EXIT_FAILED
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from mjforce.study import sweeps, tune
+
+    space = tune.load(args.space, args.trials)  # every range's ends and variant built before anything runs
+    out = Path(args.out) if args.out else _default_out(f"tune-{space.source.stem}")
+    if args.ray is not None:  # before anything is written
+        sweeps.connect_ray(args.ray)
+    workers = args.workers or os.cpu_count() or 1
+    print(
+        f"{space.source.name}: {space.trials} trials of {space.scenario}, {space.sampler}, {workers} workers -> {out}"
+    )
+    bar, close = _progress(args.quiet, "trials")
+    with _Interrupt() as interrupt:
+        try:
+            study = tune.tune(space, out, workers, args.ray, args.resume, args.force, bar, interrupt)
+        finally:
+            close()
+    print(tune.finish(space, study, out))
+    if interrupt():
+        print("mjforce: interrupted: finished trials kept; --resume goes on", file=sys.stderr)
+        return interrupt.code(EXIT_INTERRUPTED)
+    return EXIT_OK
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from mjforce.bench import format_table, run_bench, write_json
 
@@ -548,6 +572,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_sweep)
 
+    t = sub.add_parser("tune", help="tune a scenario's keys with Optuna, then check the best on held-out variants")
+    t.add_argument("space", help="a space file (.toml): the scenario, the keys and ranges, the objective")
+    t.add_argument("--out", help="output folder (default runs/tune-<space>-<timestamp>)")
+    t.add_argument("--trials", type=_count(1), help="trials in all (default: the space file's)")
+    t.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
+    t.add_argument(
+        "--ray", nargs="?", const="auto", metavar="ADDRESS", help="run on a Ray cluster ('auto' or an address)"
+    )
+    t.add_argument("--resume", action="store_true", help="go on with the study in --out")
+    t.add_argument("--force", action="store_true", help="write into an existing folder, from scratch")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_tune)
+
     st = sub.add_parser("stability", help="the GPI scheme's loop in contact, linearised along a scenario's plan")
     st.add_argument("scenario", help="a built-in scenario name or a .toml file (gpi with hybrid)")
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key (repeatable)")
@@ -567,7 +604,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: the subcommands, in the order --help lists them
-COMMANDS = ("validate-model", "run", "compare", "bench", "sweep", "stability", "list", "show")
+COMMANDS = ("validate-model", "run", "compare", "bench", "sweep", "tune", "stability", "list", "show")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

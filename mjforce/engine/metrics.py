@@ -83,6 +83,11 @@ def _mean(x: np.ndarray) -> float | None:
     return float(np.mean(x)) if x.size else None
 
 
+def _peak_to_peak(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(np.max(x) - np.min(x)) if x.size else None
+
+
 def _max_abs(x: np.ndarray) -> float | None:
     x = x[np.isfinite(x)]
     return float(np.max(np.abs(x))) if x.size else None
@@ -122,6 +127,7 @@ def compute(
         "rms_force_error_N": _rms(force[w]),
         "max_force_error_N": _max_abs(force[w]),
         "mean_force_error_N": _mean(force[w]),
+        "force_error_peak_to_peak_N": _peak_to_peak(force[w]),
         "rms_force_estimate_error_N": _rms(f_hat[w]),
         "mean_force_estimate_error_N": _mean(f_hat[w]),
         "max_force_estimate_error_N": _max_abs(f_hat[w]),
@@ -133,7 +139,13 @@ def compute(
         "max_penetration_m": _max_abs(np.maximum(series["penetration_m"], 0.0)),
     }
     if not contact_task:
-        for key in ("rms_force_error_N", "max_force_error_N", "mean_force_error_N", "contact_lost_s"):
+        for key in (
+            "rms_force_error_N",
+            "max_force_error_N",
+            "mean_force_error_N",
+            "force_error_peak_to_peak_N",
+            "contact_lost_s",
+        ):
             m[key] = None
     return m
 
@@ -141,13 +153,13 @@ def compute(
 # -- the same metrics from every control step, accumulated by the loop ---------------------------
 # per window (0: t >= t_eval, 1: the whole run) a block of sums, counts and maxima:
 (_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2, _QM2, _FM_N, _FM2, _TA2, _TP2,
- _F1, _FH1) = range(19)  # fmt: skip
-_BLOCK = 19  # then n per-joint sums of squared velocity errors
+ _F1, _FH1, _F_N, _F_HI, _F_LO) = range(22)  # fmt: skip
+_BLOCK = 22  # then n per-joint sums of squared velocity errors
 _OUT, _PEN = 0, 1  # after both windows: steps out of contact after the grace time, max penetration
 
 
 def accumulator(n: int) -> np.ndarray:
-    """The zeroed sums for ``accumulate``: two windows of (19 + n), then 2."""
+    """The zeroed sums for ``accumulate``: two windows of (22 + n), then 2."""
     return np.zeros(2 * (_BLOCK + n) + 2)
 
 
@@ -193,6 +205,9 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
             b[_F1] += f_err
             b[_F2] += f_err * f_err
             b[_F_MAX] = max(b[_F_MAX], abs(f_err))
+            b[_F_HI] = f_err if b[_F_N] == 0.0 else max(b[_F_HI], f_err)
+            b[_F_LO] = f_err if b[_F_N] == 0.0 else min(b[_F_LO], f_err)
+            b[_F_N] += 1.0
         if math.isfinite(fh_err):
             b[_FH_N] += 1.0
             b[_FH1] += fh_err
@@ -240,6 +255,7 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "rms_force_error_N": rms(win[_F2], steps),
         "max_force_error_N": float(win[_F_MAX]) if steps else None,
         "mean_force_error_N": mean(win[_F1], steps),
+        "force_error_peak_to_peak_N": float(win[_F_HI] - win[_F_LO]) if win[_F_N] else None,
         "rms_force_estimate_error_N": rms(win[_FH2], win[_FH_N]),
         "mean_force_estimate_error_N": mean(win[_FH1], win[_FH_N]),
         "max_force_estimate_error_N": float(win[_FH_MAX]) if win[_FH_N] else None,
@@ -255,6 +271,12 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "metrics_steps": int(steps),
     }
     if not contact_task:
-        for key in ("rms_force_error_N", "max_force_error_N", "mean_force_error_N", "contact_lost_s"):
+        for key in (
+            "rms_force_error_N",
+            "max_force_error_N",
+            "mean_force_error_N",
+            "force_error_peak_to_peak_N",
+            "contact_lost_s",
+        ):
             m[key] = None
     return m

@@ -263,6 +263,7 @@ TABLE_ROWS = [
     ("rms_tangential_position_error_m", "RMS position error along the surface [mm]", 1e3, "{:.3f}"),
     ("rms_force_error_N", "RMS force error [N]", 1.0, "{:.3f}"),
     ("max_force_error_N", "max force error [N]", 1.0, "{:.3f}"),
+    ("force_error_peak_to_peak_N", "force error peak-to-peak [N]", 1.0, "{:.3f}"),
     ("rms_velocity_error_rad_s", "RMS velocity estimate error [rad/s]", 1.0, "{:.2e}"),
     ("max_velocity_error_rad_s", "max velocity estimate error [rad/s]", 1.0, "{:.2e}"),
     ("rms_force_estimate_error_N", "RMS force estimate error [N]", 1.0, "{:.3f}"),

@@ -155,9 +155,11 @@ def run_local(
     todo: list[int],
     tick: Callable[[int, str], None],
     stop: Callable[[], bool],
+    keep: bool = False,
 ) -> None:
     """The points ``todo`` on the pool's workers; ``tick(index, status)`` after each. A worker
-    that dies costs its point (a failed row); a fresh worker takes its place."""
+    that dies costs its point (a failed row); a fresh worker takes its place. ``keep``: the
+    workers stay up for more points (``mjforce tune``'s batches), else they end with the last."""
     pending = list(reversed(todo))  # popped from the end: in order
     holding: dict[int, int] = {}  # pid -> the point it runs
     stopping = False
@@ -171,7 +173,7 @@ def run_local(
             i = pending.pop()
             holding[pid] = i
             tasks.put((i, str(folder(i)), study.points[i].scenario))
-        else:
+        elif not keep:
             tasks.put(None)
 
     for pid in list(pool.procs):
