@@ -24,8 +24,8 @@ def test_all_built_ins_are_registered_by_name() -> None:
 
 
 def test_unknown_name_lists_the_installed_ones() -> None:
-    with pytest.raises(ValueError, match=r"unknown estimator .kalman.; installed: .*gpi.*levant"):
-        registry.load(registry.ESTIMATORS, "kalman")
+    with pytest.raises(ValueError, match=r"unknown estimator .luenberger.; installed: .*gpi.*levant"):
+        registry.load(registry.ESTIMATORS, "luenberger")
 
 
 def _ramp(est: Estimator, slope: np.ndarray, steps: int = 400, dt: float = 1e-3) -> Estimate:

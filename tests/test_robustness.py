@@ -70,7 +70,7 @@ CASES: list[tuple[str, str | None, list[str], list[str]]] = [
     ("levant order 0", _edit("order = 3", "order = 0"), [], ["estimator.params.order"]),
     ("nan lipschitz", _edit("lipschitz = 1.0", "lipschitz = nan"), [], ["estimator.params.lipschitz"]),
     ("unknown estimator param", _edit("order = 3", "oder = 3"), [], ["estimator.params.oder", "unknown parameter"]),
-    ("unknown estimator", _edit('name = "levant"', 'name = "kalman"'), [], ["estimator.name", "installed", "gpi"]),
+    ("unknown estimator", _edit('name = "levant"', 'name = "luenberger"'), [], ["estimator.name", "installed", "gpi"]),
     ("unknown controller", _edit('name = "hybrid"', 'name = "mpc"'), [], ["controller.name", "installed", "pd"]),
     ("missing model", _edit('file = "two_link_surface.xml"', 'file = "nope.xml"'), [], ["model.file", "nope.xml"]),
     ("start off the surface", _edit("start = [0.32, 0.06]", "start = [0.32, 0.07]"), [], ["task.start", "surface"]),
@@ -96,7 +96,7 @@ CASES: list[tuple[str, str | None, list[str], list[str]]] = [
         ["controller.params.Kp", "2 numbers"],
     ),
     ("set unknown param", None, ["--set", "estimator.params.Lambda=20"], ["estimator.params.Lambda"]),
-    ("set bad name", None, ["--set", 'estimator.name="kalman"'], ["--set: estimator.name", "installed"]),
+    ("set bad name", None, ["--set", 'estimator.name="luenberger"'], ["--set: estimator.name", "installed"]),
     # issue 10's adversarial pass: names, sizes, extremes, nesting, wrong shapes inside parameters
     ("name with a slash", None, ["--set", 'name="a/b"'], ["--set: name", "letters, digits"]),
     ("name dot dot", None, ["--set", 'name=".."'], ["--set: name", "not starting with '.'"]),

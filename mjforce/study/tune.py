@@ -388,7 +388,7 @@ def _plots(study: Any, folder: Path, n_params: int) -> None:
         for name, plot in plots:
             try:
                 ax = plot(study)
-            except (ValueError, RuntimeError):  # too few complete trials for this plot
+            except Exception:  # too few (or too alike) complete trials for this plot: skip it
                 continue
             fig = (ax.flat[0] if hasattr(ax, "flat") else ax).figure
             fig.savefig(folder / f"{name}.png", dpi=100, bbox_inches="tight")
