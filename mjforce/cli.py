@@ -522,6 +522,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
+def _add_worker_flags(p: argparse.ArgumentParser) -> None:
+    """Where sweep's points and tune's trials run: local workers, or a Ray cluster."""
+    p.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
+    p.add_argument(
+        "--ray", nargs="?", const="auto", metavar="ADDRESS", help="run on a Ray cluster ('auto' or an address)"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from mjforce import __version__
 
@@ -562,10 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sweep", help="run a study: scenario keys over grids, samples and seeds, in parallel")
     s.add_argument("study", help="a built-in study name or a study file (.toml)")
     s.add_argument("--out", help="study folder (default runs/sweep-<study>-<timestamp>)")
-    s.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
-    s.add_argument(
-        "--ray", nargs="?", const="auto", metavar="ADDRESS", help="run on a Ray cluster ('auto' or an address)"
-    )
+    _add_worker_flags(s)
     s.add_argument("--keep-series", action="store_true", help="keep each point's timeseries.npz")
     s.add_argument("--resume", action="store_true", help="run only the points not finished in --out")
     s.add_argument("--force", action="store_true", help="write into an existing study folder, from scratch")
@@ -576,10 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("space", help="a space file (.toml): the scenario, the keys and ranges, the objective")
     t.add_argument("--out", help="output folder (default runs/tune-<space>-<timestamp>)")
     t.add_argument("--trials", type=_count(1), help="trials in all (default: the space file's)")
-    t.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
-    t.add_argument(
-        "--ray", nargs="?", const="auto", metavar="ADDRESS", help="run on a Ray cluster ('auto' or an address)"
-    )
+    _add_worker_flags(t)
     t.add_argument("--resume", action="store_true", help="go on with the study in --out")
     t.add_argument("--force", action="store_true", help="write into an existing folder, from scratch")
     t.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -23,6 +23,9 @@ CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s; contact_lo
 #: a metrics window [t_eval, end] of fewer control steps falls back to the whole run (an RMS of a
 #: handful of samples would read like a run's)
 MIN_WINDOW_STEPS = 100
+#: the metrics of a contact task: None in free motion (no contact asked for)
+CONTACT_METRICS = ("rms_force_error_N", "max_force_error_N", "mean_force_error_N", "force_error_peak_to_peak_N",
+                   "contact_lost_s")  # fmt: skip
 #: the paper's task, met: contact kept after the grace time, RMS force and position errors at most these
 TARGET_RMS_FORCE_ERROR_N = 2.0
 TARGET_RMS_POSITION_ERROR_M = 1e-3
@@ -139,14 +142,7 @@ def compute(
         "max_penetration_m": _max_abs(np.maximum(series["penetration_m"], 0.0)),
     }
     if not contact_task:
-        for key in (
-            "rms_force_error_N",
-            "max_force_error_N",
-            "mean_force_error_N",
-            "force_error_peak_to_peak_N",
-            "contact_lost_s",
-        ):
-            m[key] = None
+        m.update(dict.fromkeys(CONTACT_METRICS))
     return m
 
 
@@ -271,12 +267,5 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "metrics_steps": int(steps),
     }
     if not contact_task:
-        for key in (
-            "rms_force_error_N",
-            "max_force_error_N",
-            "mean_force_error_N",
-            "force_error_peak_to_peak_N",
-            "contact_lost_s",
-        ):
-            m[key] = None
+        m.update(dict.fromkeys(CONTACT_METRICS))
     return m

@@ -34,9 +34,7 @@ Optuna's plots (figures/: history, importance, contour) and a one-line summary.
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -310,13 +308,14 @@ def finish(space: Space, study: Any, out: Path) -> str:
 
     from mjforce.outputs.files import run_scenario
     from mjforce.scenario.show import scenario_toml
+    from mjforce.study.sweeps import write_results
 
     rows = []
     for t in study.trials:
         row = {"trial": t.number, "state": t.state.name, "objective": t.value, **t.params}
         row.update(t.user_attrs.get("run", {}))
         rows.append(row)
-    _write_csv(rows, out / "trials.csv")
+    write_results(rows, out / "trials.csv")
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if not complete:
         return f"{len(study.trials)} trials, none complete -> {out}"
@@ -334,7 +333,7 @@ def finish(space: Space, study: Any, out: Path) -> str:
         row = {"case": label, **extra, "objective": value, "penalised": why, "status": o.metrics["status"]}
         row.update({k: o.metrics.get(k) for k in space.objective})
         table.append({**row, "meets_targets": o.metrics.get("meets_targets")})
-    _write_csv(table, out / "validate.csv")
+    write_results(table, out / "validate.csv")
     _plots(study, out / "figures", len(space.params))
     held = "; ".join(f"{r['case']} {r['objective']:.4g}" for r in table[1:])
     tuned = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v!r}" for k, v in best.params.items())
@@ -359,18 +358,6 @@ def _at_edges(space: Space, best: dict[str, Any]) -> list[str]:
         if u < 0.02 or u > 0.98:
             out.append(p.key)
     return out
-
-
-def _write_csv(rows: list[dict[str, Any]], path: Path) -> None:
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, path)
 
 
 def _plots(study: Any, folder: Path, n_params: int) -> None:
