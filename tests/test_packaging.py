@@ -37,6 +37,11 @@ def test_the_wheel_holds_only_mjforce(wheel: Path) -> None:
     assert top == {"mjforce", "mjforce-0.1.0.dist-info"}, top  # no data files beside the package
     assert "mjforce/estimators/gpi.py" in names and "mjforce/controllers/hybrid.py" in names
     assert "mjforce/models/two_link_surface.xml" in names  # the models as package data
+    # every module in it is one of the tree's (a stale build/ folder would carry old ones along)
+    sources = {f"mjforce/{p.relative_to(ROOT / 'mjforce').as_posix()}" for p in (ROOT / "mjforce").rglob("*.py")}
+    sources |= {f"mjforce/{p.relative_to(ROOT).as_posix()}" for d in ("estimators", "controllers")
+                for p in (ROOT / d).rglob("*.py")}  # fmt: skip
+    assert {n for n in names if n.endswith(".py")} == sources, {n for n in names if n.endswith(".py")} ^ sources
     entry_points = zipfile.ZipFile(wheel).read("mjforce-0.1.0.dist-info/entry_points.txt").decode()
     assert "gpi = mjforce.estimators.gpi:GPIObserver" in entry_points
     assert "hybrid = mjforce.controllers.hybrid:HybridController" in entry_points
@@ -65,7 +70,7 @@ def test_a_regular_install_exposes_no_estimators_or_controllers_module(wheel: Pa
             (site / f"zz-{pth.name}").write_text(pth.read_text())
     probe = (
         "import importlib.util as u, mjforce, mjforce.estimators.gpi, mjforce.controllers.hybrid;"
-        "from mjforce import registry;"
+        "from mjforce.plugins import registry;"
         "print(mjforce.__file__);"
         "print(u.find_spec('estimators'), u.find_spec('controllers'));"
         "print(registry.load(registry.ESTIMATORS, 'levant').__module__)"
