@@ -106,9 +106,19 @@ def test_failed_and_contact_losing_trials_score_the_penalty(tmp_path: Path) -> N
     sp = tune.load(space)
     good = {"status": "ok", "contact_lost": False, "rms_force_error_N": 0.5, "rms_position_error_m": 2e-4}
     assert tune.score(sp, good) == (pytest.approx(0.7), "")
-    assert tune.score(sp, {**good, "status": "diverged", "reason": "x"})[0] == sp.penalty
-    assert tune.score(sp, {**good, "contact_lost": True, "contact_lost_s": 0.3}) == (sp.penalty, "contact lost 0.3 s")
-    assert tune.score(sp, {**good, "rms_force_error_N": None})[0] == sp.penalty
+    assert tune.score(sp, {**good, "status": "diverged", "reason": "x"})[0] == pytest.approx(sp.penalty + 0.7)
+    lost = tune.score(sp, {**good, "contact_lost": True, "contact_lost_s": 0.3})
+    assert lost == (pytest.approx(sp.penalty + 0.7), "contact lost 0.3 s")
+    worse = tune.score(sp, {**good, "contact_lost": True, "rms_force_error_N": 50.0})[0]
+    assert worse > lost[0]  # failures stay ordered, for the sampler to learn from
+    assert tune.score(sp, {**good, "rms_force_error_N": None})[0] == 2 * sp.penalty
+    short_lift = {**good, "contact_lost_s": 0.004, "targets": {"contact_lost_s": 0.0}}
+    assert tune.score(sp, short_lift) == (pytest.approx(0.7), "")
+    strict = tune.Space(**{**sp.__dict__, "require_targets": True})
+    assert tune.score(strict, short_lift) == (
+        pytest.approx(sp.penalty + 0.7),
+        "misses the targets: contact_lost_s 0.004 > 0",
+    )
 
 
 @pytest.mark.slow
@@ -131,11 +141,16 @@ def test_ray_runs_the_same_trials(tmp_path: Path) -> None:
     assert runs["local"] == runs["ray"] and len(runs["ray"]) == 2
 
 
-def test_the_example_space_loads_and_the_api_tunes(tmp_path: Path) -> None:
+def test_the_example_spaces_load_and_the_api_tunes(tmp_path: Path) -> None:
+    """Every space file under examples/ (the leaderboard's included) is a valid space."""
     import mjforce
 
-    example = Path(__file__).resolve().parent.parent / "examples" / "tune-gpi-1khz.toml"
-    sp = tune.load(example)
+    examples = Path(__file__).resolve().parent.parent / "examples"
+    spaces = sorted(examples.glob("*.toml")) + sorted((examples / "leaderboard").glob("*.toml"))
+    assert len(spaces) >= 7
+    for f in spaces:
+        assert tune.load(f).validate, f  # each is checked on a held-out case
+    sp = tune.load(examples / "tune-gpi-1khz.toml")
     assert sp.trials == 45 and [p.key for p in sp.params] == ["estimator.params.Lambda", "controller.params.kFi"]
     space = tmp_path / "space.toml"
     space.write_text(SPACE)

@@ -7,7 +7,8 @@ ranges, and the objective, a weighted sum of metrics.json's metrics:
     trials = 45
     sampler = "tpe"                    # "tpe", "cmaes" or "random"
     seed = 0
-    penalty = 1000.0                   # the objective of a trial that fails or loses contact
+    penalty = 1000.0                   # added to the objective of a trial that fails or loses contact
+    require_targets = false            # true: a trial that misses the scenario's targets is penalised too
     [set]
     "simulation.duration_s" = 5.0
     [params]                           # { log = [lo, hi] }, { range = [lo, hi] }, or a list of choices
@@ -25,7 +26,8 @@ are asked of Optuna a batch at a time (one per worker) and told in order, so
 the same space file, seed and number of workers give the same trials. The
 Optuna study lives in the output folder (study.db, SQLite): ``--resume`` goes
 on where a run stopped, a trial that was running when it stopped counted as
-failed. A trial that fails, diverges or loses contact scores ``penalty``.
+failed. A trial that fails, diverges or loses contact scores ``penalty`` plus its
+objective (``score``).
 
 Outputs: trials.csv, best.toml (a runnable scenario holding the tuned keys),
 validate.csv (the best trial on the tuned case and on each held-out variant),
@@ -45,7 +47,7 @@ from mjforce.errors import InputError, did_you_mean
 from mjforce.scenario.scenario import Scenario, read_toml, resolve_file
 from mjforce.study.study import Point, _literal, locate
 
-_TOP = {"scenario", "trials", "sampler", "seed", "penalty", "set", "params", "objective", "validate"}
+_TOP = {"scenario", "trials", "sampler", "seed", "penalty", "require_targets", "set", "params", "objective", "validate"}
 SAMPLERS = ("tpe", "cmaes", "random")
 STUDY_NAME = "mjforce-tune"
 
@@ -82,6 +84,7 @@ class Space:
     params: tuple[Param, ...]
     objective: dict[str, float]
     validate: tuple[dict[str, Any], ...] = field(default=())
+    require_targets: bool = False  #: a trial that misses the scenario's targets (targets.*) is penalised
 
     def scenario_for(self, values: dict[str, Any], extra: dict[str, Any] | None = None) -> Scenario:
         """The scenario with the fixed overrides, these tuned values and extra overrides."""
@@ -140,6 +143,9 @@ def load(path_like: str | Path, trials: int | None = None) -> Space:
         raise InputError(f"{path}: sampler: must be one of {', '.join(map(repr, SAMPLERS))}, got {sampler!r}")
     seed = _number(path, "seed", raw.get("seed", 0), whole=True, low=0)
     penalty = float(_number(path, "penalty", raw.get("penalty", 1000.0), low=0))
+    require = raw.get("require_targets", False)
+    if not isinstance(require, bool):
+        raise InputError(f"{path}: require_targets: must be true or false, got {require!r}")
     for table in ("set", "params", "objective"):
         if not isinstance(raw.get(table, {}), dict):
             raise InputError(f"{path}: {table}: must be a table")
@@ -161,7 +167,7 @@ def load(path_like: str | Path, trials: int | None = None) -> Space:
     if not (isinstance(validate, list) and all(isinstance(v, dict) for v in validate)):
         raise InputError(f"{path}: validate: must be [[validate]] tables of overrides")
     space = Space(path, locate(path, name), int(n), sampler, int(seed), penalty, dict(raw.get("set", {})), params,
-                  {k: float(w) for k, w in objective.items()}, tuple(validate))  # fmt: skip
+                  {k: float(w) for k, w in objective.items()}, tuple(validate), require)  # fmt: skip
     corners = [{p.key: p.low for p in params}, {p.key: p.high for p in params}]
     for p in params:
         corners += [{p.key: c} for c in p.choices]
@@ -193,18 +199,32 @@ def _suggest(trial: Any, p: Param) -> Any:
 
 
 def score(space: Space, metrics: dict[str, Any]) -> tuple[float, str]:
-    """(the trial's objective, "" or why it scored the penalty)."""
-    if metrics.get("status") != "ok":
-        return space.penalty, f"{metrics.get('status')}: {metrics.get('reason', '')}"
-    if metrics.get("contact_lost"):
-        return space.penalty, f"contact lost {metrics.get('contact_lost_s', 0.0):.3g} s"
-    total = 0.0
+    from mjforce.engine.metrics import missed_targets
+
+    """(the trial's objective, "" or why it was penalised). A trial that fails, diverges or
+    loses contact (or, with ``require_targets``, misses the scenario's targets) scores the
+    penalty plus its objective, so that the sampler still learns which
+    failures came nearer to working (a flat penalty tells it nothing); one whose objective
+    cannot be computed (a metric missing or not finite) scores twice the penalty."""
+
+    total, missing = 0.0, ""
     for k, w in space.objective.items():
         v = metrics.get(k)
         if not isinstance(v, int | float) or not math.isfinite(v):
-            return space.penalty, f"{k} is {v!r}"
-        total += w * v
-    return total, ""
+            missing = missing or f"{k} is {v!r}"
+        else:
+            total += w * v
+    if metrics.get("status") != "ok":
+        why = f"{metrics.get('status')}: {metrics.get('reason', '')}"
+    elif metrics.get("contact_lost"):
+        why = f"contact lost {metrics.get('contact_lost_s', 0.0):.3g} s"
+    elif space.require_targets and (missed := missed_targets(metrics)):
+        why = "misses the targets: " + ", ".join(missed)
+    else:
+        why = missing
+    if missing:
+        return 2 * space.penalty, why
+    return (space.penalty + total, why) if why else (total, "")
 
 
 @dataclass
