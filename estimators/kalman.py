@@ -136,6 +136,7 @@ class KalmanFilter(Estimator):
             for j in range(n):
                 P = steady_state_prior(self._F, self._Q[j], float(R[j]))
                 self._K[j] = P[:, 0] / (P[0, 0] + R[j])
+        self._p = self._params()  # fixed for the run: built once, read by update() and the kernel
         self.reset()
 
     def reset(self) -> None:
@@ -152,16 +153,15 @@ class KalmanFilter(Estimator):
 
     def update(self, m: Measurement) -> Estimate:
         z = np.asarray(m.q, dtype=float)
-        params = self._params()
         for j in range(self.context.n):  # the Python reference: the same code as the kernel's, not compiled
-            _kalman_joint_py(self._x[j], self._P[j], params, j, float(z[j]), self._started)
+            _kalman_joint_py(self._x[j], self._P[j], self._p, j, float(z[j]), self._started)
         self._started = 1.0
         return Estimate(qdot=self._x[:, 1].copy(), derivatives=self._x.T.copy())
 
     def kernel(self) -> Kernel:
         # state per joint: x (m), P (m m); then [started]
         n, m = self.context.n, self.m
-        return Kernel(_kalman_step, self._params(), np.zeros(n * (m + m * m) + 1))
+        return Kernel(_kalman_step, self._p.copy(), np.zeros(n * (m + m * m) + 1))
 
 
 def _kalman_joint_py(x: np.ndarray, P: np.ndarray, params: np.ndarray, j: int, z: float, started: float) -> None:

@@ -232,7 +232,6 @@ def tune(
     sp = tuning.load(str(space), trials)
     study = tuning.tune(sp, Path(out), workers or os.cpu_count() or 1, None, resume, force)
     line = tuning.finish(sp, study, Path(out))
-    complete = [t for t in study.trials if t.value is not None]
-    best = study.best_trial if complete else None
+    best = study.best_trial if tuning._complete(study) else None
     return {"best": dict(best.params) if best else {}, "objective": best.value if best else None, "summary": line,
             "study": study}  # fmt: skip

@@ -199,13 +199,12 @@ def _suggest(trial: Any, p: Param) -> Any:
 
 
 def score(space: Space, metrics: dict[str, Any]) -> tuple[float, str]:
-    from mjforce.engine.metrics import missed_targets
-
     """(the trial's objective, "" or why it was penalised). A trial that fails, diverges or
     loses contact (or, with ``require_targets``, misses the scenario's targets) scores the
     penalty plus its objective, so that the sampler still learns which
     failures came nearer to working (a flat penalty tells it nothing); one whose objective
     cannot be computed (a metric missing or not finite) scores twice the penalty."""
+    from mjforce.engine.metrics import missed_targets
 
     total, missing = 0.0, ""
     for k, w in space.objective.items():
@@ -244,8 +243,8 @@ def tune(
     tick: Callable[[int, int], None] | None = None,
     stop: Callable[[], bool] | None = None,
 ) -> Any:
-    """Run the space's trials into ``out``; the Optuna study, with the wall time of this call's
-    trials and their count as its user attributes ``trials_s`` and ``trials_run`` (not stored).
+    """Run the space's trials into ``out``; the Optuna study, with ``study.timing`` = (the wall
+    time of this call's trials, how many it ran), for the summary (not stored in study.db).
     ``tick(done, trials)`` after each batch."""
     import time
 
@@ -324,7 +323,6 @@ def _metrics(out: Path, p: Point) -> dict[str, Any] | None:
 def finish(space: Space, study: Any, out: Path) -> str:
     """trials.csv, best.toml, validate.csv, Optuna's plots; the summary line (the trials' rate,
     and a warning where the best lies at the edge of a range)."""
-    import optuna
 
     from mjforce.outputs.files import run_scenario
     from mjforce.scenario.show import scenario_toml
@@ -336,8 +334,7 @@ def finish(space: Space, study: Any, out: Path) -> str:
         row.update(t.user_attrs.get("run", {}))
         rows.append(row)
     write_results(rows, out / "trials.csv")
-    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
-    if not complete:
+    if not _complete(study):
         return f"{len(study.trials)} trials, none complete -> {out}"
     best = study.best_trial
     sc = space.scenario_for(best.params)
