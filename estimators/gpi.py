@@ -75,6 +75,9 @@ from mjforce.plugins import (
     positive_number,
     solve,
     solve_into,
+    transpose_solve,
+    transpose_solve_into,
+    transpose_solve_work,
 )
 from mjforce.plugins import signals as S
 
@@ -249,11 +252,7 @@ class GPIObserver(Estimator):
         J = dyn.tip_jacobian(q)[:dim]
         Hz = matvec(dyn.mass_matrix(q), z_hat[0])
         # J^T w = Hz: square, or in the least-squares sense, (J J^T) w = J Hz
-        if dim == n:
-            w_x = solve(J.T, Hz)
-        else:  # summed in the kernel's order (mjforce.compiled.linalg), so both paths give the same bits
-            JJ = np.array([[dot(J[a], J[b]) for b in range(dim)] for a in range(dim)])
-            w_x = solve(JJ, matvec(J, Hz))
+        w_x = transpose_solve(J, Hz)
         adapt = self.config.estimate_normal and not first
         if self.config.friction_aware:
             x = dyn.tip_position(q)[:dim]
@@ -297,10 +296,10 @@ class GPIObserver(Estimator):
 
 
 def _scratch(n: int, d: int) -> int:
-    """Floats of working space the kernel needs: u, Hz (n); rhs, w_x (e = max(n, d)); a square
-    e x e matrix; the solver's e (e + 1)."""
+    """Floats of working space the kernel needs: u, Hz (n); rhs, w_x (e = max(n, d)); then J^-T's
+    (``transpose_solve_work``), whose part after its e x e matrix is also the solver's."""
     e = max(n, d)
-    return 2 * n + 2 * e + e * e + e * (e + 1)
+    return 2 * n + 2 * e + transpose_solve_work(n, d)
 
 
 _clutch = jit(clutch)
@@ -324,8 +323,8 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     w = state[at + n * n + d :]
     e = max(n, d)
     u, Hz, rhs, wx = w[:n], w[n : 2 * n], w[2 * n : 2 * n + e], w[2 * n + e : 2 * n + 2 * e]
-    sq = w[2 * n + 2 * e : 2 * n + 2 * e + e * e].reshape(e, e)
-    work = w[2 * n + 2 * e + e * e :]
+    sq_work = w[2 * n + 2 * e :]  # J^-T's scratch, and the solver's
+    work = sq_work[e * e :]
     q = part(bus, L, S.Q_MEAS, n)
     first = state[0] == 0.0
     if first:
@@ -373,25 +372,7 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
         for j in range(n):
             acc += H[i, j] * (s * x[j, 2])
         Hz[i] = acc
-    Jt = part(bus, L, S.J, d * n).reshape(d, n)
-    if d == n:
-        for i in range(n):
-            for j in range(n):
-                sq[i, j] = Jt[j, i]
-        solve_into(sq, Hz, wx[:d], work)
-    else:  # least squares: (J J^T) w = J Hz
-        JJ = sq[:d, :d]
-        for a in range(d):
-            acc = 0.0
-            for j in range(n):
-                acc += Jt[a, j] * Hz[j]
-            rhs[a] = acc
-            for b2 in range(d):
-                acc = 0.0
-                for j in range(n):
-                    acc += Jt[a, j] * Jt[b2, j]
-                JJ[a, b2] = acc
-        solve_into(JJ, rhs[:d], wx[:d], work)
+    transpose_solve_into(part(bus, L, S.J, d * n).reshape(d, n), Hz, wx[:d], sq_work)
     adapt = estimate_normal != 0.0 and not first
     if friction_aware != 0.0:  # the friction-aware force (module docstring): the chord x - x_f into rhs
         tip = part(bus, L, S.TIP, d)

@@ -177,6 +177,9 @@ ESTIMATORS = {
     "dirty-derivative": {"cutoff_hz": 30.0},
     "truth": {},
     "kalman": {"spectral_density": 100.0, "position_std_rad": 1e-5},
+    "levant-filtering": {"order": 2, "filtering_order": 2, "lipschitz": 5.0},
+    "levant-implicit": {"order": 3, "filtering_order": 1, "lipschitz": 50.0},
+    "momentum": {"gain": 30.0, "initial_normal": (-0.8, 0.6)},
 }
 
 
@@ -197,6 +200,7 @@ def _bus(lay: Layout, rng: np.random.Generator, t: float, dyn) -> np.ndarray:
         S.NORMAL_USED,
         S.TAU_PREV,
         S.QDOT_HAT,
+        S.QDOT_GIVEN,
     ):
         lay.view(b, sig)[:] = rng.uniform(-1, 1, lay.sizes[sig])
     lay.view(b, S.NORMAL_USED)[:] /= np.linalg.norm(lay.view(b, S.NORMAL_USED))
@@ -228,7 +232,12 @@ def test_each_estimator_kernel_matches_its_update_on_random_inputs(name: str, pa
         b = new
         truth = GroundTruth(lay.view(b, S.QDOT).copy(), float(b[lay.offsets[S.F]]), lay.view(b, S.NORMAL).copy(), True)
         m = Measurement(
-            t, lay.view(b, S.Q_MEAS).copy(), lay.view(b, S.TAU_PREV).copy(), float(b[lay.offsets[S.F_MEAS]]), truth
+            t,
+            lay.view(b, S.Q_MEAS).copy(),
+            lay.view(b, S.TAU_PREV).copy(),
+            float(b[lay.offsets[S.F_MEAS]]),
+            truth,
+            lay.view(b, S.QDOT_GIVEN).copy(),  # read only by an observer (momentum)
         )
         est = ref.update(m)
         kern.step(b, lay.offsets, kern.params, kern.state)
@@ -378,7 +387,17 @@ def test_everything_is_compiled_before_the_clock_starts(loop: str) -> None:
     assert r.returncode == 0, r.stderr
     late = json.loads(r.stdout)
     if loop == "python":  # the plugins' update() may compile their own helpers on first use
-        late = [f for f in late if not f.startswith(("mjforce.compiled.linalg.", "mjforce.compiled.kernel.solve_into"))]
+        late = [
+            f
+            for f in late
+            if not f.startswith(
+                (
+                    "mjforce.compiled.linalg.",
+                    "mjforce.compiled.kernel.solve_into",
+                    "mjforce.compiled.kernel.transpose_solve_into",
+                )
+            )
+        ]
     assert late == [], late
 
 

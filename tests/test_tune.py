@@ -73,6 +73,17 @@ def test_choices_need_a_sampler_that_takes_them(tmp_path: Path) -> None:
         tune.load(space)
 
 
+def test_a_list_of_whole_numbers_stays_whole_numbers(tmp_path: Path) -> None:
+    """A plugin's integer parameter tuned over choices (the filtering order, say) is checked
+    and built with its own values, not as floats."""
+    space = tmp_path / "space.toml"
+    space.write_text(SPACE.replace("gpi-lambda50-1khz", "paper-levant-1khz").replace(
+        '"estimator.params.Lambda" = { log = [30, 120] }',
+        '"estimator.params.order" = [2, 3]\n"estimator.params.lipschitz" = { log = [0.5, 2.0] }'))  # fmt: skip
+    loaded = tune.load(space)
+    assert [p.choices for p in loaded.params if p.kind == "choices"] == [(2, 3)]
+
+
 def test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes(tmp_path: Path) -> None:
     """trials.csv, best.toml (a scenario holding the best trial's keys, which runs), the
     held-out table and Optuna's plots; the same seed gives the same trials; --resume goes on

@@ -114,6 +114,43 @@ def solve_into(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) ->
 
 
 @jit
+def transpose_solve_into(Jt: np.ndarray, b: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+    """out (d) with J^T out = b (n), J the d x n task rows: solved if square, in the least-squares
+    sense (J J^T) out = J b if n > d; the task-space force whose joint torque is b.
+
+    ``work`` holds at least e e + e + e (e + 1) floats, e = max(n, d); J and b are not changed.
+    """
+    d, n = Jt.shape
+    e = max(n, d)
+    sq = work[: e * e].reshape(e, e)
+    rhs = work[e * e : e * e + e]
+    rest = work[e * e + e :]
+    if d == n:
+        for i in range(n):
+            for j in range(n):
+                sq[i, j] = Jt[j, i]
+        solve_into(sq[:n, :n], b, out[:d], rest)
+    else:
+        for a in range(d):
+            acc = 0.0
+            for j in range(n):
+                acc += Jt[a, j] * b[j]
+            rhs[a] = acc
+            for c in range(d):
+                acc = 0.0
+                for j in range(n):
+                    acc += Jt[a, j] * Jt[c, j]
+                sq[a, c] = acc
+        solve_into(sq[:d, :d], rhs[:d], out[:d], rest)
+
+
+def transpose_solve_work(n: int, d: int) -> int:
+    """The floats of work ``transpose_solve_into`` needs."""
+    e = max(n, d)
+    return e * e + e + e * (e + 1)
+
+
+@jit
 def part(bus: np.ndarray, L: np.ndarray, signal: int, size: int) -> np.ndarray:
     """The signal's slice of the step vector (a view: writing to it writes the bus)."""
     a = L[signal]

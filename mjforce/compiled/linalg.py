@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjforce.compiled.kernel import jit, solve_into
+from mjforce.compiled.kernel import jit, solve_into, transpose_solve_into, transpose_solve_work
 
 
 @jit
@@ -44,3 +44,13 @@ def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     x = np.empty(n)
     solve_into(A, b, x, np.empty(n * (n + 1)))
     return x
+
+
+def transpose_solve(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """w with J^T w = b (least squares if J has fewer rows than columns): the task-space force
+    whose joint torque is b, as the kernels compute it."""
+    J = np.ascontiguousarray(J, dtype=float)
+    d, n = J.shape
+    out = np.empty(d)
+    transpose_solve_into(J, np.ascontiguousarray(b, dtype=float), out, np.empty(transpose_solve_work(n, d)))
+    return out

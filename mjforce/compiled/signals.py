@@ -18,12 +18,19 @@ serves any number of joints n and task dimension d.
 | Q_MEAS, F_MEAS | q_meas_rad, force_meas_N | n, 1 | what the estimator sees (NaN force: no sensor) |
 | QD, QD_DOT, QD_DDOT, XD, F_D | qd_rad, ... force_d_N | n, n, n, d, 1 | the task's references |
 | QDOT_HAT, F_HAT, NORMAL_HAT | qdot_hat_rad_s, force_hat_N, normal_hat | n, 1, d | estimates (NaN: not estimated) |
+| F_OBS, NORMAL_OBS | force_obs_N, normal_obs | 1, d | the observer's estimates (NaN: no observer, or not estimated) |
 | F_USED, NORMAL_USED | force_used_N, normal_used | 1, d | what the controller was given |
 | TAU | tau_Nm | n | N m, the torque the controller commands for the next period |
 | TAU_APPLIED | tau_applied_Nm | n | N m, what MuJoCo got at the period's first physics step |
 | TAU_PREV | - | n | the torque commanded for the last period |
 | H, J, TIP, G | - | n n, d n, d, n | model terms at Q_MEAS (Pinocchio; row-major) |
 | Q_MODEL, V_MODEL, BIAS | - | n | (q, v) an estimator asks C(q, v) v + g(q) at; the loop's answer (next step) |
+| QDOT_GIVEN, QDOT_OBS | - | n | the velocity given to the estimator (NaN: none); the observer's own (unused) |
+
+The observer (an optional second estimator, given the estimator's velocity) runs the same
+kernels with the offsets ``observer_offsets`` makes: what a kernel reads as QDOT_GIVEN is the
+estimator's QDOT_HAT, and what it writes as QDOT_HAT, F_HAT, NORMAL_HAT lands in QDOT_OBS,
+F_OBS, NORMAL_OBS.
 """
 
 from __future__ import annotations
@@ -32,9 +39,9 @@ import numpy as np
 
 # signal indices into Layout.offsets (the recorded ones first, in this order)
 (T, Q, QDOT, X, JOINTS, F, PENETRATION, IN_CONTACT, NORMAL, Q_MEAS, F_MEAS, QD, QD_DOT, QD_DDOT, XD, F_D,
- QDOT_HAT, F_HAT, NORMAL_HAT, F_USED, NORMAL_USED, TAU, TAU_APPLIED,
- TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS) = range(31)  # fmt: skip
-N_SIGNALS = 31
+ QDOT_HAT, F_HAT, NORMAL_HAT, F_OBS, NORMAL_OBS, F_USED, NORMAL_USED, TAU, TAU_APPLIED,
+ TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS, QDOT_GIVEN, QDOT_OBS) = range(35)  # fmt: skip
+N_SIGNALS = 35
 #: Layout.offsets[N_JOINTS] is n, [DIM] is d, [RECORDED] the length of a recorded row
 N_JOINTS, DIM, RECORDED = N_SIGNALS, N_SIGNALS + 1, N_SIGNALS + 2
 
@@ -59,6 +66,8 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (QDOT_HAT, "qdot_hat_rad_s", lambda n, d: n),
     (F_HAT, "force_hat_N", lambda n, d: 1),
     (NORMAL_HAT, "normal_hat", lambda n, d: d),
+    (F_OBS, "force_obs_N", lambda n, d: 1),
+    (NORMAL_OBS, "normal_obs", lambda n, d: d),
     (F_USED, "force_used_N", lambda n, d: 1),
     (NORMAL_USED, "normal_used", lambda n, d: d),
     (TAU, "tau_Nm", lambda n, d: n),
@@ -71,11 +80,22 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (Q_MODEL, "", lambda n, d: n),
     (V_MODEL, "", lambda n, d: n),
     (BIAS, "", lambda n, d: n),
+    (QDOT_GIVEN, "", lambda n, d: n),
+    (QDOT_OBS, "", lambda n, d: n),
 )
 
 #: series whose rows have a shape other than (size,) or ()
 _SHAPES = {JOINTS: lambda n, d: (n, 3)}
-_SCALARS = {T, F, PENETRATION, IN_CONTACT, F_MEAS, F_D, F_HAT, F_USED}
+_SCALARS = {T, F, PENETRATION, IN_CONTACT, F_MEAS, F_D, F_HAT, F_OBS, F_USED}
+
+
+def observer_offsets(offsets: np.ndarray) -> np.ndarray:
+    """The offsets the observer's kernel runs with: it reads the estimator's velocity as the one
+    it is given and writes its estimates into the observer's signals."""
+    out = offsets.copy()
+    out[QDOT_GIVEN] = offsets[QDOT_HAT]
+    out[QDOT_HAT], out[F_HAT], out[NORMAL_HAT] = offsets[QDOT_OBS], offsets[F_OBS], offsets[NORMAL_OBS]
+    return out
 
 
 class Layout:

@@ -32,8 +32,8 @@ from mjforce.world.surface import Surface, unit_normal
 # the arena's parts (``mjforce.compiled.arena``), in this order
 # (SURFACE is MuJoCo's, for the truth; ASSUMED the one the known-surface normal assumes)
 (BUS, SURFACE, SENSORS, SENSOR_STATE, ACTUATORS, ACTUATOR_STATE, ACC, LOSS, COUNTS, CONTACT, SETTINGS,
- EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE, ASSUMED) = range(16)  # fmt: skip
-N_PARTS = 16
+ EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE, ASSUMED, OBS_PARAMS, OBS_STATE) = range(18)  # fmt: skip
+N_PARTS = 18
 #: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
 MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_SENSOR = range(N_PARTS + 1, N_PARTS + 7)
 #: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
@@ -113,19 +113,23 @@ def terms_in(
 def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i: int) -> None:
     """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
     force and normal the controller uses, from the source the scenario names: force 0 sensor,
-    1 estimator, 2 none; normal 0 surface (at the model's tip), 1 estimator, 2 none."""
+    1 estimator, 2 none, 3 observer; normal 0 surface (at the model's tip), 1 estimator, 2 none,
+    3 observer (``mjforce.engine.config``'s FORCE_SOURCES and NORMAL_SOURCES)."""
     bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
     d = L[S.DIM]
     a = L[S.QD]
     for c in range(refs.shape[1]):
         bus[a + c] = refs[i, c]
-    fm = s[FORCE_MODE]
-    bus[L[S.F_USED]] = bus[L[S.F_MEAS]] if fm == 0.0 else bus[L[S.F_HAT]] if fm == 1.0 else np.nan
+    fm, nm = s[FORCE_MODE], s[NORMAL_MODE]
+    f_used = bus[L[S.F_MEAS]] if fm == 0.0 else bus[L[S.F_HAT]] if fm == 1.0 else np.nan
+    bus[L[S.F_USED]] = bus[L[S.F_OBS]] if fm == 3.0 else f_used
     out = part(bus, L, S.NORMAL_USED, d)
-    if s[NORMAL_MODE] == 0.0:
+    if nm == 0.0:
         unit_normal(piece(arena, A, ASSUMED), part(bus, L, S.TIP, d), out)
-    elif s[NORMAL_MODE] == 1.0:
+    elif nm == 1.0:
         out[:] = part(bus, L, S.NORMAL_HAT, d)
+    elif nm == 3.0:
+        out[:] = part(bus, L, S.NORMAL_OBS, d)
     else:
         out[:] = np.nan
 
@@ -209,9 +213,11 @@ def record(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, rec:
 def fused(
     est_kind: int,
     ctrl_kind: int,
+    obs_kind: int,
     arena: np.ndarray,
     A: np.ndarray,
     L: np.ndarray,
+    L_obs: np.ndarray,
     mj: np.ndarray,
     refs: np.ndarray,
     rec: np.ndarray,
@@ -223,12 +229,14 @@ def fused(
     i: int,
     mujoco_time: float,
 ) -> int:
-    """The fused stages of two built-in plugins (their numbers in ``dispatch.KERNELS``, compiled
-    in as constants: ``fused_step``), in the loop's order: the model terms into the step vector,
-    the estimator, the sources, the controller, the record; returns post's code."""
+    """The fused stages of the built-in plugins (their numbers in ``dispatch.KERNELS``, compiled
+    in as constants: ``fused_step``; the observer's NOT_LISTED without one), in the loop's order:
+    the model terms into the step vector, the estimator, the observer (with its offsets,
+    ``signals.observer_offsets``), the sources, the controller, the record; returns post's code."""
     bus = piece(arena, A, BUS)
     terms(bus, L, H, J, tip, g, bias)
     dispatch.run(est_kind, bus, L, piece(arena, A, EST_PARAMS), piece(arena, A, EST_STATE))
+    dispatch.run(obs_kind, bus, L_obs, piece(arena, A, OBS_PARAMS), piece(arena, A, OBS_STATE))
     sources(arena, A, L, refs, i)
     dispatch.run(ctrl_kind, bus, L, piece(arena, A, CTRL_PARAMS), piece(arena, A, CTRL_STATE))
     return record(arena, A, L, mj, rec, mujoco_time)
@@ -247,10 +255,10 @@ def entry_point(f: numba.core.registry.CPUDispatcher, types: tuple) -> Callable[
     return f.overloads[types].entry_point
 
 
-def fused_step(est_kind: int, ctrl_kind: int, args: tuple) -> Callable[..., int]:
-    """``fused`` for this pair of kernels (compile-time constants) and these arguments: called
-    with (est_kind, ctrl_kind, *args)."""
-    literals = (numba.types.literal(est_kind), numba.types.literal(ctrl_kind))
+def fused_step(est_kind: int, ctrl_kind: int, obs_kind: int, args: tuple) -> Callable[..., int]:
+    """``fused`` for these kernels (compile-time constants) and these arguments: called with
+    (est_kind, ctrl_kind, obs_kind, *args)."""
+    literals = tuple(numba.types.literal(k) for k in (est_kind, ctrl_kind, obs_kind))
     return entry_point(fused, (*literals, *types_of(*args)))
 
 
@@ -264,12 +272,14 @@ def run_arena(
     from_sensor: bool,
     estimator: Kernel | None,
     controller: Kernel | None,
+    observer: Kernel | None = None,
 ) -> Arena:
     """The run's own arrays as the arena's parts, in the order of the part indices above: the
     step vector, the surfaces' kernel parameters (-1: none), the instruments' parameters and
     states, the metrics' sums, the contact-loss clock, the record's counters, the contact
-    read from the contact list, the settings, and the kernels' parameters and states (empty on
-    the Python path)."""
+    read from the contact list, the settings, the kernels' parameters and states (empty on
+    the Python path), the assumed surface, and the observer's parameters and state (empty
+    without one)."""
     settings = np.zeros(8)
     settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE]] = (
         cfg.control_dt_s, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(cfg.actuators.ideal), cfg.physics_dt_s,
@@ -294,5 +304,7 @@ def run_arena(
             controller.params if controller is not None else none,
             controller.state if controller is not None else none,
             assumed.kernel_params() if assumed is not None else np.array([-1.0]),
+            observer.params if observer is not None else none,
+            observer.state if observer is not None else none,
         ]
     )

@@ -9,10 +9,10 @@ from mjforce.instruments.sensors import Sensors
 
 #: how the estimator and controller run: "auto" (the fast path when both have a kernel), or one
 LOOPS = ("auto", "fast", "python")
-#: where the controller's force comes from
-FORCE_SOURCES = ("sensor", "estimator", "none")
-#: where its surface normal comes from: the (assumed) surface, the estimator, none
-NORMAL_SOURCES = ("surface", "estimator", "none")
+#: where the controller's force comes from (the observer: the scenario's second estimator)
+FORCE_SOURCES = ("sensor", "estimator", "none", "observer")
+#: where its surface normal comes from: the (assumed) surface, the estimator, none, the observer
+NORMAL_SOURCES = ("surface", "estimator", "none", "observer")
 
 
 @dataclass(frozen=True)
@@ -23,8 +23,10 @@ class SimConfig:
         physics_dt_s: MuJoCo's time step.
         control_dt_s: control period; a whole multiple of physics_dt_s.
         duration_s: simulated time.
-        force_source: where the controller's force comes from: "sensor", "estimator", "none".
-        normal_source: where its surface normal comes from: "surface" (known), "estimator", "none".
+        force_source: where the controller's force comes from: "sensor", "estimator", "observer",
+            "none".
+        normal_source: where its surface normal comes from: "surface" (known), "estimator",
+            "observer", "none".
         sensors, actuators: the measurement and motor models (``mjforce.instruments``).
         seed: seed of the noise generators (one stream per signal).
         max_joint_velocity_rad_s: a faster joint means the run diverged.

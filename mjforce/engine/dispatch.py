@@ -3,9 +3,9 @@
 numba can hand one compiled function to another, but a function that takes
 another as an argument is neither cached on disk nor cheap to call (it is
 compiled again in every process, and costs about 9 us a call). So the loop's
-fused step (``mjforce.engine.compiled_stages.fused``) names its two kernels by their numbers
-in KERNELS, as compile-time constants (numba "literals"): each pair of
-built-in plugins gets its own compiled step holding just those two kernels,
+fused step (``mjforce.engine.compiled_stages.fused``) names its kernels (estimator,
+controller, observer) by their numbers in KERNELS, as compile-time constants (numba
+"literals"): each combination of built-in plugins gets its own compiled step holding just those kernels,
 cached on disk like any other, and a run compiles only the kernels it uses.
 A kernel that is not listed here, a third party's, still runs on the fast
 path, as its own call between the compiled stages. A new built-in kernel is
@@ -27,6 +27,9 @@ from mjforce.estimators.baselines import _dirty_derivative_step, _finite_differe
 from mjforce.estimators.gpi import _gpi_step
 from mjforce.estimators.kalman import _kalman_step
 from mjforce.estimators.levant import _levant_step
+from mjforce.estimators.levant_filtering import _filtering_step
+from mjforce.estimators.levant_implicit import _implicit_step
+from mjforce.estimators.momentum import _momentum_step
 
 #: every built-in kernel, estimators then controllers
 KERNELS = (
@@ -36,6 +39,9 @@ KERNELS = (
     _dirty_derivative_step,
     _truth_step,
     _kalman_step,
+    _filtering_step,
+    _implicit_step,
+    _momentum_step,
     _hybrid_step,
     _pd_step,
 )
@@ -48,8 +54,10 @@ def number(step: Callable[..., None]) -> int:
 
 
 def run(kind: int, bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
-    """The kernel KERNELS[kind]; in compiled code, kind must be a compile-time constant."""
-    KERNELS[kind](bus, L, params, state)
+    """The kernel KERNELS[kind] (nothing for NOT_LISTED); in compiled code, kind must be a
+    compile-time constant."""
+    if kind != NOT_LISTED:
+        KERNELS[kind](bus, L, params, state)
 
 
 @overload(run)
@@ -57,6 +65,12 @@ def _run(kind, bus, L, params, state):  # no annotations: numba holds this signa
     """``run`` in compiled code: the kernel chosen when the caller is compiled, by kind's value."""
     if not isinstance(kind, types.IntegerLiteral):
         raise TypingError("dispatch.run needs the kernel's number as a compile-time constant")
+    if kind.literal_value == NOT_LISTED:  # no plugin there (a run without an observer): nothing to run
+
+        def nothing(kind, bus, L, params, state):
+            pass
+
+        return nothing
     step = KERNELS[kind.literal_value]
 
     def impl(kind, bus, L, params, state):

@@ -96,6 +96,11 @@ def _max_abs(x: np.ndarray) -> float | None:
     return float(np.max(np.abs(x))) if x.size else None
 
 
+def _angles_deg(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Row by row, the angle between unit vectors, degrees (NaN where the estimate is)."""
+    return np.degrees(np.arccos(np.clip(np.sum(estimate * truth, axis=1), -1.0, 1.0)))
+
+
 def compute(
     series: dict[str, np.ndarray], t_eval_s: float, control_dt_s: float, contact_task: bool = True
 ) -> dict[str, Any]:
@@ -118,8 +123,9 @@ def compute(
     vel = np.linalg.norm(series["qdot_hat_rad_s"] - series["qdot_rad_s"], axis=1)
     vel_joint = series["qdot_hat_rad_s"] - series["qdot_rad_s"]
     f_hat = series["force_hat_N"] - series["force_N"]
-    cos = np.clip(np.sum(series["normal_hat"] * series["normal"], axis=1), -1.0, 1.0)
-    normal_deg = np.degrees(np.arccos(cos))
+    normal_deg = _angles_deg(series["normal_hat"], series["normal"])
+    f_obs = series["force_obs_N"] - series["force_N"]
+    obs_deg = _angles_deg(series["normal_obs"], series["normal"])
     out_of_contact = (~series["in_contact"]) & (t >= CONTACT_GRACE_S)
     m = {
         "t_eval_s": t_eval_s,
@@ -138,6 +144,10 @@ def compute(
         "max_velocity_error_rad_s": _max_abs(vel[w]),
         "rms_velocity_error_per_joint_rad_s": [_rms(vel_joint[w, j]) for j in range(vel_joint.shape[1])],
         "rms_normal_estimate_error_deg": _rms(normal_deg[w]),
+        "rms_observer_force_error_N": _rms(f_obs[w]),
+        "mean_observer_force_error_N": _mean(f_obs[w]),
+        "max_observer_force_error_N": _max_abs(f_obs[w]),
+        "rms_observer_normal_error_deg": _rms(obs_deg[w]),
         "contact_lost_s": float(np.count_nonzero(out_of_contact) * control_dt_s),
         "max_penetration_m": _max_abs(np.maximum(series["penetration_m"], 0.0)),
     }
@@ -149,14 +159,23 @@ def compute(
 # -- the same metrics from every control step, accumulated by the loop ---------------------------
 # per window (0: t >= t_eval, 1: the whole run) a block of sums, counts and maxima:
 (_N, _POS2, _POS_MAX, _F2, _F_MAX, _FH_N, _FH2, _FH_MAX, _V2, _V_MAX, _NH_N, _NH2, _QM2, _FM_N, _FM2, _TA2, _TP2,
- _F1, _FH1, _F_N, _F_HI, _F_LO) = range(22)  # fmt: skip
-_BLOCK = 22  # then n per-joint sums of squared velocity errors
+ _F1, _FH1, _F_N, _F_HI, _F_LO, _FO_N, _FO1, _FO2, _FO_MAX, _NO_N, _NO2) = range(28)  # fmt: skip
+_BLOCK = 28  # then n per-joint sums of squared velocity errors
 _OUT, _PEN = 0, 1  # after both windows: steps out of contact after the grace time, max penetration
 
 
 def accumulator(n: int) -> np.ndarray:
-    """The zeroed sums for ``accumulate``: two windows of (22 + n), then 2."""
+    """The zeroed sums for ``accumulate``: two windows of (28 + n), then 2."""
     return np.zeros(2 * (_BLOCK + n) + 2)
+
+
+@jit
+def _angle_deg(estimate: np.ndarray, truth: np.ndarray) -> float:
+    """The angle between two unit vectors, degrees (NaN if the estimate is not there)."""
+    cos = 0.0
+    for a in range(truth.shape[0]):
+        cos += estimate[a] * truth[a]
+    return math.degrees(math.acos(min(1.0, max(-1.0, cos)))) if math.isfinite(cos) else np.nan
 
 
 @jit
@@ -183,10 +202,9 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
         qm2 += (qm[j] - bus[L[S.Q] + j]) ** 2
         ta2 += (tau_a[j] - tau[j]) ** 2
     fm_err = bus[L[S.F_MEAS]] - bus[L[S.F]]
-    cos = 0.0
-    for a in range(d):
-        cos += nhat[a] * nrm[a]
-    deg = math.degrees(math.acos(min(1.0, max(-1.0, cos)))) if math.isfinite(cos) else np.nan
+    deg = _angle_deg(nhat, nrm)
+    fo_err = bus[L[S.F_OBS]] - bus[L[S.F]]
+    deg_obs = _angle_deg(part(bus, L, S.NORMAL_OBS, d), nrm)
     for w in range(2):
         if w == 0 and t < t_eval_s:
             continue
@@ -217,6 +235,14 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
         if math.isfinite(deg):
             b[_NH_N] += 1.0
             b[_NH2] += deg * deg
+        if math.isfinite(fo_err):
+            b[_FO_N] += 1.0
+            b[_FO1] += fo_err
+            b[_FO2] += fo_err * fo_err
+            b[_FO_MAX] = max(b[_FO_MAX], abs(fo_err))
+        if math.isfinite(deg_obs):
+            b[_NO_N] += 1.0
+            b[_NO2] += deg_obs * deg_obs
         b[_QM2] += qm2
         b[_TA2] += ta2
         if math.isfinite(fm_err):
@@ -259,6 +285,10 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "max_velocity_error_rad_s": float(win[_V_MAX]) if steps else None,
         "rms_velocity_error_per_joint_rad_s": [rms(win[_BLOCK + j], steps) for j in range(n)],
         "rms_normal_estimate_error_deg": rms(win[_NH2], win[_NH_N]),
+        "rms_observer_force_error_N": rms(win[_FO2], win[_FO_N]),
+        "mean_observer_force_error_N": mean(win[_FO1], win[_FO_N]),
+        "max_observer_force_error_N": float(win[_FO_MAX]) if win[_FO_N] else None,
+        "rms_observer_normal_error_deg": rms(win[_NO2], win[_NO_N]),
         "rms_position_measurement_error_rad": rms(win[_QM2], steps),
         "rms_force_measurement_error_N": rms(win[_FM2], win[_FM_N]),
         "rms_torque_actuation_error_Nm": rms(win[_TA2], steps),

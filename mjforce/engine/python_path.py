@@ -10,6 +10,7 @@ fast path calls the kernels on the same signals instead, to the same bits.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -32,15 +33,18 @@ class PythonPath:
         L: np.ndarray,
         sl: dict[int, slice],
         config: SimConfig,
+        observer: Estimator | None = None,
     ) -> None:
-        self.estimator, self.controller = estimator, controller
+        self.estimator, self.controller, self.observer = estimator, controller, observer
         self.bus, self.L, self.sl = bus, L, sl
-        self.uses_truth = type(estimator).uses_truth
+        self.uses_truth = type(estimator).uses_truth or (observer is not None and type(observer).uses_truth)
         self.no_force, self.no_normal = config.force_source == "none", config.normal_source == "none"
 
     def estimate(self) -> None:
         """The measurement (and the truth, for an estimator that asks for it) to ``update()``;
-        its velocity, force and normal (NaN: not estimated) into the step vector."""
+        its velocity, force and normal (NaN: not estimated) into the step vector. Then the
+        observer's, given the estimator's velocity: its force and normal into the observer's
+        signals."""
         b, sl, L = self.bus, self.sl, self.L
         truth = None
         if self.uses_truth:
@@ -51,10 +55,15 @@ class PythonPath:
         m = Measurement(
             float(b[L[S.T]]), b[sl[S.Q_MEAS]].copy(), b[sl[S.TAU_PREV]].copy(), None if math.isnan(f) else f, truth
         )
-        est = self.estimator.update(m)
+        est = self.estimator.update(m if type(self.estimator).uses_truth else replace(m, truth=None))
         b[sl[S.QDOT_HAT]] = est.qdot
         b[L[S.F_HAT]] = np.nan if est.force_N is None else est.force_N
         b[sl[S.NORMAL_HAT]] = np.nan if est.normal is None else est.normal
+        if self.observer is not None:
+            seen = truth if type(self.observer).uses_truth else None
+            obs = self.observer.update(replace(m, truth=seen, qdot_estimate=b[sl[S.QDOT_HAT]].copy()))
+            b[L[S.F_OBS]] = np.nan if obs.force_N is None else obs.force_N
+            b[sl[S.NORMAL_OBS]] = np.nan if obs.normal is None else obs.normal
 
     def control(self) -> None:
         """The estimates, the reference and the sources' force and normal (None where the source

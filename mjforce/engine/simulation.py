@@ -9,7 +9,8 @@ Each control step k, at t_k = k * control_dt, runs the stages of
    contact force if the scenario has a force sensor);
 2. model terms: H, J, the tip and g at the measured positions (Pinocchio),
    once, for every stage that reads them;
-3. the estimator updates;
+3. the estimator updates, then the observer if the scenario has one (a second estimator,
+   given the first's velocity);
 4. the task gives its references, and the force and normal the controller
    uses are taken from their sources (sensor or estimator; the known surface
    or an estimator);
@@ -102,12 +103,15 @@ class Simulation:
         config: SimConfig,
         q0: np.ndarray | None = None,
         assumed_surface: Surface | None = None,
+        observer: Estimator | None = None,
     ) -> None:
         self.robot, self.surface, self.task = robot, surface, task
         #: the surface the plan and the known-surface normal assume (mjforce.world.surface_error); the
         #: true one (``surface``) unless the scenario sets a surface error
         self.assumed_surface = surface if assumed_surface is None else assumed_surface
         self.estimator, self.controller, self.config = estimator, controller, config
+        #: the optional second estimator, given the first's velocity (the scenario's [observer])
+        self.observer = observer
         m = robot.mj
         m.opt.timestep = config.physics_dt_s
         self.data = mujoco.MjData(m)
@@ -128,10 +132,14 @@ class Simulation:
         """Bytes of one recorded row, every series together (the step vector's recorded part)."""
         return 8 * self.layout.recorded
 
-    def kernels(self) -> tuple[Any, Any]:
-        """The plugins' compiled kernels (fresh state), or (None, None) if either has none."""
+    def kernels(self) -> tuple[Any, Any, Any]:
+        """The plugins' compiled kernels (fresh state): estimator, controller and observer (None
+        without one); all None if a plugin has none."""
         e, c = self.estimator.compiled(), self.controller.compiled()
-        return (e, c) if e is not None and c is not None else (None, None)
+        o = self.observer.compiled() if self.observer is not None else None
+        if e is None or c is None or (self.observer is not None and o is None):
+            return None, None, None
+        return e, c, o
 
     def run(
         self,
@@ -152,16 +160,17 @@ class Simulation:
         ``profile``, if given, receives the seconds spent in each stage (for the benchmark).
         """
         cfg, m, d = self.config, self.robot.mj, self.data
-        est_k, ctrl_k = self.kernels() if cfg.loop != "python" else (None, None)
-        if cfg.loop == "fast" and est_k is None:
+        kernels = self.kernels() if cfg.loop != "python" else (None, None, None)
+        if cfg.loop == "fast" and kernels[0] is None:
             raise ValueError("simulation.loop = 'fast', but a plugin has no compiled kernel")
-        fast = est_k is not None
+        fast = kernels[0] is not None
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.q0
-        self.estimator.reset()
-        self.controller.reset()
+        for plugin in (self.estimator, self.controller, self.observer):
+            if plugin is not None:
+                plugin.reset()
         st = Stages(self.robot, d, self.layout, cfg, self.task, self.surface, self.assumed_surface, self.estimator,
-                    self.controller, (est_k, ctrl_k) if fast else None)  # fmt: skip
+                    self.controller, kernels if fast else None, self.observer)  # fmt: skip
         st.stop = stop
         named = st.stages()
         stages = [f for _, f in named]

@@ -55,7 +55,8 @@ class Stages:
 
     Its inputs are the run's parts: the robot and MuJoCo's data, the step vector's layout,
     the settings, the task, the true surface (MuJoCo's, for the truth) and the assumed one
-    (the known-surface normal), the plugins, and their kernels (None: the Python path)."""
+    (the known-surface normal), the plugins, their kernels (estimator, controller, observer;
+    None: the Python path) and the observer (None: none)."""
 
     def __init__(
         self,
@@ -68,7 +69,8 @@ class Stages:
         assumed_surface: Surface | None,
         estimator: Estimator,
         controller: Controller,
-        kernels: tuple[Kernel, Kernel] | None,
+        kernels: tuple[Kernel, Kernel, Kernel | None] | None,
+        observer: Estimator | None = None,
     ):
         cfg = config
         self.cfg, self.fast = cfg, kernels is not None
@@ -89,15 +91,16 @@ class Stages:
         self.gaussian = cfg.sensors.noise == "gaussian"
         self.lag = cfg.actuators.bandwidth_hz > 0
         self.block_from = -BLOCK
-        self.python = PythonPath(estimator, controller, self.bus, self.L, self.sl, cfg)
+        self.python = PythonPath(estimator, controller, self.bus, self.L, self.sl, cfg, observer)
         self._calls(cfg, kernels)
 
-    def _model_terms(self, robot: Robot, cfg: SimConfig, kernels: tuple[Kernel, Kernel] | None) -> None:
+    def _model_terms(self, robot: Robot, cfg: SimConfig, kernels: tuple[Kernel, Kernel, Kernel | None] | None) -> None:
         """Which of Pinocchio's terms the run computes each step (what the kernels read, and the
         tip for a known surface), and Pinocchio's handles."""
         terms: set[str] = set()
         if kernels is not None:
-            terms |= kernels[0].terms | kernels[1].terms
+            for k in kernels:
+                terms |= k.terms if k is not None else set()
         if cfg.normal_source == "surface":
             terms.add("tip")
         self.bias = "bias" in terms
@@ -118,7 +121,7 @@ class Stages:
         task: Task,
         surface: Surface | None,
         assumed_surface: Surface | None,
-        kernels: tuple[Kernel, Kernel] | None,
+        kernels: tuple[Kernel, Kernel, Kernel | None] | None,
     ) -> None:
         """The run's memory: the view of MuJoCo's data, the arena of its own arrays and the views
         of both that the stages read and write."""
@@ -137,9 +140,10 @@ class Stages:
             mj_arrays.append(data.sensordata[robot.contact_sensor : robot.contact_sensor + 5])
         self.mj, mj_at = mujoco_view(data, mj_arrays)
         # the run's own arrays as parts of one vector (mjforce.compiled.arena); the names below are views
-        est_k, ctrl_k = kernels if kernels is not None else (None, None)
+        est_k, ctrl_k, obs_k = kernels if kernels is not None else (None, None, None)
         arena = cs.run_arena(layout.new(), cfg, n, surface, assumed_surface, task.in_contact, self.from_sensor,
-                             est_k, ctrl_k)  # fmt: skip
+                             est_k, ctrl_k, obs_k)  # fmt: skip
+        self.L_obs = S.observer_offsets(layout.offsets)  # the observer's kernel's view of the step vector
         self.arena = arena.data
         self.A = np.concatenate([arena.where, mj_at])
         (self.bus, self.surface, self.sensors, self.sensor_state, self.actuators, self.actuator_state, self.acc,
@@ -152,22 +156,29 @@ class Stages:
         self.v_qmeas, self.v_qmodel, self.v_vmodel = (self.bus[self.sl[s]] for s in (S.Q_MEAS, S.Q_MODEL, S.V_MODEL))
         self.arena_views = arena.view
 
-    def _calls(self, cfg: SimConfig, kernels: tuple[Kernel, Kernel] | None) -> None:
+    def _calls(self, cfg: SimConfig, kernels: tuple[Kernel, Kernel, Kernel | None] | None) -> None:
         """The arguments of the per-step calls that stay the same all run, bound once; which
         kernels the fused step holds."""
-        est_k, ctrl_k = kernels if kernels is not None else (None, None)
+        est_k, ctrl_k, obs_k = kernels if kernels is not None else (None, None, None)
         self.contact_args = (self.m, self.d, *self.geoms)
         self.head = (self.arena, self.A, self.L)
+        self.fused_head = (self.arena, self.A, self.L, self.L_obs)
         self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
         est_kind = dispatch.number(est_k.step) if est_k is not None else dispatch.NOT_LISTED
         ctrl_kind = dispatch.number(ctrl_k.step) if ctrl_k is not None else dispatch.NOT_LISTED
-        self.fused = self.fast and est_kind != dispatch.NOT_LISTED and ctrl_kind != dispatch.NOT_LISTED
-        self.kinds = (est_kind, ctrl_kind)
+        obs_kind = dispatch.number(obs_k.step) if obs_k is not None else dispatch.NOT_LISTED
+        listed = est_kind != dispatch.NOT_LISTED and ctrl_kind != dispatch.NOT_LISTED
+        self.fused = self.fast and listed and (obs_k is None or obs_kind != dispatch.NOT_LISTED)
+        self.kinds = (est_kind, ctrl_kind, obs_kind)
+        self.obs_step = None
         if est_k is not None and ctrl_k is not None:
             views = self.arena_views
             self.est_step, self.est_args = est_k.step, (self.bus, self.L, views(cs.EST_PARAMS), views(cs.EST_STATE))
             self.ctrl_step, self.ctrl_args = ctrl_k.step, (self.bus, self.L, views(cs.CTRL_PARAMS),
                                                            views(cs.CTRL_STATE))  # fmt: skip
+            if obs_k is not None:
+                self.obs_step, self.obs_args = obs_k.step, (self.bus, self.L_obs, views(cs.OBS_PARAMS),
+                                                            views(cs.OBS_STATE))  # fmt: skip
 
     def compile(self) -> float:
         """Compile (or load from numba's cache) every compiled stage this run will call, for its
@@ -185,13 +196,16 @@ class Stages:
             np.zeros(n) if self.bias else self.none1,
         )
         if self.fused:
-            args = (*self.head, self.mj, self.ref_block, self.rec, *terms, 0, 0.0)
+            args = (*self.fused_head, self.mj, self.ref_block, self.rec, *terms, 0, 0.0)
             self.fused_call = cs.fused_step(*self.kinds, args)
         else:
             cs.terms_in.compile(cs.types_of(*self.head, *terms))
             cs.sources.compile(cs.types_of(*self.head, self.ref_block, 0))
             cs.record.compile(cs.types_of(*self.head, self.mj, self.rec, 0.0))
-            for step, args in ((self.est_step, self.est_args), (self.ctrl_step, self.ctrl_args)) if self.fast else ():
+            steps = [(self.est_step, self.est_args), (self.ctrl_step, self.ctrl_args)] if self.fast else []
+            if self.fast and self.obs_step is not None:
+                steps.append((self.obs_step, self.obs_args))
+            for step, args in steps:
                 if hasattr(step, "compile"):  # a numba dispatcher, as the kernel contract asks
                     step.compile(cs.types_of(*args))
         return time.perf_counter() - t0
@@ -258,7 +272,7 @@ class Stages:
 
     # -- 3.-6. the estimator to the record, one compiled call ------------------------------------
     def step(self, k: int) -> None:
-        args = (*self.head, self.mj, self.ref_block, self.rec, *self.model_out, k - self.block_from, self.d.time)
+        args = (*self.fused_head, self.mj, self.ref_block, self.rec, *self.model_out, k - self.block_from, self.d.time)
         if k < 2:  # the arguments' types are settled once the bias is there (k = 1): check them then
             self.fused_call = cs.fused_step(*self.kinds, args)
         self.code = self.fused_call(*self.kinds, *args)
@@ -267,6 +281,8 @@ class Stages:
     def estimate(self, k: int) -> None:
         if self.fast:
             self.est_step(*self.est_args)
+            if self.obs_step is not None:
+                self.obs_step(*self.obs_args)
         else:
             self.python.estimate()
 

@@ -133,6 +133,8 @@ def _force_figure(s: dict[str, np.ndarray], t: np.ndarray, title: str, out: Path
     ]
     if np.isfinite(s["force_hat_N"]).any():
         lines.append((t, s["force_hat_N"], {"ls": ":", "color": ESTIMATE, "label": "estimated"}))
+    if np.isfinite(s["force_obs_N"]).any():
+        lines.append((t, s["force_obs_N"], {"ls": "-.", "color": ESTIMATE, "label": "observer's estimate"}))
     return _time_plot(out / "force.png", f"Force tracking, {title}", "normal force [N]", lines)
 
 

@@ -140,6 +140,7 @@ def run_metrics(sc: Scenario, sim: Simulation, result: Result, logging_s: float 
         "warnings": [*sc.warnings, *result.warnings],
         "scenario": sc.name,
         "estimator": sc["estimator.name"],
+        "observer": sc["observer.name"],
         "controller": sc["controller.name"],
         "seed": sc["seed"],
         "duration_s": cfg.duration_s,
@@ -268,10 +269,16 @@ TABLE_ROWS = [
     ("max_velocity_error_rad_s", "max velocity estimate error [rad/s]", 1.0, "{:.2e}"),
     ("rms_force_estimate_error_N", "RMS force estimate error [N]", 1.0, "{:.3f}"),
     ("rms_normal_estimate_error_deg", "RMS normal estimate error [deg]", 1.0, "{:.3f}"),
+    ("rms_observer_force_error_N", "RMS observer's force error [N]", 1.0, "{:.3f}"),
+    ("rms_observer_normal_error_deg", "RMS observer's normal error [deg]", 1.0, "{:.3f}"),
     ("contact_lost_s", "time out of contact after 0.1 s [s]", 1.0, "{:.3f}"),
     ("max_penetration_m", "max penetration [mm]", 1e3, "{:.5f}"),
     ("realtime_factor", "real-time factor", 1.0, "{:.2f}"),
 ]
+
+
+#: rows shown only when a run has an observer
+OBSERVER_ROWS = ("rms_observer_force_error_N", "rms_observer_normal_error_deg")
 
 
 def _cell(metrics: dict[str, Any], key: str, scale: float | None, fmt: str) -> str:
@@ -288,6 +295,8 @@ def comparison_table(outcomes: dict[str, dict[str, Any]], t_eval_s: float) -> tu
     names = list(outcomes)
     rows = [["metric", *names]]
     for key, label, scale, fmt in TABLE_ROWS:
+        if key in OBSERVER_ROWS and all(outcomes[n].get(key) is None for n in names):
+            continue  # no run had an observer: no rows for it
         rows.append([label, *(_cell(outcomes[n], key, scale, fmt) for n in names)])
     md = [f"Average performance over [{t_eval_s:g} s, end] (MuJoCo ground truth)", ""]
     md.append("| " + " | ".join(rows[0]) + " |")

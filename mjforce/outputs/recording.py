@@ -13,11 +13,11 @@ schemes of a ``compare`` sit side by side in one recording):
     world/tip_path/actual         the path the tip took (static, at most 5000 points)
     world/arm, world/joints       the links and joints
     world/tip                     the tip point
-    world/force/true|estimated    the contact force as an arrow (1 mm per N)
-    world/normal/estimated        the estimated surface normal (3 cm long)
+    world/force/true|estimated|observer   the contact force as an arrow (1 mm per N)
+    world/normal/estimated|observer       the estimated surface normal (3 cm long)
     position/joint<i>/true|desired, velocity/joint<i>/true|estimated,
     velocity_error/joint<i>, torque/joint<i>
-    force/desired|true|estimated|measured
+    force/desired|true|estimated|observer|measured   (observer: the scenario's [observer])
     position_error/x|y|norm       tip minus desired, m
 
 The time series hold every recorded row; the 3-D scene (the world/ entities
@@ -325,6 +325,7 @@ class RunLogger:
         self._scalars(f"{p}/force/desired", times, S["force_d_N"][sl])
         self._scalars(f"{p}/force/true", times, S["force_N"][sl])
         self._scalars(f"{p}/force/estimated", times, S["force_hat_N"][sl])
+        self._scalars(f"{p}/force/observer", times, S["force_obs_N"][sl])
         self._scalars(f"{p}/force/measured", times, S["force_meas_N"][sl])
         err = S["x_m"][sl] - S["xd_m"][sl]
         for i, c in enumerate("xyz"[: err.shape[1]]):
@@ -365,6 +366,9 @@ class RunLogger:
         f_hat = S["force_hat_N"][sl, None] * FORCE_SCALE_M_PER_N
         self._arrow("force/estimated", times, x, _3d(S["normal_hat"][sl] * f_hat))
         self._arrow("normal/estimated", times, x, _3d(S["normal_hat"][sl] * NORMAL_LENGTH_M))
+        f_obs = S["force_obs_N"][sl, None] * FORCE_SCALE_M_PER_N
+        self._arrow("force/observer", times, x, _3d(S["normal_obs"][sl] * f_obs))
+        self._arrow("normal/observer", times, x, _3d(S["normal_obs"][sl] * NORMAL_LENGTH_M))
 
     def _arrow(self, leaf: str, times: rr.TimeColumn, origins: np.ndarray, vectors: np.ndarray) -> None:
         if np.all(np.isnan(vectors)):

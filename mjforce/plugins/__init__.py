@@ -6,8 +6,8 @@ controller turns a ``ControlInput`` (estimates, reference, sources) into a torqu
 take a frozen ``Config`` dataclass of parameters and a context (the Pinocchio model
 terms, ``Dynamics``, the control period, the task's dimension), and never see MuJoCo. A compiled
 ``kernel()`` (a numba function over the step's signal vector, ``signals``) is optional; if
-a plugin has one it must give ``update()``'s bits (use ``dot``, ``matvec`` and ``solve``,
-which sum in the kernels' order). README, "Writing a plugin", shows one end to end.
+a plugin has one it must give ``update()``'s bits (use ``dot``, ``matvec``, ``solve`` and
+``transpose_solve``, which sum in the kernels' order). README, "Writing a plugin", shows one end to end.
 
 Install a plugin package with entry points in ``mjforce.estimators`` or
 ``mjforce.controllers`` (examples/ has one), or ``register`` a class at run time:
@@ -18,8 +18,8 @@ Install a plugin package with entry points in ``mjforce.estimators`` or
 from __future__ import annotations
 
 from mjforce.compiled import signals as signals
-from mjforce.compiled.kernel import Kernel, jit, part, solve_into
-from mjforce.compiled.linalg import dot, matvec, solve
+from mjforce.compiled.kernel import Kernel, jit, part, solve_into, transpose_solve_into, transpose_solve_work
+from mjforce.compiled.linalg import dot, matvec, solve, transpose_solve
 from mjforce.plugins import registry
 from mjforce.plugins.controller import ControlInput, Controller, ControllerContext, Reference
 from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
@@ -51,6 +51,9 @@ __all__ = [
     "signals",
     "solve",
     "solve_into",
+    "transpose_solve",
+    "transpose_solve_into",
+    "transpose_solve_work",
 ]
 
 _GROUPS = {"estimator": registry.ESTIMATORS, "controller": registry.CONTROLLERS}

@@ -6,6 +6,10 @@ model (``Dynamics``), never MuJoCo. Each has a frozen ``Config`` dataclass
 whose ``__post_init__`` rejects bad parameters with a ``ValueError`` naming
 the parameter, a ``reset()``, and an ``update()``.
 
+A scenario may add a second estimator, its observer ([observer]), run after the first in
+the same step and given the first's velocity; the controller takes its force and normal from
+it where ``controller.force_source`` / ``normal_source`` say "observer".
+
 Estimators are found by name in the entry-point group ``mjforce.estimators``
 (see ``mjforce.plugins.registry``), so another installed package can add one.
 """
@@ -41,6 +45,8 @@ class Measurement:
         tau: the torque applied over the last control period, N m (zeros at t = 0).
         force_N: measured normal contact force, N, or None without a force sensor.
         truth: ground truth, given only to estimators whose ``uses_truth`` is True.
+        qdot_estimate: the velocity the scenario's estimator gave this step, rad/s: given to
+            the observer (the scenario's [observer]) only, None for the estimator.
     """
 
     t: float
@@ -48,6 +54,7 @@ class Measurement:
     tau: np.ndarray
     force_N: float | None = None
     truth: GroundTruth | None = None
+    qdot_estimate: np.ndarray | None = None
 
 
 @dataclass
@@ -81,6 +88,9 @@ class Estimator(Plugin):
     #: True if it estimates the contact force / the surface normal
     estimates_force: ClassVar[bool] = False
     estimates_normal: ClassVar[bool] = False
+    #: True if it needs another estimator's velocity (``Measurement.qdot_estimate``): it can
+    #: only be a scenario's [observer]
+    needs_velocity: ClassVar[bool] = False
 
     @abstractmethod
     def update(self, m: Measurement) -> Estimate:

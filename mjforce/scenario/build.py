@@ -371,17 +371,16 @@ def build(sc: Scenario) -> Simulation:
     sensors, actuators = _instruments(sc, robot.n)  # the estimator is told the encoders' precision
     context = EstimatorContext(robot.dynamics, dt, surface.dim, sensors.position_std_rad(robot.n))
     estimator = _plugin(sc, "estimator", registry.ESTIMATORS, context)
+    if type(estimator).needs_velocity:
+        raise InputError(
+            f"{sc.where('estimator.name')}: estimator.name: {sc['estimator.name']!r} needs a velocity from another "
+            "estimator: make it the [observer] and name a velocity estimator here"
+        )
+    observer = _plugin(sc, "observer", registry.ESTIMATORS, context) if sc["observer.name"] is not None else None
     controller = _plugin(sc, "controller", registry.CONTROLLERS, ControllerContext(robot.dynamics, dt, surface.dim))
-    where = sc.where("controller.force_source")
-    if sc["controller.force_source"] == "estimator" and not type(estimator).estimates_force:
-        raise InputError(
-            f"{where}: controller.force_source: the estimator {sc['estimator.name']!r} does not estimate the force"
-        )
-    if sc["controller.normal_source"] == "estimator" and not type(estimator).estimates_normal:
-        where = sc.where("controller.normal_source")
-        raise InputError(
-            f"{where}: controller.normal_source: the estimator {sc['estimator.name']!r} does not estimate the normal"
-        )
+    _check_sources(sc, estimator, observer)
+    if observer is not None:
+        _check_terms(sc, estimator, observer)
     if type(controller).needs_force and sc["controller.force_source"] == "none":
         where = sc.where("controller.force_source")
         raise InputError(f"{where}: controller.force_source: {sc['controller.name']!r} needs a force")
@@ -405,4 +404,33 @@ def build(sc: Scenario) -> Simulation:
         t_eval_s=sc["simulation.t_eval_s"],
         loop=sc["simulation.loop"],
     )
-    return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface)
+    return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface, observer)
+
+
+def _check_terms(sc: Scenario, estimator: Any, observer: Any) -> None:
+    """The loop computes one C(q, v) v + g(q) a step, at the point one plugin asks: the
+    estimator and its observer cannot both ask for it."""
+    kernels = [p.kernel() for p in (estimator, observer)]
+    if all(k is not None and "bias" in k.terms for k in kernels):
+        raise InputError(
+            f"{sc.where('observer.name')}: observer.name: {sc['observer.name']!r} and the estimator "
+            f"{sc['estimator.name']!r} both need the model term C(q, v) v + g(q) at their own point; "
+            "give one of them a model-free estimator"
+        )
+
+
+def _check_sources(sc: Scenario, estimator: Any, observer: Any) -> None:
+    """The controller's force and normal come from a plugin that estimates them."""
+    plugins = {"estimator": estimator, "observer": observer}
+    for key, what, attr in (("controller.force_source", "force", "estimates_force"),
+                            ("controller.normal_source", "normal", "estimates_normal")):  # fmt: skip
+        source = sc[key]
+        if source not in plugins:
+            continue
+        plugin = plugins[source]
+        if plugin is None:
+            raise InputError(f'{sc.where(key)}: {key}: "observer" needs an [observer] (observer.name)')
+        if not getattr(type(plugin), attr):
+            raise InputError(
+                f"{sc.where(key)}: {key}: the {source} {sc[source + '.name']!r} does not estimate the {what}"
+            )

@@ -47,7 +47,7 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def _plugin_params_key(key: str) -> str | None:
     """'estimator.params' for 'estimator.params.Lambda', else None."""
-    for table in ("estimator.params", "controller.params"):
+    for table in PLUGIN_TABLES:
         if key.startswith(table + "."):
             return table
     return None
@@ -56,6 +56,10 @@ def _plugin_params_key(key: str) -> str | None:
 def _suggest(key: str) -> str:
     close = difflib.get_close_matches(key, list(SCHEMA), n=1, cutoff=0.6)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+#: the plugins' parameter tables
+PLUGIN_TABLES = ("estimator.params", "observer.params", "controller.params")
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -163,7 +167,8 @@ def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scen
     for text in overrides:
         key, value = parse_override(text)
         flat[key] = (value, "--set")
-    notes = [_drop_params_of_replaced_plugin(flat, kind, file_values) for kind in ("estimator", "controller")]
+    kinds = ("estimator", "observer", "controller")
+    notes = [_drop_params_of_replaced_plugin(flat, kind, file_values) for kind in kinds]
     sc = check(flat, path)
     return dataclasses.replace(sc, warnings=(*(n for n in notes if n), *sc.warnings))
 
@@ -197,7 +202,7 @@ def _drop_params_of_replaced_plugin(flat: dict[str, tuple[Any, str]], kind: str,
 def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
     """Validate flat {dotted key: (value, where)} against SCHEMA."""
     values: dict[str, Any] = {}
-    params: dict[str, dict[str, Any]] = {"estimator.params": {}, "controller.params": {}}
+    params: dict[str, dict[str, Any]] = {table: {} for table in PLUGIN_TABLES}
     for key, (v, where) in flat.items():
         table = _plugin_params_key(key)
         if table is not None:

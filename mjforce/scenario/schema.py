@@ -194,6 +194,8 @@ SCHEMA: dict[str, Field] = {
     "actuators.delay_steps": Field("int", 0, _nonneg, help="control periods between computing and applying"),
     "estimator.name": Field("str", None, required=True, help="an installed estimator"),
     "estimator.params": Field("table", {}, help="the estimator's Config fields"),
+    "observer.name": Field("str", None, help="an installed estimator run after the first, given its velocity"),
+    "observer.params": Field("table", {}, help="the observer's Config fields"),
     "controller.name": Field("str", None, required=True, help="an installed controller"),
     "controller.params": Field("table", {}, help="the controller's Config fields"),
     "controller.force_source": Field("str", "sensor", _one_of(*FORCE_SOURCES)),

@@ -124,6 +124,8 @@ def _literal(v: Any) -> str:
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_literal(x) for x in v) + "]"
+    if isinstance(v, dict):  # an inline table: a plugin's whole params, say
+        return "{" + ", ".join(f"{_literal(str(k))} = {_literal(x)}" for k, x in v.items()) + "}"
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
     return repr(v)

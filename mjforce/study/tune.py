@@ -168,9 +168,10 @@ def load(path_like: str | Path, trials: int | None = None) -> Space:
         raise InputError(f"{path}: validate: must be [[validate]] tables of overrides")
     space = Space(path, locate(path, name), int(n), sampler, int(seed), penalty, dict(raw.get("set", {})), params,
                   {k: float(w) for k, w in objective.items()}, tuple(validate), require)  # fmt: skip
-    corners = [{p.key: p.low for p in params}, {p.key: p.high for p in params}]
+    # the ranges' ends (a list's first and last choice), and each choice
+    corners = [{p.key: p.choices[end] if p.choices else (p.low, p.high)[end] for p in params} for end in (0, -1)]
     for p in params:
-        corners += [{p.key: c} for c in p.choices]
+        corners += [{**corners[0], p.key: c} for c in p.choices]
     checks = [(f"params ({c})", c, None) for c in corners] + [
         (f"validate[{i}]", corners[0], v) for i, v in enumerate(validate)
     ]
