@@ -56,7 +56,10 @@ class HybridConfig:
     """Gains of eq. (29), diagonal; each one number or one per joint.
 
     Attributes:
-        Kp: N m/rad.  Kv: N m s/rad.  Ki: N m/(rad s).  kFi: the force integral gain, 1/s.
+        Kp: the position gain, N m/rad.
+        Kv: the velocity gain, N m s/rad.
+        Ki: the position integral gain, N m/(rad s).
+        kFi: the force integral gain, 1/s.
         mu_hat: the surface friction coefficient the feed-forward assumes (0 = none; module docstring).
         friction_speed_m_s: v_eps, the tip speed below which the feed-forward fades out, m/s.
     """

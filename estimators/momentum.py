@@ -71,19 +71,21 @@ class MomentumConfig:
     Attributes:
         gain: K, each joint's residual bandwidth, rad/s (1 / time constant); one or one per joint.
         friction: subtract the model's joint friction Fc sign(v) + D v at the given velocity.
-        initial_normal: the normal estimate until a force is seen, task space (unit or not).
+        initial_normal: the normal estimate until a force is seen, task space (unit or not);
+            unset: the task space's last axis (y on the planar arm, z in 3-D).
     """
 
     gain: float | tuple[float, ...] = 50.0
     friction: bool = True
-    initial_normal: tuple[float, ...] = (0.0, 1.0)
+    initial_normal: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         positive("gain", self.gain)
         flag("friction", self.friction)
-        v = floats("initial_normal", self.initial_normal)
-        if not np.linalg.norm(v) > 0:
-            raise ValueError(f"initial_normal must not be zero, got {self.initial_normal!r}")
+        if self.initial_normal is not None:
+            v = floats("initial_normal", self.initial_normal)
+            if not np.linalg.norm(v) > 0:
+                raise ValueError(f"initial_normal must not be zero, got {self.initial_normal!r}")
 
 
 class MomentumObserver(Estimator):
@@ -97,12 +99,12 @@ class MomentumObserver(Estimator):
     def __init__(self, config: MomentumConfig, context: EstimatorContext) -> None:
         super().__init__(config, context)
         n, d = context.n, context.task_dim
-        if len(config.initial_normal) != d:
-            raise ValueError(f"initial_normal must have {d} entries (task space), got {len(config.initial_normal)}")
+        normal = np.eye(d)[d - 1] if config.initial_normal is None else np.asarray(config.initial_normal, dtype=float)
+        if len(normal) != d:
+            raise ValueError(f"initial_normal must have {d} entries (task space), got {len(normal)}")
         dyn = context.dynamics
         self._K = per_joint("gain", config.gain, n)
         on = 1.0 if config.friction else 0.0
-        normal = np.asarray(config.initial_normal, dtype=float)
         #: [dt, then K (n), Fc (n), D (n x n) (zeros without friction), the initial normal (d)]
         unit = normal / np.linalg.norm(normal)
         self._p = np.concatenate([[context.dt], self._K, on * dyn.coulomb, on * dyn.D.ravel(), unit])

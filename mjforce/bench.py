@@ -136,16 +136,31 @@ def _details(case: Case, scenario: str, overrides: list[str], record: bool) -> N
     tracemalloc.stop()
 
 
-def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]:
-    """Every case, side by side; returns the figures as a dict (what --json writes)."""
+#: ``--estimators``' names beyond the installed estimators: a composed scheme
+COMPOSED = {"levant-implicit+momentum": ['estimator.name="levant-implicit"', "estimator.params={}",
+                                         'observer.name="momentum"', "sensors.force_sensor=false",
+                                         'controller.force_source="observer"']}  # fmt: skip
+
+
+def estimator_overrides(name: str) -> list[str]:
+    """The Levant scheme with this estimator (or composed scheme) in place of Levant's."""
+    return COMPOSED.get(name, [f'estimator.name="{name}"', "estimator.params={}"])
+
+
+def run_bench(quick: bool = False, repeats: int | None = None, estimators: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Every case, side by side; returns the figures as a dict (what --json writes). Each name
+    in ``estimators`` adds (b) and (c) cases of the Levant scheme with that estimator."""
     duration = 0.5 if quick else 10.0
     repeats = repeats if repeats is not None else (1 if quick else 3)
     base = [f"simulation.duration_s={duration}"]
     compile_s = {}
-    for scheme in (*SCHEMES, *UR5):  # compile (or load from the cache) before anything is timed
+    variants = [(f"paper-levant{rate} with {e}", f"paper-levant{rate}", estimator_overrides(e))
+                for e in estimators for rate in ("-1khz", "")]  # fmt: skip
+    first = [(scheme, scheme, []) for scheme in (*SCHEMES, *UR5)]
+    for key, scheme, extra in (*first, *variants):  # compile (or load from the cache) before anything is timed
         t0 = time.perf_counter()
-        _one_run(load(scheme, ["simulation.duration_s=0.01"]), False)
-        compile_s[scheme] = time.perf_counter() - t0
+        _one_run(load(scheme, ["simulation.duration_s=0.01", *extra]), False)
+        compile_s[key] = time.perf_counter() - t0
     raw_run, raw_steps, raw_sim = _raw(f"{SCHEMES[0]}-1khz", base)
     raw = Case("(a) raw MuJoCo", control_steps=raw_steps, sim_time_s=raw_sim)
     ur5_run, ur5_steps, _ = _raw(UR5[0], base)
@@ -169,6 +184,9 @@ def run_bench(quick: bool = False, repeats: int | None = None) -> dict[str, Any]
     for scheme in SCHEMES:
         name = f"(c) {scheme}, control = physics step"
         plan.append((*_closed_loop(name, scheme, base, False), scheme, base, False))
+    for key, scheme, extra in variants:
+        name = f"({'b' if scheme.endswith('1khz') else 'c'}) {key}"
+        plan.append((*_closed_loop(name, scheme, [*base, *extra], False), scheme, [*base, *extra], False))
     ur5_1khz = [*base, "simulation.control_dt_s=1e-3", "simulation.record_every=1"]
     for scenario, overrides, name in (
         (UR5[0], base, f"(d) {UR5[0]}, control = physics step"),

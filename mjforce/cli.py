@@ -396,10 +396,39 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from mjforce.bench import format_table, run_bench, write_json
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    from mjforce.study import leaderboard as lb
 
-    report = run_bench(quick=args.quick, repeats=args.repeats)
+    conditions = lb.pick("conditions", _names(args.conditions), lb.CONDITIONS)
+    entries = lb.pick("entries", _names(args.entries), lb.ENTRIES)
+    out = Path(args.out)
+    workers = args.workers or os.cpu_count() or 1
+    print(f"leaderboard: {len(entries)} entries under {len(conditions)} conditions, {workers} workers -> {out}")
+    say = (lambda text: None) if args.quiet else print
+    with _Interrupt() as interrupt:
+        rows = lb.run(out, conditions, entries, workers, args.trials, args.force, say, interrupt)
+    print(f"written: {out / 'leaderboard.md'}, {out / 'leaderboard.csv'} ({len(rows)} rows)")
+    if interrupt():
+        print("mjforce: interrupted: the entries tuned so far are kept; run again to go on", file=sys.stderr)
+        return interrupt.code(EXIT_INTERRUPTED)
+    return EXIT_OK
+
+
+def _names(text: str | None) -> list[str] | None:
+    """'a,b' -> ['a', 'b']; None for none given."""
+    return [n.strip() for n in text.split(",") if n.strip()] if text else None
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from mjforce.bench import COMPOSED, format_table, run_bench, write_json
+    from mjforce.plugins import registry
+
+    estimators = tuple(_names(args.estimators) or ())
+    known = [*registry.names(registry.ESTIMATORS), *COMPOSED]
+    for name in estimators:
+        if name not in known:
+            raise InputError(f"--estimators: unknown estimator {name!r}; known: {', '.join(known)}")
+    report = run_bench(quick=args.quick, repeats=args.repeats, estimators=estimators)
     print(format_table(report))
     if args.json:
         write_json(report, Path(args.json))
@@ -565,6 +594,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="0.5 s of simulation, one repetition (a smoke run)")
     b.add_argument("--repeats", type=_count(1), help="repetitions per case (default 3, quick 1)")
     b.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    b.add_argument("--estimators", help="comma-separated: also the Levant scheme with each in place of Levant's, "
+                   "at 1 kHz (b) and the paper rate (c) (levant-implicit+momentum: the composed scheme)")  # fmt: skip
     b.set_defaults(func=_cmd_bench)
 
     s = sub.add_parser("sweep", help="run a study: scenario keys over grids, samples and seeds, in parallel")
@@ -587,6 +618,20 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_tune)
 
+    lb = sub.add_parser(
+        "leaderboard", help="every estimator under every condition, tuned (mjforce tune) and checked off its path"
+    )
+    lb.add_argument("--out", default="runs/leaderboard", help="output folder (default runs/leaderboard); "
+                    "entries tuned there already are read back")  # fmt: skip
+    lb.add_argument("--conditions", help="comma-separated (default all: ideal-0.1ms, 1khz, realistic, ur5-sphere, "
+                    "surface-friction)")  # fmt: skip
+    lb.add_argument("--entries", help="comma-separated estimators (default all)")
+    lb.add_argument("--trials", type=_count(1), help="trials per entry (default: the condition's, 40 or 80)")
+    lb.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
+    lb.add_argument("--force", action="store_true", help="tune every entry afresh")
+    lb.add_argument("--quiet", action="store_true", help="no line per entry")
+    lb.set_defaults(func=_cmd_leaderboard)
+
     st = sub.add_parser("stability", help="the GPI scheme's loop in contact, linearised along a scenario's plan")
     st.add_argument("scenario", help="a built-in scenario name or a .toml file (gpi with hybrid)")
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key (repeatable)")
@@ -606,7 +651,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: the subcommands, in the order --help lists them
-COMMANDS = ("validate-model", "run", "compare", "bench", "sweep", "tune", "stability", "list", "show")
+COMMANDS = ("validate-model", "run", "compare", "bench", "sweep", "tune", "leaderboard", "stability", "list", "show")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -18,13 +18,16 @@ from mjforce.engine.stages import FUSED
 def test_bench_quick_writes_json(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     r = subprocess.run(
-        [sys.executable, "-m", "mjforce", "bench", "--quick", "--json", str(out)], capture_output=True, text=True
-    )
+        [sys.executable, "-m", "mjforce", "bench", "--quick", "--json", str(out), "--estimators",
+         "levant-implicit+momentum"], capture_output=True, text=True,
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     report = json.loads(out.read_text())
     names = [c["case"] for c in report["cases"]]
     assert names[:2] == ["(a) raw MuJoCo", "(a) raw MuJoCo, UR5 scene"]
-    assert sum(n.startswith("(b)") for n in names) == 5 and sum(n.startswith("(c)") for n in names) == 2
+    # the paper's schemes, and the Levant scheme with the composed estimators at both rates
+    assert sum(n.startswith("(b)") for n in names) == 6 and sum(n.startswith("(c)") for n in names) == 3
+    assert "(b) paper-levant-1khz with levant-implicit+momentum" in names
     assert sum(n.startswith("(d) ur5") for n in names) == 3
     for c in report["cases"]:
         assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0
@@ -39,7 +42,9 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
         assert (b["recording"] > 0) == ("+rrd" in c["case"])
         assert c["peak_memory_MB"] > 0
         assert c["fast_path"] is ("Python path" not in c["case"])
-    assert set(report["compile_s"]) == {"paper-gpi", "paper-levant", "ur5-sphere-gpi", "ur5-sphere-levant"}
+    assert set(report["compile_s"]) == {"paper-gpi", "paper-levant", "ur5-sphere-gpi", "ur5-sphere-levant",
+                                        "paper-levant-1khz with levant-implicit+momentum",
+                                        "paper-levant with levant-implicit+momentum"}  # fmt: skip
     assert set(report["targets"]) == {
         "(b) without recording <= 1.5 x raw",
         "(b) with recording <= 1.6 x raw",
@@ -60,3 +65,11 @@ def test_record_every_bounds_the_rows(tmp_path: Path) -> None:
     assert len(t) == 51 and t[-1] == pytest.approx(0.5) and t[1] == pytest.approx(0.01)
     assert all(len(v) == 51 for v in r.series.values())
     assert np.allclose(r.series["qd_rad"][1], sim.task.reference(0.01).qd)
+
+
+def test_bench_names_an_unknown_estimator(capsys: pytest.CaptureFixture[str]) -> None:
+    from mjforce.cli import main
+
+    assert main(["bench", "--quick", "--estimators", "kalmn"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("mjforce: error: --estimators: unknown estimator 'kalmn'") and "\n" not in err

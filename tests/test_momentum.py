@@ -61,24 +61,27 @@ def test_a_levant_scheme_without_a_force_sensor() -> None:
 
 
 @pytest.mark.parametrize(
-    "sets",
+    ("scenario", "sets"),
     [
-        {"estimator.name": "kalman", "observer.name": "momentum", "controller.force_source": "observer",
-         "controller.normal_source": "observer", "sensors.force_sensor": False},
-        {"estimator.name": "levant-implicit", "estimator.params": {"lipschitz": 1e5}, "observer.name": "momentum",
-         "observer.params": {"friction": False}},
+        ("realistic-levant", {"estimator.name": "kalman", "observer.name": "momentum", "sensors.force_sensor": False,
+                              "controller.force_source": "observer", "controller.normal_source": "observer"}),
+        ("realistic-levant", {"estimator.name": "levant-implicit", "estimator.params": {"lipschitz": 1e5},
+                              "observer.name": "momentum", "observer.params": {"friction": False}}),
+        ("ur5-sphere-levant", {"estimator.name": "levant-implicit", "estimator.params": {"lipschitz": 1e5},
+                               "observer.name": "momentum", "sensors.force_sensor": False,
+                               "controller.force_source": "observer", "simulation.duration_s": 0.05}),
     ],
-    ids=["kalman+momentum, its force and normal", "levant-implicit+momentum, logged only"],
+    ids=["kalman+momentum, its force and normal", "levant-implicit+momentum, logged only", "the UR5 (least squares)"],
 )  # fmt: skip
-def test_compositions_run_the_same_on_both_paths(sets: dict) -> None:
-    """realistic-levant's conditions: the Python path (the plugins' update()) and the fast
-    path (the kernels, fused) give the same series."""
+def test_compositions_run_the_same_on_both_paths(scenario: str, sets: dict) -> None:
+    """realistic-levant's conditions, and the UR5 on its sphere: the Python path (the plugins'
+    update()) and the fast path (the kernels, fused) give the same series."""
     base = {"estimator.params": {}, "simulation.duration_s": 0.3}
-    runs = {loop: build(mjforce.load("realistic-levant", set={**base, **sets, "simulation.loop": loop})).run()
+    runs = {loop: build(mjforce.load(scenario, set={**base, **sets, "simulation.loop": loop})).run()
             for loop in ("python", "fast")}  # fmt: skip
     a, b = runs["python"], runs["fast"]
     assert a.status == b.status == "ok" and b.fast_path and not a.fast_path
-    assert np.isfinite(a.series["force_obs_N"][1:]).all()
+    assert np.isfinite(a.series["force_obs_N"][1:]).all() and np.isfinite(a.series["normal_obs"][1:]).all()
     for key in a.series:
         x, y = a.series[key].astype(float), b.series[key].astype(float)
         assert np.array_equal(np.isnan(x), np.isnan(y)), key

@@ -167,16 +167,25 @@ def test_list_shows_whole_first_paragraphs(capsys) -> None:
     assert not line.rstrip().endswith("rule:")
 
 
-@pytest.mark.parametrize("name", ["paper-levant", "ur5-sphere-gpi-friction"])
-def test_show_prints_a_file_that_runs_as_the_original(tmp_path: Path, capsys, name: str) -> None:
-    assert main(["show", name]) == 0
+@pytest.mark.parametrize(
+    ("name", "sets"),
+    [("paper-levant", []), ("ur5-sphere-gpi-friction", []), ("paper-levant-1khz", ["observer.name=momentum"])],
+)
+def test_show_prints_a_file_that_runs_as_the_original(tmp_path: Path, capsys, name: str, sets: list[str]) -> None:
+    assert main(["show", name, *(f"--set={s}" for s in sets)]) == 0
     text = capsys.readouterr().out
     assert "[estimator.params]" in text and "#" in text  # the plugins' defaults, with their meaning
+    # each parameter's comment is its own line of the Config's docstring, not the next one's too
+    assert "discretization = " in text or "Lambda = " in text
+    for line in text.splitlines():
+        if "=" in line and "#" in line and not line.startswith("#"):
+            assert line.count(": ") <= 2, line
+    assert ("[observer.params]" in text) == bool(sets)
     copy = tmp_path / "copy.toml"
     copy.write_text(text)
-    short = ["simulation.duration_s=0.2"]
+    short = ["simulation.duration_s=0.2", *sets]
     a = build(scenario.load(name, short)).run()
-    b = build(scenario.load(str(copy), short)).run()
+    b = build(scenario.load(str(copy), ["simulation.duration_s=0.2"])).run()
     for key, x in a.series.items():
         assert np.array_equal(x, b.series[key], equal_nan=True), key
 

@@ -19,15 +19,16 @@ from mjforce.study.study import _literal
 
 #: sections in the order a reader meets them
 _ORDER = ("model", "robot", "surface", "contact", "model_error", "surface_error", "simulation", "task", "force",
-          "targets", "sensors", "actuators", "estimator", "controller", "outputs")  # fmt: skip
-_PLUGINS = {"estimator": registry.ESTIMATORS, "controller": registry.CONTROLLERS}
+          "targets", "sensors", "actuators", "estimator", "observer", "controller", "outputs")  # fmt: skip
+_PLUGINS = {"estimator": registry.ESTIMATORS, "observer": registry.ESTIMATORS, "controller": registry.CONTROLLERS}
 
 
 def _field_docs(config_cls: type) -> dict[str, str]:
     """name -> its line in the Config docstring's Attributes section (with its unit)."""
     doc = config_cls.__doc__ or ""
     out: dict[str, str] = {}
-    for name, text in re.findall(r"^\s{4,}(\w+): (.+(?:\n\s{8,}\S.*)*)", doc, flags=re.M):
+    # an attribute's line, and the lines indented deeper than it (its continuation)
+    for _, name, text in re.findall(r"^( {4,})(\w+): (.+(?:\n\1 +\S.*)*)", doc, flags=re.M):
         out[name] = " ".join(text.split())
     return out
 
@@ -71,7 +72,7 @@ def scenario_toml(sc: Scenario) -> str:
     out = [f"# mjforce show {sc.name}: every key, defaults filled in ({sc.source or 'built in'})", *top, ""]
     for head in sorted(sections, key=lambda h: _ORDER.index(h) if h in _ORDER else len(_ORDER)):
         out += [f"[{head}]", *sections[head], ""]
-        if head in _PLUGINS:
+        if head in _PLUGINS and sc[f"{head}.name"] is not None:  # (a scenario without an observer)
             out += [f"[{head}.params]", *_plugin_params(head, sc), ""]
     return "\n".join(out)
 
