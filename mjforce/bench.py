@@ -47,6 +47,8 @@ from mjforce.scenario.build import build
 from mjforce.scenario.scenario import Scenario, load
 
 SCHEMES = ("paper-gpi", "paper-levant")
+#: the floor: MuJoCo's own C loop (scripts look for "C loop")
+C_LOOP = "(a) MuJoCo's C loop"
 UR5 = ("ur5-sphere-gpi", "ur5-sphere-levant")
 
 
@@ -66,8 +68,10 @@ class Case:
         return statistics.median(self.seconds)
 
 
-def _raw(scenario: str, overrides: list[str]) -> tuple[Callable[[], None], int, float]:
-    """(run, control steps, simulated s) of raw MuJoCo stepping, pressed on the surface."""
+def _raw(scenario: str, overrides: list[str], c_loop: bool = False) -> tuple[Callable[[], None], int, float]:
+    """(run, control steps, simulated s) of raw MuJoCo stepping, pressed on the surface: the
+    torque set every control period, or (``c_loop``) once, and every physics step in one call of
+    MuJoCo's own C loop (``mj_step`` with nstep), the floor of any loop that controls."""
     sim = build(load(scenario, overrides))
     m, cfg, dyn, surf = sim.robot.mj, sim.config, sim.robot.dynamics, sim.surface
     q0 = sim.q0
@@ -79,7 +83,10 @@ def _raw(scenario: str, overrides: list[str]) -> tuple[Callable[[], None], int, 
     def run() -> None:
         mujoco.mj_resetData(m, d)
         d.qpos[:] = q0
-        for _ in range(steps):
+        if c_loop:
+            d.ctrl[:] = tau
+            mujoco.mj_step(m, d, steps * sub)
+        for _ in range(0 if c_loop else steps):
             d.ctrl[:] = tau
             mujoco.mj_step(m, d, sub)
         if d.ncon == 0:
@@ -165,7 +172,12 @@ def run_bench(quick: bool = False, repeats: int | None = None, estimators: tuple
     raw = Case("(a) raw MuJoCo", control_steps=raw_steps, sim_time_s=raw_sim)
     ur5_run, ur5_steps, _ = _raw(UR5[0], base)
     raw_ur5 = Case("(a) raw MuJoCo, UR5 scene", control_steps=ur5_steps, sim_time_s=raw_sim)
-    raws = {raw.name: (raw, raw_run), raw_ur5.name: (raw_ur5, ur5_run)}
+    c_run, _, _ = _raw(f"{SCHEMES[0]}-1khz", base, c_loop=True)
+    c_loop = Case(C_LOOP, control_steps=raw_steps, sim_time_s=raw_sim)
+    ur5_c_run, _, _ = _raw(UR5[0], base, c_loop=True)
+    c_loop_ur5 = Case(f"{C_LOOP}, UR5 scene", raw_ur5.name, control_steps=ur5_steps, sim_time_s=raw_sim)
+    raws = {raw.name: (raw, raw_run), raw_ur5.name: (raw_ur5, ur5_run), c_loop.name: (c_loop, c_run),
+            c_loop_ur5.name: (c_loop_ur5, ur5_c_run)}  # fmt: skip
 
     def raw_once() -> None:
         for case, run in raws.values():
@@ -206,8 +218,10 @@ def run_bench(quick: bool = False, repeats: int | None = None, estimators: tuple
     cases = [c for c, *_ in plan]
     physics_steps = round(raw_sim / build(load(SCHEMES[0], base)).config.physics_dt_s)
     rows = []
-    for c in [raw, raw_ur5, *cases]:
-        ref = raws[c.raw][0] if c.name not in raws else c
+    floor = {raw.name: c_loop, raw_ur5.name: c_loop_ur5, c_loop.name: c_loop, c_loop_ur5.name: c_loop_ur5}
+    for c in [c_loop, c_loop_ur5, raw, raw_ur5, *cases]:
+        ref = c if c is raw or c is raw_ur5 else raws[c.raw][0]
+        c_ref = floor[c.name] if c.name in floor else floor[c.raw]
         rows.append(
             {
                 "case": c.name,
@@ -216,6 +230,8 @@ def run_bench(quick: bool = False, repeats: int | None = None, estimators: tuple
                 "repeats": len(c.seconds),
                 "seconds": c.seconds,  # every repetition, in the order they ran
                 "ratio_to_raw": c.median_s / ref.median_s,
+                "c_loop_case": c_ref.name,
+                "ratio_to_c_loop": c.median_s / c_ref.median_s,
                 "realtime_factor": c.sim_time_s / c.median_s,
                 "us_per_physics_step": 1e6 * c.median_s / physics_steps,
                 "peak_memory_MB": c.peak_memory_MB,
@@ -246,7 +262,7 @@ def run_bench(quick: bool = False, repeats: int | None = None, estimators: tuple
 def format_table(report: dict[str, Any]) -> str:
     parts = [*STAGES, "physics", "recording"]
     head = (
-        f"{'case':<44} {'median s':>9} {'x raw':>6} {'RTF':>6} {'us/phys':>8} {'peak MB':>8} {'fast':>5}"
+        f"{'case':<44} {'median s':>9} {'x raw':>6} {'x C':>6} {'RTF':>6} {'us/phys':>8} {'peak MB':>8} {'fast':>5}"
         f"  breakdown us/control step ({', '.join(parts)})"
     )
     compiled = ", ".join(f"{k} {v:.2f} s" for k, v in report["compile_s"].items())
@@ -261,7 +277,8 @@ def format_table(report: dict[str, Any]) -> str:
         mem = f"{r['peak_memory_MB']:.1f}" if r["peak_memory_MB"] is not None else "-"
         fast = {None: "-", True: "yes", False: "no"}[r["fast_path"]]
         lines.append(
-            f"{r['case']:<44} {r['median_s']:9.3f} {r['ratio_to_raw']:6.2f} {r['realtime_factor']:6.2f} "
+            f"{r['case']:<44} {r['median_s']:9.3f} {r['ratio_to_raw']:6.2f} {r['ratio_to_c_loop']:6.2f} "
+            f"{r['realtime_factor']:6.2f} "
             f"{r['us_per_physics_step']:8.2f} {mem:>8} {fast:>5}  {bd}"
         )
     lines.append("targets: " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in report["targets"].items()))

@@ -24,16 +24,20 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     report = json.loads(out.read_text())
     names = [c["case"] for c in report["cases"]]
-    assert names[:2] == ["(a) raw MuJoCo", "(a) raw MuJoCo, UR5 scene"]
+    assert names[:4] == ["(a) MuJoCo's C loop", "(a) MuJoCo's C loop, UR5 scene", "(a) raw MuJoCo",
+                         "(a) raw MuJoCo, UR5 scene"]  # fmt: skip
     # the paper's schemes, and the Levant scheme with the composed estimators at both rates
     assert sum(n.startswith("(b)") for n in names) == 6 and sum(n.startswith("(c)") for n in names) == 3
     assert "(b) paper-levant-1khz with levant-implicit+momentum" in names
     assert sum(n.startswith("(d) ur5") for n in names) == 3
     for c in report["cases"]:
-        assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0
-        # each case's ratio is to the raw stepping of its own scene
-        assert c["raw_case"] == ("(a) raw MuJoCo, UR5 scene" if "ur5" in c["case"].lower() else "(a) raw MuJoCo")
-    for c in report["cases"][2:]:
+        assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0 and c["ratio_to_c_loop"] > 0
+        # each case's ratios are to the raw stepping and to MuJoCo's C loop of its own scene
+        ur5 = "ur5" in c["case"].lower()
+        assert c["raw_case"] == ("(a) raw MuJoCo, UR5 scene" if ur5 else "(a) raw MuJoCo")
+        assert c["c_loop_case"] == ("(a) MuJoCo's C loop, UR5 scene" if ur5 else "(a) MuJoCo's C loop")
+    assert report["cases"][0]["ratio_to_c_loop"] == 1.0
+    for c in report["cases"][4:]:
         b = c["breakdown_us_per_control_step"]
         # built-in plugins on the fast path: the estimator to the record as one compiled call
         middle = {"estimator", "sources", "controller", "record"} if "Python path" in c["case"] else {FUSED}

@@ -93,7 +93,7 @@ def test_a_stop_signal_writes_what_was_recorded(tmp_path: Path, sig: int, code: 
     out = tmp_path / "run"
     proc = subprocess.Popen([*MJFORCE, "run", "paper-gpi", "--set", "simulation.duration_s=200", "--out", str(out),
                              "--no-rrd", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
-    _started(out, proc, 4.0)
+    _started(out, proc, 2.0)  # the loop has begun by then (the folder is made just before it)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == code, err

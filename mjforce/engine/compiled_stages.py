@@ -22,6 +22,7 @@ import numpy as np
 from mjforce.compiled import signals as S
 from mjforce.compiled.arena import Arena, pack, piece
 from mjforce.compiled.kernel import Kernel, jit, part
+from mjforce.compiled.mujoco_c import call2
 from mjforce.engine import dispatch
 from mjforce.engine.config import FORCE_SOURCES, NORMAL_SOURCES, SimConfig
 from mjforce.engine.metrics import CONTACT_GRACE_S, accumulate, accumulator
@@ -66,6 +67,28 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
     surface = piece(arena, A, SURFACE)
     unit_normal(surface, x, part(bus, L, S.NORMAL, d))
     measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
+
+
+@jit
+def sense_c(forward: int, m: int, d: int, arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray,
+            noise: np.ndarray, k: int, i: int) -> None:  # fmt: skip
+    """MuJoCo's ``mj_forward`` through its C API (``mjforce.compiled.mujoco_c``), then ``sense``:
+    the sensors stage in one compiled call, where the contact is MuJoCo's sensor's."""
+    call2(forward, m, d)
+    sense(arena, A, L, mj, noise, k, i)
+
+
+@jit
+def physics_c(step2: int, step: int, m: int, d: int, more: int, lag: bool, bus: np.ndarray, L: np.ndarray,
+              actuators: np.ndarray, actuator_state: np.ndarray, ctrl: np.ndarray) -> None:  # fmt: skip
+    """The physics stage through MuJoCo's C API: ``mj_step2`` (``mj_forward`` in the sensors stage
+    did the step's first half), then ``more`` whole steps, a lagging motor's torque changed
+    before each (``mjforce.instruments.actuators.apply``)."""
+    call2(step2, m, d)
+    for _ in range(more):
+        if lag:
+            apply(bus, L, actuators, actuator_state, ctrl, False)
+        call2(step, m, d)
 
 
 @jit

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from mjforce.compiled import mujoco_c
 from mjforce.compiled import signals as S
 from mjforce.compiled.arena import mujoco_view
 from mjforce.compiled.kernel import Kernel
@@ -93,6 +94,7 @@ class Stages:
         self.block_from = -BLOCK
         self.python = PythonPath(estimator, controller, self.bus, self.L, self.sl, cfg, observer)
         self._calls(cfg, kernels)
+        self._mujoco_c(robot)
 
     def _model_terms(self, robot: Robot, cfg: SimConfig, kernels: tuple[Kernel, Kernel, Kernel | None] | None) -> None:
         """Which of Pinocchio's terms the run computes each step (what the kernels read, and the
@@ -180,6 +182,22 @@ class Stages:
                 self.obs_step, self.obs_args = obs_k.step, (self.bus, self.L_obs, views(cs.OBS_PARAMS),
                                                             views(cs.OBS_STATE))  # fmt: skip
 
+    def _mujoco_c(self, robot: Robot) -> None:
+        """MuJoCo's C API for the sensors' forward and the physics' steps, if it binds and its
+        self-test gives the Python bindings' bits (``mjforce.compiled.mujoco_c``); else the
+        bindings, and one warning saying why."""
+        api, why = mujoco_c.api()
+        if api is not None:
+            why = mujoco_c.self_test(api, self.m, self.d)
+        self.capi = api if not why else None
+        if why and why != f"{mujoco_c.ENV}=0":
+            self.warnings.append(f"MuJoCo's C API not used ({why}): the Python bindings instead")
+        self.addresses = (self.m._address, self.d._address)
+        if self.capi is not None:
+            c = self.capi
+            self.physics_args = (c.step2, c.step, *self.addresses, self.more, self.lag, self.bus, self.L,
+                                 self.actuators, self.actuator_state, self.ctrl)  # fmt: skip
+
     def compile(self) -> float:
         """Compile (or load from numba's cache) every compiled stage this run will call, for its
         arguments' types, so that the run's clock times the run alone; returns the seconds."""
@@ -187,6 +205,11 @@ class Stages:
         self._next_block(0)  # what sense(0) would do first: the same draws
         n, want = self.n, self.want
         self.sense_call = cs.entry_point(cs.sense, cs.types_of(*self.head, self.mj, self.noise_block, 0, 0))
+        if self.capi is not None:
+            self.sense_c_call = cs.entry_point(
+                cs.sense_c, cs.types_of(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, 0, 0)
+            )
+            self.physics_c_call = cs.entry_point(cs.physics_c, cs.types_of(*self.physics_args))
         # Pinocchio's terms as they will come (C-ordered float64), or the empty "not asked for"
         terms = (
             np.zeros((n, n)) if want[0] else self.none,
@@ -223,9 +246,13 @@ class Stages:
     # -- 1. sensors ------------------------------------------------------------------------------
     def sense(self, k: int) -> None:
         """MuJoCo at t_k with the last torque still held; the truth, then the measurements."""
-        mujoco.mj_forward(self.m, self.d)
         if k - self.block_from >= BLOCK:
             self._next_block(k)
+        if self.capi is not None and self.from_sensor:  # one compiled call: MuJoCo's C API, then sense
+            self.sense_c_call(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, k,
+                              k - self.block_from)  # fmt: skip
+            return
+        mujoco.mj_forward(self.m, self.d)
         if not self.from_sensor:
             active, f, penetration = contact_force(*self.contact_args)
             self.contact[0], self.contact[1], self.contact[4] = float(active), f, -penetration
@@ -335,6 +362,9 @@ class Stages:
     def physics(self, k: int) -> None:
         """MuJoCo to t_(k+1) with the new torque held. mj_forward in ``sense`` did this step's
         position and velocity stages, so mj_step2 finishes the first physics step."""
+        if self.capi is not None:  # one compiled call through MuJoCo's C API, the same steps
+            self.physics_c_call(*self.physics_args)
+            return
         mujoco.mj_step2(*self.mjd)  # the torque is in MuJoCo's ctrl already (record)
         if not self.lag:  # the torque is held over the whole period
             if self.more:
