@@ -11,8 +11,13 @@ headers, so the functions are found by name and checked before use:
 3. at start, one step through the C path, from a copy of a state, gives the Python
    bindings' bits (``self_test``).
 
-If any check fails (or ``MJFORCE_MUJOCO_C=0``) the loop calls the Python bindings as before,
-with one warning line saying why. The calls go through ``call2``, an intrinsic that calls a
+Not yet the default: set ``MJFORCE_MUJOCO_C=1`` to use it. An engine error inside a step
+(``mju_error``: MuJoCo's stack or arena too small, say) is turned into a Python exception by
+the bindings' error handler, a C++ throw, which cannot unwind through numba's frames: through
+the C path MuJoCo prints it and the process exits, and the run's outputs are lost, where the
+bindings' path keeps what was recorded. (Seen: a model with ``<size memory="3K"/>`` raises
+``FatalError`` through the bindings, exits 1 through here.) If a check fails the loop calls the
+Python bindings, with one warning line saying why. The calls go through ``call2``, an intrinsic that calls a
 function's address given at run time (not a ctypes object frozen into the compiled code),
 so the compiled stages that use it stay cached on disk like every other.
 """
@@ -39,8 +44,9 @@ SIGNATURES = {
     "mj_step": "MJAPI void mj_step(const mjModel* m, mjData* d);",
     "mj_step2": "MJAPI void mj_step2(const mjModel* m, mjData* d);",
 }
-#: set to 0 to use the Python bindings only (the fallback, on purpose)
+#: set to 1 to call MuJoCo's C API from the compiled stages (module docstring: not yet the default)
 ENV = "MJFORCE_MUJOCO_C"
+OFF = f"{ENV} is not 1"
 
 
 @intrinsic
@@ -95,8 +101,8 @@ def bind() -> tuple[CApi | None, str]:
     header's declarations checked (module docstring)."""
     import mujoco
 
-    if os.environ.get(ENV, "1") == "0":
-        return None, f"{ENV}=0"
+    if os.environ.get(ENV, "0") != "1":
+        return None, OFF
     path = library_path()
     if path is None:
         return None, f"no MuJoCo library beside {Path(mujoco.__file__).parent}"
@@ -146,12 +152,12 @@ def _steps(forward: int, step: int, m: int, d: int) -> None:
     call2(step, m, d)
 
 
-_api: tuple[CApi | None, str] | None = None
+_bound: dict[str, tuple[CApi | None, str]] = {}
 
 
 def api() -> tuple[CApi | None, str]:
-    """``bind()``, once a process."""
-    global _api
-    if _api is None:
-        _api = bind()
-    return _api
+    """``bind()``, once a process (for each value of the switch)."""
+    key = os.environ.get(ENV, "0")
+    if key not in _bound:
+        _bound[key] = bind()
+    return _bound[key]

@@ -183,14 +183,15 @@ class Stages:
                                                             views(cs.OBS_STATE))  # fmt: skip
 
     def _mujoco_c(self, robot: Robot) -> None:
-        """MuJoCo's C API for the sensors' forward and the physics' steps, if it binds and its
-        self-test gives the Python bindings' bits (``mjforce.compiled.mujoco_c``); else the
-        bindings, and one warning saying why."""
+        """MuJoCo's C API for the sensors' forward and the physics' steps, if it is asked for
+        (MJFORCE_MUJOCO_C=1), binds and its self-test gives the Python bindings' bits
+        (``mjforce.compiled.mujoco_c``); else the bindings, and, if it was asked for, one
+        warning saying why."""
         api, why = mujoco_c.api()
         if api is not None:
             why = mujoco_c.self_test(api, self.m, self.d)
         self.capi = api if not why else None
-        if why and why != f"{mujoco_c.ENV}=0":
+        if why and why != mujoco_c.OFF:
             self.warnings.append(f"MuJoCo's C API not used ({why}): the Python bindings instead")
         self.addresses = (self.m._address, self.d._address)
         if self.capi is not None:
