@@ -100,49 +100,6 @@ class FilteringConfig:
         return tuple(float(x) for x in (self.gains if self.gains is not None else NONRECURSIVE[n]))
 
 
-class LevantFiltering(Estimator):
-    """Model-free velocity from joint positions, robust to noise that is small in the mean."""
-
-    Config = FilteringConfig
-
-    def __init__(self, config: FilteringConfig, context: EstimatorContext) -> None:
-        super().__init__(config, context)
-        self.nf, self.nd = config.filtering_order, config.order
-        self.n = n = self.nf + self.nd
-        lam = config.lambdas
-        L = per_joint("lipschitz", config.lipschitz, context.n)
-        self._c = np.array([[lam[n - i] * Lj ** ((i + 1) / (n + 1)) for i in range(n + 1)] for Lj in L])
-        self._a = np.array([(n - i) / (n + 1) for i in range(n + 1)])
-        self._p = self._params()  # fixed for the run: built once, read by update() and the kernel
-        self.reset()
-
-    def _params(self) -> np.ndarray:
-        """[n, n_f, tau, joints, c (joints x (n+1)), a (n+1), taylor ((n+1) x (n+1))]: the kernel's params."""
-        n, nf, tau = self.n, self.nf, self.context.dt
-        taylor = np.zeros((n + 1, n + 1))
-        for i in range(nf, n + 1):  # the z's only: z_i gets tau^s/s! z_{i+s}, s = 2 .. n_d - i
-            for s in range(2, n - i + 1):
-                taylor[i, i + s] = tau**s / math.factorial(s)
-        return np.concatenate([[n, nf, tau, self.context.n], self._c.ravel(), self._a, taylor.ravel()])
-
-    def reset(self) -> None:
-        # per joint: x (n + 1), the previous sample; then [started]
-        self._state = np.zeros(self.context.n * (self.n + 2) + 1)
-
-    def update(self, m: Measurement) -> Estimate:
-        q = np.asarray(m.q, dtype=float)
-        n, nj = self.n, self.context.n
-        started = self._state[-1]
-        for j in range(nj):  # the Python reference: the same code as the kernel's, not compiled
-            _explicit_joint_py(self._state[j * (n + 2) : (j + 1) * (n + 2)], self._p, j, float(q[j]), started)
-        self._state[-1] = 1.0
-        z = np.stack([self._state[j * (n + 2) + self.nf : j * (n + 2) + n + 1] for j in range(nj)])
-        return Estimate(qdot=z[:, 1].copy(), derivatives=z.T.copy())
-
-    def kernel(self) -> Kernel:
-        return Kernel(_filtering_step, self._p.copy(), np.zeros_like(self._state))
-
-
 def _explicit_joint_py(x: np.ndarray, p: np.ndarray, j: int, f: float, started: float) -> None:
     """One joint, in place on x = (w_1 .. w_{n_f}, z_0 .. z_{n_d}, the previous sample): advance
     with the previous sample, then keep f as the next step's."""
@@ -191,3 +148,50 @@ def _filtering_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: n
     state[nj * (n + 2)] = 1.0
     bus[L[S.F_HAT]] = np.nan
     part(bus, L, S.NORMAL_HAT, L[S.DIM])[:] = np.nan
+
+
+class LevantFiltering(Estimator):
+    """Model-free velocity from joint positions, robust to noise that is small in the mean."""
+
+    Config = FilteringConfig
+    #: the per-joint step (uncompiled, for update()) and its compiled kernel
+    _joint = staticmethod(_explicit_joint_py)
+    _step = staticmethod(_filtering_step)
+
+    def __init__(self, config: FilteringConfig, context: EstimatorContext) -> None:
+        super().__init__(config, context)
+        self.nf, self.nd = config.filtering_order, config.order
+        self.n = n = self.nf + self.nd
+        lam = config.lambdas
+        L = per_joint("lipschitz", config.lipschitz, context.n)
+        self._c = np.array([[lam[n - i] * Lj ** ((i + 1) / (n + 1)) for i in range(n + 1)] for Lj in L])
+        self._a = np.array([(n - i) / (n + 1) for i in range(n + 1)])
+        self._p = self._params()  # fixed for the run: built once, read by update() and the kernel
+        self.reset()
+
+    def _params(self) -> np.ndarray:
+        """[n, n_f, tau, joints, c (joints x (n+1)), a (n+1), taylor ((n+1) x (n+1))]: the kernel's params."""
+        n, nf, tau = self.n, self.nf, self.context.dt
+        taylor = np.zeros((n + 1, n + 1))
+        for i in range(nf, n + 1):  # the z's only: z_i gets tau^s/s! z_{i+s}, s = 2 .. n_d - i
+            for s in range(2, n - i + 1):
+                taylor[i, i + s] = tau**s / math.factorial(s)
+        return np.concatenate([[n, nf, tau, self.context.n], self._c.ravel(), self._a, taylor.ravel()])
+
+    def reset(self) -> None:
+        # per joint: x (n + 1), the previous sample; then [started]
+        self._state = np.zeros(self.context.n * (self.n + 2) + 1)
+
+    def update(self, m: Measurement) -> Estimate:
+        q = np.asarray(m.q, dtype=float)
+        n, nj = self.n, self.context.n
+        started = self._state[-1]
+        joint = type(self)._joint  # the Python reference: the same code as the kernel's, not compiled
+        for j in range(nj):
+            joint(self._state[j * (n + 2) : (j + 1) * (n + 2)], self._p, j, float(q[j]), started)
+        self._state[-1] = 1.0
+        z = np.stack([self._state[j * (n + 2) + self.nf : j * (n + 2) + n + 1] for j in range(nj)])
+        return Estimate(qdot=z[:, 1].copy(), derivatives=z.T.copy())
+
+    def kernel(self) -> Kernel:
+        return Kernel(type(self)._step, self._p.copy(), np.zeros_like(self._state))

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjforce.estimators.levant_filtering import FilteringConfig, LevantFiltering
-from mjforce.plugins import Estimate, Kernel, Measurement, jit, part
+from mjforce.plugins import jit, part
 from mjforce.plugins import signals as S
 
 #: Newton's iterations at most (from the upper bound it converges in well under 20)
@@ -67,25 +67,6 @@ class ImplicitConfig(FilteringConfig):
     """
 
     filtering_order: int = 0
-
-
-class LevantImplicit(LevantFiltering):
-    """Model-free velocity from joint positions; no discretisation chattering."""
-
-    Config = ImplicitConfig
-
-    def update(self, m: Measurement) -> Estimate:
-        q = np.asarray(m.q, dtype=float)
-        n, nj = self.n, self.context.n
-        started = self._state[-1]
-        for j in range(nj):  # the Python reference: the same code as the kernel's, not compiled
-            _implicit_joint_py(self._state[j * (n + 2) : (j + 1) * (n + 2)], self._p, j, float(q[j]), started)
-        self._state[-1] = 1.0
-        z = np.stack([self._state[j * (n + 2) + self.nf : j * (n + 2) + n + 1] for j in range(nj)])
-        return Estimate(qdot=z[:, 1].copy(), derivatives=z.T.copy())
-
-    def kernel(self) -> Kernel:
-        return Kernel(_implicit_step, self._p.copy(), np.zeros_like(self._state))
 
 
 def root_py(A: np.ndarray, target: float) -> float:
@@ -165,3 +146,14 @@ def _implicit_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np
     state[nj * (n + 2)] = 1.0
     bus[L[S.F_HAT]] = np.nan
     part(bus, L, S.NORMAL_HAT, L[S.DIM])[:] = np.nan
+
+
+class LevantImplicit(LevantFiltering):
+    """Model-free velocity from joint positions; no discretisation chattering."""
+
+    Config = ImplicitConfig
+
+    #: update() and kernel() are levant-filtering's, with this module's step: uncompiled for
+    #: update(), and its compiled kernel
+    _joint = staticmethod(_implicit_joint_py)
+    _step = staticmethod(_implicit_step)

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pytest
+
+#: how closely a plugin's update() and its kernel agree (the Python and the fast paths)
+TOL = 1e-9
 
 
 def two_link_ik(p: np.ndarray, l1: float = 0.38, l2: float = 0.38) -> np.ndarray:
@@ -86,3 +90,42 @@ def multiplier_matches_mujoco(robot, d, tries: int, seed: int) -> int:
         assert c.normal_force_N == pytest.approx(lam, rel=0.02)
         checked += 1
     return checked
+
+
+def both_paths(name: str, overrides: list[str] | dict, patch=None):
+    """The scenario run on the Python path and on the fast path: (python, fast) results.
+    ``overrides`` are "key=value" strings or a dict (``mjforce.load``'s set); ``patch(sim)`` may
+    change each simulation before it runs."""
+    import mjforce
+    from mjforce.scenario.build import build
+
+    out = {}
+    for loop in ("python", "fast"):
+        if isinstance(overrides, dict):
+            sc = mjforce.load(name, set={**overrides, "simulation.loop": loop})
+        else:
+            sc = mjforce.load(name, set=[*overrides, f'simulation.loop="{loop}"'])
+        sim = build(sc)
+        if patch is not None:
+            patch(sim)
+        out[loop] = sim.run(stop=getattr(sim, "stop_rule", None))
+    return out["python"], out["fast"]
+
+
+def assert_same(a, b) -> None:
+    assert (a.status, a.reason) == (b.status, b.reason)
+    assert not a.fast_path and b.fast_path
+    assert a.series.keys() == b.series.keys()
+    for key in a.series:
+        x, y = a.series[key].astype(float), b.series[key].astype(float)
+        assert x.shape == y.shape, key
+        assert np.array_equal(np.isnan(x), np.isnan(y)), key
+        if np.isfinite(x).any():
+            scale = np.nanmax(np.abs(x)) or 1.0
+            assert np.nanmax(np.abs(x - y)) <= TOL * scale, (key, np.nanmax(np.abs(x - y)), scale)
+    for key, v in a.metrics.items():
+        w = b.metrics[key]
+        if isinstance(v, float):
+            assert w == pytest.approx(v, rel=TOL, abs=1e-300), key
+        else:
+            assert w == v, key

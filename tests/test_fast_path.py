@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import TOL, assert_same, both_paths
 
 from mjforce.compiled import signals as S
 from mjforce.compiled.kernel import jit
@@ -23,47 +24,16 @@ from mjforce.plugins.estimator import EstimatorContext, GroundTruth, Measurement
 from mjforce.scenario.build import build
 from mjforce.scenario.scenario import built_in_names, load
 
-TOL = 1e-9
-
-
-def _both(name: str, overrides: list[str], patch=None):
-    out = {}
-    for loop in ("python", "fast"):
-        sim = build(load(name, [*overrides, f'simulation.loop="{loop}"']))
-        if patch is not None:
-            patch(sim)
-        out[loop] = sim.run(stop=getattr(sim, "stop_rule", None))
-    return out["python"], out["fast"]
-
-
-def assert_same(a, b) -> None:
-    assert (a.status, a.reason) == (b.status, b.reason)
-    assert not a.fast_path and b.fast_path
-    assert a.series.keys() == b.series.keys()
-    for key in a.series:
-        x, y = a.series[key].astype(float), b.series[key].astype(float)
-        assert x.shape == y.shape, key
-        assert np.array_equal(np.isnan(x), np.isnan(y)), key
-        if np.isfinite(x).any():
-            scale = np.nanmax(np.abs(x)) or 1.0
-            assert np.nanmax(np.abs(x - y)) <= TOL * scale, (key, np.nanmax(np.abs(x - y)), scale)
-    for key, v in a.metrics.items():
-        w = b.metrics[key]
-        if isinstance(v, float):
-            assert w == pytest.approx(v, rel=TOL, abs=1e-300), key
-        else:
-            assert w == v, key
-
 
 @pytest.mark.parametrize("name", built_in_names())
 def test_every_built_in_scenario_runs_the_same_on_both_paths(name: str) -> None:
-    a, b = _both(name, ["simulation.duration_s=0.3"])
+    a, b = both_paths(name, ["simulation.duration_s=0.3"])
     assert a.status == "ok"
     assert_same(a, b)
 
 
 def test_the_paper_rate_runs_the_same_on_both_paths() -> None:
-    a, b = _both("paper-gpi", ["simulation.duration_s=0.15", "simulation.control_dt_s=1e-4"])
+    a, b = both_paths("paper-gpi", ["simulation.duration_s=0.15", "simulation.control_dt_s=1e-4"])
     assert_same(a, b)
 
 
@@ -73,7 +43,7 @@ def test_a_run_across_blocks_of_references_and_noise_runs_the_same_on_both_paths
     from mjforce.engine.stages import BLOCK
 
     noisy = ['sensors.noise="gaussian"', "sensors.position_noise_rad=1e-6", "sensors.force_noise_N=0.05"]
-    a, b = _both("paper-levant", ["simulation.duration_s=1.25", *noisy])
+    a, b = both_paths("paper-levant", ["simulation.duration_s=1.25", *noisy])
     assert len(a.series["t_s"]) * 10 > BLOCK  # recorded one step in ten: the run crossed a block
     assert_same(a, b)
 
@@ -98,14 +68,14 @@ REALISTIC = [
 
 @pytest.mark.parametrize("name", ["paper-levant-1khz", "gpi-lambda50-1khz"])
 def test_every_sensor_and_actuator_effect_runs_the_same_on_both_paths(name: str) -> None:
-    a, b = _both(name, ["simulation.duration_s=0.3", *REALISTIC])
+    a, b = both_paths(name, ["simulation.duration_s=0.3", *REALISTIC])
     assert not np.array_equal(a.series["q_meas_rad"], a.series["q_rad"])
     assert not np.array_equal(a.series["tau_applied_Nm"], a.series["tau_Nm"])
     assert_same(a, b)
 
 
 def test_divergence_is_the_same_on_both_paths() -> None:
-    a, b = _both("paper-levant-1khz", ["simulation.duration_s=2", "controller.params.Kp=1e7"])
+    a, b = both_paths("paper-levant-1khz", ["simulation.duration_s=2", "controller.params.Kp=1e7"])
     assert a.status == "diverged" and "joint velocity" in a.reason
     assert_same(a, b)
 
@@ -115,7 +85,7 @@ def test_an_interruption_is_the_same_on_both_paths() -> None:
         calls = iter(range(10**9))
         sim.stop_rule = lambda: next(calls) >= 123  # the same step on both paths
 
-    a, b = _both("paper-gpi-1khz", ["simulation.duration_s=1"], patch)
+    a, b = both_paths("paper-gpi-1khz", ["simulation.duration_s=1"], patch)
     assert a.status == "interrupted" and a.t_end_s == pytest.approx(0.123)
     assert_same(a, b)
 
@@ -144,7 +114,7 @@ def test_a_failing_plugin_is_the_same_on_both_paths() -> None:
     def patch(sim):
         sim.estimator.__class__ = Breaks
 
-    a, b = _both("paper-levant-1khz", ["simulation.duration_s=0.5"], patch)
+    a, b = both_paths("paper-levant-1khz", ["simulation.duration_s=0.5"], patch)
     assert a.status == "failed" and "ZeroDivisionError" in a.reason and "the estimator broke" in a.reason
     assert len(a.series["t_s"]) == 100
     assert_same(a, b)

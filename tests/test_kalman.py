@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import assert_same, both_paths
 from scipy.linalg import expm
 
 from mjforce.errors import InputError
@@ -104,15 +105,7 @@ def test_the_measurement_noise_comes_from_the_sensors() -> None:
 @pytest.mark.parametrize("overrides", [[], ["estimator.params={steady_state = true, spectral_density = 100.0}"]])
 def test_the_kalman_scheme_runs_the_same_on_both_paths(overrides: list[str]) -> None:
     """realistic-levant's conditions (encoders, noise, delays), the Kalman filter for the velocity."""
-    runs = {}
-    for loop in ("python", "fast"):
-        sc = load("realistic-levant", ["estimator.name=kalman", "estimator.params={}", "simulation.duration_s=0.3",
-                                       *overrides, f'simulation.loop="{loop}"'])  # fmt: skip
-        runs[loop] = build(sc).run()
-    a, b = runs["python"], runs["fast"]
-    assert a.status == b.status == "ok" and b.fast_path and not a.fast_path
-    for key in a.series:
-        x, y = a.series[key].astype(float), b.series[key].astype(float)
-        assert np.array_equal(np.isnan(x), np.isnan(y)), key
-        scale = np.nanmax(np.abs(x)) or 1.0 if np.isfinite(x).any() else 1.0
-        assert np.nanmax(np.abs(x - y), initial=0.0) <= 1e-9 * scale, key
+    a, b = both_paths("realistic-levant", ["estimator.name=kalman", "estimator.params={}",
+                                           "simulation.duration_s=0.3", *overrides])  # fmt: skip
+    assert a.status == "ok"
+    assert_same(a, b)

@@ -8,13 +8,12 @@ import math
 
 import numpy as np
 import pytest
+from helpers import assert_same, both_paths
 
 import mjforce
 from mjforce.estimators.levant_filtering import NONRECURSIVE, FilteringConfig, LevantFiltering
 from mjforce.estimators.levant_implicit import ImplicitConfig, LevantImplicit, root_py
 from mjforce.plugins import EstimatorContext, Measurement
-from mjforce.scenario.build import build
-from mjforce.scenario.scenario import load
 
 
 class _Channels:
@@ -136,18 +135,9 @@ def test_bad_parameters_get_keyed_messages() -> None:
 def test_each_runs_the_same_on_both_paths(estimator: str, request: pytest.FixtureRequest) -> None:
     """realistic-levant's conditions (encoders, noise, delays), each variant for the velocity."""
     name = request.node.callspec.id
-    runs = {}
-    for loop in ("python", "fast"):
-        sc = load("realistic-levant", [f'estimator.name="{name}"', estimator, "simulation.duration_s=0.3",
-                                       f'simulation.loop="{loop}"'])  # fmt: skip
-        runs[loop] = build(sc).run()
-    a, b = runs["python"], runs["fast"]
-    assert a.status == b.status == "ok" and b.fast_path and not a.fast_path
-    for key in a.series:
-        x, y = a.series[key].astype(float), b.series[key].astype(float)
-        assert np.array_equal(np.isnan(x), np.isnan(y)), key
-        scale = np.nanmax(np.abs(x)) or 1.0 if np.isfinite(x).any() else 1.0
-        assert np.nanmax(np.abs(x - y), initial=0.0) <= 1e-9 * scale, key
+    a, b = both_paths("realistic-levant", [f'estimator.name="{name}"', estimator, "simulation.duration_s=0.3"])
+    assert a.status == "ok"
+    assert_same(a, b)
 
 
 def test_the_implicit_differentiator_breaks_paper_levant_1khz_s_limit_cycle() -> None:

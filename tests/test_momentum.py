@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import assert_same, both_paths
 
 import mjforce
 from mjforce.errors import InputError
 from mjforce.estimators.momentum import MomentumConfig
-from mjforce.scenario.build import build
 
 TRUTH_AND_MOMENTUM = {"estimator.name": "truth", "estimator.params": {}, "observer.name": "momentum"}
 
@@ -76,17 +76,10 @@ def test_a_levant_scheme_without_a_force_sensor() -> None:
 def test_compositions_run_the_same_on_both_paths(scenario: str, sets: dict) -> None:
     """realistic-levant's conditions, and the UR5 on its sphere: the Python path (the plugins'
     update()) and the fast path (the kernels, fused) give the same series."""
-    base = {"estimator.params": {}, "simulation.duration_s": 0.3}
-    runs = {loop: build(mjforce.load(scenario, set={**base, **sets, "simulation.loop": loop})).run()
-            for loop in ("python", "fast")}  # fmt: skip
-    a, b = runs["python"], runs["fast"]
-    assert a.status == b.status == "ok" and b.fast_path and not a.fast_path
+    a, b = both_paths(scenario, {"estimator.params": {}, "simulation.duration_s": 0.3, **sets})
+    assert a.status == "ok"
     assert np.isfinite(a.series["force_obs_N"][1:]).all() and np.isfinite(a.series["normal_obs"][1:]).all()
-    for key in a.series:
-        x, y = a.series[key].astype(float), b.series[key].astype(float)
-        assert np.array_equal(np.isnan(x), np.isnan(y)), key
-        scale = np.nanmax(np.abs(x)) or 1.0 if np.isfinite(x).any() else 1.0
-        assert np.nanmax(np.abs(x - y), initial=0.0) <= 1e-9 * scale, key
+    assert_same(a, b)
 
 
 @pytest.mark.parametrize(
