@@ -375,9 +375,15 @@ _EVERY_BUILT_IN = """
 from mjforce.scenario.build import build
 from mjforce.scenario.scenario import built_in_names, load
 
-for name in built_in_names():
+# every built-in, and the estimators no built-in holds (the composed scheme: three kernels fused)
+cases = [(name, []) for name in built_in_names()] + [
+    ("realistic-levant", ['estimator.name="levant-filtering"', "estimator.params={}"]),
+    ("realistic-levant", ['estimator.name="levant-implicit"', "estimator.params={lipschitz = 1e5}",
+                          'observer.name="momentum"', 'controller.force_source="observer"']),
+]
+for name, extra in cases:
     for loop in ("fast", "python"):
-        r = build(load(name, ["simulation.duration_s=0.02", f'simulation.loop="{loop}"'])).run()
+        r = build(load(name, ["simulation.duration_s=0.02", f'simulation.loop="{loop}"', *extra])).run()
         assert r.status == "ok", (name, loop, r.status, r.reason)
 print("ok")
 """

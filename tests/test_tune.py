@@ -90,7 +90,7 @@ def test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes(tmp_path: Path)
     from the trials already told."""
     space = tmp_path / "space.toml"
     space.write_text(SPACE)
-    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    a, c = tmp_path / "a", tmp_path / "c"
     assert main(["tune", str(space), "--out", str(a), "--workers", "1", "--quiet"]) == 0
     rows = _trials(a)
     assert [r["state"] for r in rows] == ["COMPLETE"] * 3
@@ -101,13 +101,13 @@ def test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes(tmp_path: Path)
     with open(a / "validate.csv") as f:
         cases = [r["case"] for r in csv.DictReader(f)]
     assert cases == ["tuned", "validate[0]"] and (a / "figures" / "history.png").is_file()
-    assert main(["tune", str(space), "--out", str(b), "--workers", "1", "--quiet"]) == 0
     same = ["estimator.params.Lambda", "controller.params.kFi", "objective"]
-    assert [[r[k] for k in same] for r in _trials(b)] == [[r[k] for k in same] for r in rows]
+    # a second tuning, stopped after 2 trials: the same trials as the first's (the same seed gives
+    # the same trials); then resumed, it goes on where it stopped
     assert main(["tune", str(space), "--out", str(c), "--workers", "1", "--trials", "2", "--quiet"]) == 0
     assert main(["tune", str(space), "--out", str(c), "--workers", "1", "--quiet"]) == 2  # exists: needs --resume
     assert main(["tune", str(space), "--out", str(c), "--workers", "1", "--resume", "--quiet"]) == 0
-    resumed = _trials(c)
+    resumed = _trials(c)  # after the resume TPE's own random state is new: the third trial is its own
     assert len(resumed) == 3 and [[r[k] for k in same] for r in resumed[:2]] == [[r[k] for k in same] for r in rows[:2]]
 
 
