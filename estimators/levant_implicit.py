@@ -31,13 +31,13 @@ whose left side is strictly increasing in e^+, so it has one solution:
 
 Then the back-substitution above gives x^+. The price of implicit Euler is its order: the
 linear part's (I - tau A)^-1 makes z_1 lag by tau f''/2 (first order in tau, against the
-proper explicit scheme's O(L tau^{n_d})); on the paper's path at 1 kHz that is ~5e-5 rad/s.
+proper explicit scheme's O(L tau^{n_d})); on the paper's path at 1 kHz at most ~5e-5 rad/s.
 I tried keeping the linear part exact (exp(A tau), the Taylor terms) with the implicit
 corrections: for n_d >= 3 its map inside the sign's band has eigenvalues of modulus 1.19, so
 the error leaves the band again and chatters; plain implicit Euler's map there is nilpotent
 (deadbeat), which is why it settles. The estimate at t_j uses the sample f(t_j) (the implicit
-step needs it), one sample later than the explicit schemes'. The first sample sets z_0 = f,
-every other state 0.
+step needs it): one sample fresher than the explicit schemes', built from the samples before
+t_j. The first sample sets z_0 = f, every other state 0.
 """
 
 from __future__ import annotations
