@@ -86,9 +86,10 @@ def _raw(scenario: str, overrides: list[str], c_loop: bool = False) -> tuple[Cal
         if c_loop:
             d.ctrl[:] = tau
             mujoco.mj_step(m, d, steps * sub)
-        for _ in range(0 if c_loop else steps):
-            d.ctrl[:] = tau
-            mujoco.mj_step(m, d, sub)
+        else:
+            for _ in range(steps):
+                d.ctrl[:] = tau
+                mujoco.mj_step(m, d, sub)
         if d.ncon == 0:
             raise RuntimeError("the raw benchmark lost contact: it would not time the arm in contact")
 

@@ -144,8 +144,8 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
     for c in range(refs.shape[1]):
         bus[a + c] = refs[i, c]
     fm, nm = s[FORCE_MODE], s[NORMAL_MODE]
-    f_used = bus[L[S.F_MEAS]] if fm == 0.0 else bus[L[S.F_HAT]] if fm == 1.0 else np.nan
-    bus[L[S.F_USED]] = bus[L[S.F_OBS]] if fm == 3.0 else f_used
+    source = S.F_MEAS if fm == 0.0 else S.F_HAT if fm == 1.0 else S.F_OBS if fm == 3.0 else -1
+    bus[L[S.F_USED]] = bus[L[source]] if source >= 0 else np.nan
     out = part(bus, L, S.NORMAL_USED, d)
     if nm == 0.0:
         unit_normal(piece(arena, A, ASSUMED), part(bus, L, S.TIP, d), out)

@@ -37,7 +37,8 @@ class PythonPath:
     ) -> None:
         self.estimator, self.controller, self.observer = estimator, controller, observer
         self.bus, self.L, self.sl = bus, L, sl
-        self.uses_truth = type(estimator).uses_truth or (observer is not None and type(observer).uses_truth)
+        self.estimator_truth = type(estimator).uses_truth
+        self.observer_truth = observer is not None and type(observer).uses_truth
         self.no_force, self.no_normal = config.force_source == "none", config.normal_source == "none"
 
     def estimate(self) -> None:
@@ -47,20 +48,24 @@ class PythonPath:
         signals."""
         b, sl, L = self.bus, self.sl, self.L
         truth = None
-        if self.uses_truth:
+        if self.estimator_truth or self.observer_truth:
             truth = GroundTruth(
                 b[sl[S.QDOT]].copy(), float(b[L[S.F]]), b[sl[S.NORMAL]].copy(), bool(b[L[S.IN_CONTACT]])
             )
         f = float(b[L[S.F_MEAS]])
         m = Measurement(
-            float(b[L[S.T]]), b[sl[S.Q_MEAS]].copy(), b[sl[S.TAU_PREV]].copy(), None if math.isnan(f) else f, truth
+            float(b[L[S.T]]),
+            b[sl[S.Q_MEAS]].copy(),
+            b[sl[S.TAU_PREV]].copy(),
+            None if math.isnan(f) else f,
+            truth if self.estimator_truth else None,
         )
-        est = self.estimator.update(m if type(self.estimator).uses_truth else replace(m, truth=None))
+        est = self.estimator.update(m)
         b[sl[S.QDOT_HAT]] = est.qdot
         b[L[S.F_HAT]] = np.nan if est.force_N is None else est.force_N
         b[sl[S.NORMAL_HAT]] = np.nan if est.normal is None else est.normal
         if self.observer is not None:
-            seen = truth if type(self.observer).uses_truth else None
+            seen = truth if self.observer_truth else None
             obs = self.observer.update(replace(m, truth=seen, qdot_estimate=b[sl[S.QDOT_HAT]].copy()))
             b[L[S.F_OBS]] = np.nan if obs.force_N is None else obs.force_N
             b[sl[S.NORMAL_OBS]] = np.nan if obs.normal is None else obs.normal

@@ -45,6 +45,10 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+#: the plugins' parameter tables
+PLUGIN_TABLES = ("estimator.params", "observer.params", "controller.params")
+
+
 def _plugin_params_key(key: str) -> str | None:
     """'estimator.params' for 'estimator.params.Lambda', else None."""
     for table in PLUGIN_TABLES:
@@ -56,10 +60,6 @@ def _plugin_params_key(key: str) -> str | None:
 def _suggest(key: str) -> str:
     close = difflib.get_close_matches(key, list(SCHEMA), n=1, cutoff=0.6)
     return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-#: the plugins' parameter tables
-PLUGIN_TABLES = ("estimator.params", "observer.params", "controller.params")
 
 
 def parse_override(text: str) -> tuple[str, Any]:

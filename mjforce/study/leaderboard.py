@@ -63,7 +63,6 @@ class Condition:
     trials: int
     gains: dict[str, Any]
     gpi: dict[str, Any] = field(default_factory=dict)
-    control_hz: float = 10_000.0  #: the control rate, Hz (a filter's cutoff stays below its Nyquist rate)
 
 
 CONDITIONS = {
@@ -72,10 +71,10 @@ CONDITIONS = {
         Condition("ideal-0.1ms", "paper-levant", "ideal sensors, control = physics = 0.1 ms", PLANAR_HELD_OUT, 40,
                   PLANAR_GAINS, {"estimator.params.initial_normal": [-0.8, 0.6]}),
         Condition("1khz", "paper-levant-1khz", "ideal sensors, 1 kHz control", PLANAR_HELD_OUT, 80, PLANAR_GAINS,
-                  {"estimator.params.initial_normal": [-0.8, 0.6]}, 1000.0),
+                  {"estimator.params.initial_normal": [-0.8, 0.6]}),
         Condition("realistic", "realistic-levant", "1 kHz, 2^17-count encoders, a noisy force sensor, a one-period "
                   "actuator delay", PLANAR_HELD_OUT, 80, PLANAR_GAINS,
-                  {"estimator.params.initial_normal": [-0.8, 0.6]}, 1000.0),
+                  {"estimator.params.initial_normal": [-0.8, 0.6]}),
         Condition("ur5-sphere", "ur5-sphere-levant", "the UR5 on a sphere, 0.1 ms",
                   {"task.start": [0.4, 0.1, _Z], "task.end": [0.6, 0.1, _Z]}, 40, UR5_GAINS,
                   {"estimator.params.initial_normal": [0.0, -0.6666666666666667, 0.74535599249993]}),
@@ -155,12 +154,17 @@ def space_toml(condition: Condition, entry: Entry, trials: int | None = None) ->
 
 
 def _for(params: dict[str, Any], condition: Condition) -> dict[str, Any]:
-    """The entry's ranges at this condition's rate: a filter's cutoff below 0.4 x the control rate."""
+    """The entry's ranges at this condition's rate: a filter's cutoff below 0.4 x the control rate
+    (the condition's scenario's)."""
+    from mjforce.scenario.scenario import load
+
     out = dict(params)
+    control_hz = None
     for key, spec in params.items():
         if key.endswith("cutoff_hz") and isinstance(spec, dict) and "log" in spec:
             lo, hi = spec["log"]
-            out[key] = {"log": [lo, min(hi, 0.4 * condition.control_hz)]}
+            control_hz = control_hz or 1.0 / load(condition.scenario)["simulation.control_dt_s"]
+            out[key] = {"log": [lo, min(hi, 0.4 * control_hz)]}
     return out
 
 
