@@ -108,8 +108,8 @@ def run(
     """Run a scenario (a loaded one, or a name or file with ``set``). With ``out``, write the
     files ``mjforce run`` writes there (``force`` to write into an existing folder).
 
-    Optional hooks: ``progress(step, steps)`` every 100 control steps; ``stop()`` asked each
-    step, True ends the run as "interrupted" (what is recorded is kept); ``say(text)`` told of
+    Optional hooks: ``progress(step, steps)`` every 100 control steps; ``stop()`` asked every 50 control
+    steps, True ends the run as "interrupted" (what is recorded is kept); ``say(text)`` told of
     a slow first compile and of a long run's time to go; ``recorder`` (with ``out``) a Rerun
     recording (``mjforce.outputs.recording.Recorder``) the run is logged into; ``simulation``
     the scenario already built (``check``), not built again."""

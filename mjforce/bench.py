@@ -62,6 +62,7 @@ class Case:
     peak_memory_MB: float | None = None
     breakdown_us: dict[str, float] = field(default_factory=dict)
     fast_path: bool | None = None
+    whole_steps: bool | None = None  #: one compiled call a step, through MuJoCo's C API
 
     @property
     def median_s(self) -> float:
@@ -125,6 +126,7 @@ def _closed_loop(name: str, scenario: str, overrides: list[str], record: bool) -
         result, wall, sim, _ = _one_run(sc, record)
         case.seconds.append(wall)
         case.control_steps, case.sim_time_s, case.fast_path = sim.config.steps, result.t_end_s, result.fast_path
+        case.whole_steps = result.whole_steps
 
     return case, once
 
@@ -237,14 +239,19 @@ def run_bench(quick: bool = False, repeats: int | None = None, estimators: tuple
                 "us_per_physics_step": 1e6 * c.median_s / physics_steps,
                 "peak_memory_MB": c.peak_memory_MB,
                 "fast_path": c.fast_path,
+                "whole_steps": c.whole_steps,
                 "breakdown_us_per_control_step": c.breakdown_us,
             }
         )
-    fast_b = [r for r in rows if r["case"].startswith("(b)") and r["fast_path"]]
-    targets = {
-        "(b) without recording <= 1.5 x raw": all(r["ratio_to_raw"] <= 1.5 for r in fast_b if "+rrd" not in r["case"]),
-        "(b) with recording <= 1.6 x raw": all(r["ratio_to_raw"] <= 1.6 for r in fast_b if "+rrd" in r["case"]),
-        "(c) <= 5 x raw": all(r["ratio_to_raw"] <= 5.0 for r in rows if r["case"].startswith("(c)")),
+    ratio = {r["case"]: r["ratio_to_raw"] for r in rows}
+    b_plain, b_rrd = ([ratio[f"(b) {s}-1khz{rrd}"] for s in SCHEMES] for rrd in ("", " +rrd"))
+    at_physics = [ratio[f"(c) {s}, control = physics step"] for s in SCHEMES]
+    ur5 = [ratio[f"(d) {s}, control = physics step"] for s in UR5]
+    targets = {  # issue 23's, for the two schemes (the estimators' extra cases are not held to them)
+        "(b) 1 kHz control <= 1.1 x raw": max(b_plain) <= 1.1,
+        "(b) with the recording <= 1.2 x raw": max(b_rrd) <= 1.2,
+        "(c) control = physics <= 2.5 x raw": max(at_physics) <= 2.5,
+        "(d) the UR5 at control = physics <= 2.2 x raw": max(ur5) <= 2.2,
     }
     return {
         "quick": quick,
@@ -276,7 +283,7 @@ def format_table(report: dict[str, Any]) -> str:
         b = r["breakdown_us_per_control_step"]
         bd = " ".join(f"{b[p]:.1f}" if p in b else "-" for p in parts) if b else ""
         mem = f"{r['peak_memory_MB']:.1f}" if r["peak_memory_MB"] is not None else "-"
-        fast = {None: "-", True: "yes", False: "no"}[r["fast_path"]]
+        fast = {None: "-", True: "yes", False: "no"}[r["fast_path"]] if not r["whole_steps"] else "whole"
         lines.append(
             f"{r['case']:<44} {r['median_s']:9.3f} {r['ratio_to_raw']:6.2f} {r['ratio_to_c_loop']:6.2f} "
             f"{r['realtime_factor']:6.2f} "

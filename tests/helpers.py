@@ -92,24 +92,55 @@ def multiplier_matches_mujoco(robot, d, tries: int, seed: int) -> int:
     return checked
 
 
-def both_paths(name: str, overrides: list[str] | dict, patch=None):
+def both_paths(name: str, overrides: list[str] | dict, patch=None, loops: tuple[str, ...] = ("python", "fast")):
     """The scenario run on the Python path and on the fast path: (python, fast) results.
     ``overrides`` are "key=value" strings or a dict (``mjforce.load``'s set); ``patch(sim)`` may
-    change each simulation before it runs."""
+    change each simulation before it runs. ``loops`` may add "bindings": the fast path with
+    MuJoCo's C API off (MJFORCE_MUJOCO_C=0), so no whole steps."""
+    import os
+
     import mjforce
+    from mjforce.compiled import mujoco_c
     from mjforce.scenario.build import build
 
     out = {}
-    for loop in ("python", "fast"):
+    for loop in loops:
+        key = "fast" if loop == "bindings" else loop
         if isinstance(overrides, dict):
-            sc = mjforce.load(name, set={**overrides, "simulation.loop": loop})
+            sc = mjforce.load(name, set={**overrides, "simulation.loop": key})
         else:
-            sc = mjforce.load(name, set=[*overrides, f'simulation.loop="{loop}"'])
+            sc = mjforce.load(name, set=[*overrides, f'simulation.loop="{key}"'])
         sim = build(sc)
         if patch is not None:
             patch(sim)
-        out[loop] = sim.run(stop=getattr(sim, "stop_rule", None))
-    return out["python"], out["fast"]
+        before = os.environ.get(mujoco_c.ENV)
+        os.environ[mujoco_c.ENV] = "0" if loop == "bindings" else "1"
+        try:
+            out[loop] = sim.run(stop=getattr(sim, "stop_rule", None))
+        finally:
+            if before is None:
+                del os.environ[mujoco_c.ENV]
+            else:
+                os.environ[mujoco_c.ENV] = before
+    return tuple(out[loop] for loop in loops)
+
+
+def three_paths(name: str, overrides: list[str] | dict, patch=None):
+    """(python, bindings, whole): the Python path, the fast path through MuJoCo's Python bindings,
+    and the fast path in whole steps through its C API."""
+    return both_paths(name, overrides, patch, ("python", "bindings", "fast"))
+
+
+def assert_three_same(python, bindings, whole) -> None:
+    """The Python path within TOL of the fast one (``assert_same``); the fast path the same to the
+    bit through the bindings and in whole steps, and only the latter in whole steps."""
+    assert_same(python, bindings)
+    assert not bindings.whole_steps and whole.whole_steps
+    assert (bindings.status, bindings.reason, bindings.t_end_s) == (whole.status, whole.reason, whole.t_end_s)
+    assert bindings.series.keys() == whole.series.keys()
+    for key in bindings.series:
+        assert np.array_equal(bindings.series[key], whole.series[key], equal_nan=True), key
+    assert bindings.metrics == whole.metrics
 
 
 def assert_same(a, b) -> None:

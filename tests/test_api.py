@@ -65,8 +65,9 @@ def test_check_names_the_scenario_and_runs_take_hooks(tmp_path: Path, capsys: py
     seen: list[tuple[int, int]] = []
     r = mjforce.run("paper-levant", set={"simulation.duration_s": 0.5}, progress=lambda k, n: seen.append((k, n)),
                     stop=lambda: len(seen) >= 3)  # fmt: skip
-    assert r.status == "interrupted" and seen == [(0, 5000), (100, 5000), (200, 5000), (201, 5000)]  # then the last
-    assert 0.02 <= r.series["t_s"][-1] <= 0.0202  # the step stop() said so at is the last
+    # stop() is asked every 50 steps: first True at step 250, the last recorded (then progress once more)
+    assert r.status == "interrupted" and seen == [(0, 5000), (100, 5000), (200, 5000), (250, 5000)]
+    assert r.series["t_s"][-1] == pytest.approx(0.025)
     sc, sim = pairs[1]
     again = mjforce.run(sc, simulation=sim)  # the scenario built by check(), not built again
     assert again.status == "ok" and again.scenario is sc

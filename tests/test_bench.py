@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjforce.engine.stages import FUSED
+from mjforce.engine.stages import FUSED, WHOLE
 
 
 @pytest.mark.slow
@@ -39,20 +39,22 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     assert report["cases"][0]["ratio_to_c_loop"] == 1.0
     for c in report["cases"][4:]:
         b = c["breakdown_us_per_control_step"]
-        # built-in plugins on the fast path: the estimator to the record as one compiled call
-        middle = {"estimator", "sources", "controller", "record"} if "Python path" in c["case"] else {FUSED}
+        # built-in plugins on the fast path: whole steps (one compiled call from the estimator to the
+        # next step's sensors), and the fused step (the estimator to the record) where Python looks
+        middle = {"estimator", "sources", "controller", "record"} if "Python path" in c["case"] else {FUSED, WHOLE}
         assert {"physics", "sensors", "model terms", *middle, "verdict", "recording"} == set(b)
         assert all(v > 0 for k, v in b.items() if k != "recording") and b["recording"] >= 0
         assert (b["recording"] > 0) == ("+rrd" in c["case"])
         assert c["peak_memory_MB"] > 0
-        assert c["fast_path"] is ("Python path" not in c["case"])
+        assert c["fast_path"] is c["whole_steps"] is ("Python path" not in c["case"])
     assert set(report["compile_s"]) == {"paper-gpi", "paper-levant", "ur5-sphere-gpi", "ur5-sphere-levant",
                                         "paper-levant-1khz with levant-implicit+momentum",
                                         "paper-levant with levant-implicit+momentum"}  # fmt: skip
     assert set(report["targets"]) == {
-        "(b) without recording <= 1.5 x raw",
-        "(b) with recording <= 1.6 x raw",
-        "(c) <= 5 x raw",
+        "(b) 1 kHz control <= 1.1 x raw",
+        "(b) with the recording <= 1.2 x raw",
+        "(c) control = physics <= 2.5 x raw",
+        "(d) the UR5 at control = physics <= 2.2 x raw",
     }
     assert "x raw" in r.stdout
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import TOL, assert_same, both_paths
+from helpers import TOL, assert_same, assert_three_same, both_paths, three_paths
 
 from mjforce.compiled import signals as S
 from mjforce.compiled.kernel import jit
@@ -26,26 +26,29 @@ from mjforce.scenario.scenario import built_in_names, load
 
 
 @pytest.mark.parametrize("name", built_in_names())
-def test_every_built_in_scenario_runs_the_same_on_both_paths(name: str) -> None:
-    a, b = both_paths(name, ["simulation.duration_s=0.3"])
+def test_every_built_in_scenario_runs_the_same_on_the_three_paths(name: str) -> None:
+    """The Python path, the fast path through MuJoCo's bindings, and whole steps through its C
+    API (tests/helpers.py: assert_three_same)."""
+    a, b, c = three_paths(name, ["simulation.duration_s=0.3"])
     assert a.status == "ok"
-    assert_same(a, b)
+    assert_three_same(a, b, c)
 
 
-def test_the_paper_rate_runs_the_same_on_both_paths() -> None:
-    a, b = both_paths("paper-gpi", ["simulation.duration_s=0.15", "simulation.control_dt_s=1e-4"])
-    assert_same(a, b)
+def test_the_paper_rate_runs_the_same_on_the_three_paths() -> None:
+    a, b, c = three_paths("paper-gpi", ["simulation.duration_s=0.15", "simulation.control_dt_s=1e-4"])
+    assert_three_same(a, b, c)
 
 
-def test_a_run_across_blocks_of_references_and_noise_runs_the_same_on_both_paths() -> None:
+def test_a_run_across_blocks_of_references_and_noise_runs_the_same_on_the_three_paths() -> None:
     """References and noise are drawn BLOCK control steps at a time: a new block, a new array,
-    handed to the compiled stages (by their entry points on the fast path)."""
+    handed to the compiled stages (by their entry points on the fast path, by address to the
+    whole steps, whose last before a new block is one Python looks at)."""
     from mjforce.engine.stages import BLOCK
 
     noisy = ['sensors.noise="gaussian"', "sensors.position_noise_rad=1e-6", "sensors.force_noise_N=0.05"]
-    a, b = both_paths("paper-levant", ["simulation.duration_s=1.25", *noisy])
+    a, b, c = three_paths("paper-levant", ["simulation.duration_s=1.25", *noisy])
     assert len(a.series["t_s"]) * 10 > BLOCK  # recorded one step in ten: the run crossed a block
-    assert_same(a, b)
+    assert_three_same(a, b, c)
 
 
 REALISTIC = [
@@ -67,27 +70,27 @@ REALISTIC = [
 
 
 @pytest.mark.parametrize("name", ["paper-levant-1khz", "gpi-lambda50-1khz"])
-def test_every_sensor_and_actuator_effect_runs_the_same_on_both_paths(name: str) -> None:
-    a, b = both_paths(name, ["simulation.duration_s=0.3", *REALISTIC])
+def test_every_sensor_and_actuator_effect_runs_the_same_on_the_three_paths(name: str) -> None:
+    a, b, c = three_paths(name, ["simulation.duration_s=0.3", *REALISTIC])
     assert not np.array_equal(a.series["q_meas_rad"], a.series["q_rad"])
     assert not np.array_equal(a.series["tau_applied_Nm"], a.series["tau_Nm"])
-    assert_same(a, b)
+    assert_three_same(a, b, c)
 
 
-def test_divergence_is_the_same_on_both_paths() -> None:
-    a, b = both_paths("paper-levant-1khz", ["simulation.duration_s=2", "controller.params.Kp=1e7"])
+def test_divergence_is_the_same_on_the_three_paths() -> None:
+    a, b, c = three_paths("paper-levant-1khz", ["simulation.duration_s=2", "controller.params.Kp=1e7"])
     assert a.status == "diverged" and "joint velocity" in a.reason
-    assert_same(a, b)
+    assert_three_same(a, b, c)
 
 
-def test_an_interruption_is_the_same_on_both_paths() -> None:
+def test_an_interruption_is_the_same_on_the_three_paths() -> None:
     def patch(sim):
         calls = iter(range(10**9))
-        sim.stop_rule = lambda: next(calls) >= 123  # the same step on both paths
+        sim.stop_rule = lambda: next(calls) >= 3  # asked every 50 steps (the 4th: k = 150) on both paths
 
-    a, b = both_paths("paper-gpi-1khz", ["simulation.duration_s=1"], patch)
-    assert a.status == "interrupted" and a.t_end_s == pytest.approx(0.123)
-    assert_same(a, b)
+    a, b, c = three_paths("paper-gpi-1khz", ["simulation.duration_s=1"], patch)
+    assert a.status == "interrupted" and a.t_end_s == pytest.approx(0.15)
+    assert_three_same(a, b, c)
 
 
 class Breaks(LevantDifferentiator):

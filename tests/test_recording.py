@@ -136,11 +136,11 @@ def test_compare_puts_both_schemes_in_one_recording(tmp_path: Path) -> None:
 
 
 def test_a_run_stopped_early_is_still_readable(tmp_path: Path) -> None:
-    rrd, outcomes = _record(tmp_path, ["paper-levant-1khz"], stop_after=150)
+    rrd, outcomes = _record(tmp_path, ["paper-levant-1khz"], stop_after=3)  # stop() is asked every 50 steps
     o = outcomes["paper-levant-1khz"]
     assert o.result.status == "interrupted"
     n = len(o.result.series["t_s"])
-    assert n == 150
+    assert n == 101  # steps 0 .. 100
     data = _read(rrd)
     assert len(data["/paper-levant-1khz/velocity/joint1/true"]["t"]) == n
     assert rc.RrdReader(rrd).blueprints()

@@ -23,7 +23,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from mjforce.compiled.kernel import jit
 
@@ -74,3 +77,67 @@ def mujoco_view(d: mujoco.MjData, arrays: Sequence[np.ndarray]) -> tuple[np.ndar
         if not np.shares_memory(view[o : o + a.size], a) or view[o : o + a.size].ctypes.data != a.ctypes.data:
             raise RuntimeError("MuJoCo's arrays are not where the view puts them")
     return view, offsets
+
+
+# -- the arrays of a run by address ---------------------------------------------------------------
+# Each array handed to a compiled function costs 0.06-0.09 us a call (above); the whole step
+# (``mjforce.engine.compiled_stages.advance``) takes its eight long-lived arrays as one table of
+# addresses and shapes instead (``table``), and makes them into arrays again inside, for free.
+# The arrays must outlive every call: the run's ``Stages`` holds them.
+
+#: a table's rows: the arena, the table of parts, the offsets and the observer's offsets, the
+#: view of MuJoCo's data, Pinocchio's tip position (its frame's placement, which Pinocchio
+#: updates in place; empty if not asked for) (1-d: address, length), the references, the noise
+#: and the record (2-d: address, rows, columns)
+T_ARENA, T_WHERE, T_L, T_L_OBS, T_MJ, T_TIP, T_REFS, T_NOISE, T_REC = range(9)
+TABLE_WIDTH = 3
+
+
+def table(arrays: Sequence[np.ndarray]) -> np.ndarray:
+    """The table of addresses and shapes of the arrays (C-ordered, float64 or int64, 1-d or
+    2-d), in the order above (an empty array: address 0)."""
+    out = np.zeros((len(arrays), TABLE_WIDTH), dtype=np.int64)
+    for r, a in enumerate(arrays):
+        if not a.flags.c_contiguous or a.dtype not in (np.float64, np.int64) or a.ndim > 2:
+            raise ValueError("a table holds C-ordered float64 or int64 arrays of 1 or 2 dimensions")
+        out[r, 0] = a.ctypes.data if a.size else 0
+        out[r, 1 : 1 + a.ndim] = a.shape
+    return out
+
+
+@intrinsic
+def _f64_at(typingctx, address):
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
+
+
+@intrinsic
+def _i64_at(typingctx, address):
+    sig = types.CPointer(types.int64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
+
+
+@jit
+def f64(t: np.ndarray, r: int) -> np.ndarray:
+    """Row r of a table as the 1-d float64 array it describes."""
+    return numba.carray(_f64_at(t[r, 0]), t[r, 1])
+
+
+@jit
+def i64(t: np.ndarray, r: int) -> np.ndarray:
+    """Row r of a table as the 1-d int64 array it describes."""
+    return numba.carray(_i64_at(t[r, 0]), t[r, 1])
+
+
+@jit
+def f64_2d(t: np.ndarray, r: int) -> np.ndarray:
+    """Row r of a table as the 2-d float64 array it describes."""
+    return numba.carray(_f64_at(t[r, 0]), (t[r, 1], t[r, 2]))

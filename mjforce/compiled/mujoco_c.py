@@ -8,18 +8,24 @@ headers, so the functions are found by name and checked before use:
 1. the library's ``mj_version()`` is the Python package's (the same build);
 2. each function's declaration in the installed ``mujoco/include/mujoco/mujoco.h`` is the
    signature bound here (``SIGNATURES``), so a changed API is not called wrongly;
-3. at start, one step through the C path, from a copy of a state, gives the Python
-   bindings' bits (``self_test``).
+3. at start, a forward and two steps through the Python bindings, then through the C path,
+   from copies of a state, give the same bits (``self_test``).
 
-Not yet the default: set ``MJFORCE_MUJOCO_C=1`` to use it. An engine error inside a step
-(``mju_error``: MuJoCo's stack or arena too small, say) is turned into a Python exception by
-the bindings' error handler, a C++ throw, which cannot unwind through numba's frames: through
-the C path MuJoCo prints it and the process exits, and the run's outputs are lost, where the
-bindings' path keeps what was recorded. (Seen: a model with ``<size memory="3K"/>`` raises
-``FatalError`` through the bindings, exits 1 through here.) If a check fails the loop calls the
-Python bindings, with one warning line saying why. The calls go through ``call2``, an intrinsic that calls a
-function's address given at run time (not a ctypes object frozen into the compiled code),
-so the compiled stages that use it stay cached on disk like every other.
+If a check fails the loop calls the Python bindings, with one warning line saying why;
+``MJFORCE_MUJOCO_C=0`` turns the C path off. The calls go through ``call2``, an intrinsic that
+calls a function's address given at run time (not a ctypes object frozen into the compiled
+code), so the compiled stages that use it stay cached on disk like every other.
+
+Engine errors. An error inside a step (``mju_error``) cannot come back through compiled code:
+the bindings turn it into ``FatalError`` by a ``longjmp`` to the C++ wrapper of each call,
+which a call from numba does not have, so MuJoCo prints the error and the process exits (the
+run's outputs lost). At run time MuJoCo raises such an error only when its memory (the arena
+and stack of ``<size memory>``) runs out. So the C path is used only while MuJoCo's memory use
+stays under ``MEMORY_SHARE`` of it (``memory_ok``: after the self-test, whose bindings' steps
+come first so that a model that does not fit raises ``FatalError`` as always, and then every
+50 steps); past it the run goes on through the bindings. A contact-rich model whose use jumps
+from under a quarter to over all of it within 50 steps would still end the process; the
+built-in scenes use 3-8 KB of MuJoCo's 13.6 MB.
 """
 
 from __future__ import annotations
@@ -44,9 +50,11 @@ SIGNATURES = {
     "mj_step": "MJAPI void mj_step(const mjModel* m, mjData* d);",
     "mj_step2": "MJAPI void mj_step2(const mjModel* m, mjData* d);",
 }
-#: set to 1 to call MuJoCo's C API from the compiled stages (module docstring: not yet the default)
+#: set to 0 not to call MuJoCo's C API from the compiled stages (module docstring)
 ENV = "MJFORCE_MUJOCO_C"
-OFF = f"{ENV} is not 1"
+OFF = f"{ENV}=0"
+#: the share of MuJoCo's memory (``mjData.narena``) its high-water marks may reach on the C path
+MEMORY_SHARE = 0.25
 
 
 @intrinsic
@@ -101,7 +109,7 @@ def bind() -> tuple[CApi | None, str]:
     header's declarations checked (module docstring)."""
     import mujoco
 
-    if os.environ.get(ENV, "0") != "1":
+    if os.environ.get(ENV, "1") == "0":
         return None, OFF
     path = library_path()
     if path is None:
@@ -127,21 +135,33 @@ def bind() -> tuple[CApi | None, str]:
 
 def self_test(api: CApi, model: object, data: object) -> str:
     """ "" if a forward and two steps through the C path, from a copy of ``data``, give the Python
-    bindings' bits; else what differed."""
+    bindings' bits; else what differed. The bindings' steps come first: an engine error (a model
+    whose memory is too small) raises there, and the C path is not taken."""
     import mujoco
 
     a, b = mujoco.MjData(model), mujoco.MjData(model)
     for d in (a, b):
         mujoco.mj_copyData(d, model, data)
         d.ctrl[:] = 0.1  # a torque, so that the steps move something
+    try:
+        mujoco.mj_forward(model, b)
+        mujoco.mj_step(model, b)
+        mujoco.mj_step(model, b)
+    except mujoco.FatalError as e:
+        return f"MuJoCo's own steps failed: {e}"
+    if not memory_ok(b):
+        return f"MuJoCo's memory more than {MEMORY_SHARE:.0%} used"
     _steps(api.forward, api.step, model._address, a._address)
-    mujoco.mj_forward(model, b)
-    mujoco.mj_step(model, b)
-    mujoco.mj_step(model, b)
     for name in ("qpos", "qvel", "qacc", "time"):
         if not np.array_equal(getattr(a, name), getattr(b, name)):
             return f"d.{name} differs from the Python bindings' after a forward and two steps"
     return ""
+
+
+def memory_ok(data: object) -> bool:
+    """Whether MuJoCo's memory use so far (its arena's and stack's high-water marks) is within
+    MEMORY_SHARE of its memory: the C path's guard against an engine error (module docstring)."""
+    return data.maxuse_arena + data.maxuse_stack <= MEMORY_SHARE * data.narena
 
 
 @jit
@@ -157,7 +177,7 @@ _bound: dict[str, tuple[CApi | None, str]] = {}
 
 def api() -> tuple[CApi | None, str]:
     """``bind()``, once a process (for each value of the switch)."""
-    key = os.environ.get(ENV, "0")
+    key = os.environ.get(ENV, "1")
     if key not in _bound:
         _bound[key] = bind()
     return _bound[key]

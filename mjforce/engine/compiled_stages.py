@@ -8,7 +8,8 @@ its parts below, and one view of MuJoCo's data), because each array handed to a
 compiled function costs about 0.09 us a call. With two built-in plugins,
 ``fused`` runs the model terms, the estimator, the sources, the controller and
 the record as one call (the same functions in the same order, so the result is
-the same to the bit: tests/test_fast_path.py).
+the same to the bit: tests/test_fast_path.py), and ``advance`` a whole control step:
+``fused``, the physics and the next step's sensors through MuJoCo's C API.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
+from mjforce.compiled import arena as ar
 from mjforce.compiled import signals as S
 from mjforce.compiled.arena import Arena, pack, piece
 from mjforce.compiled.kernel import Kernel, jit, part
@@ -36,7 +38,13 @@ from mjforce.world.surface import Surface, unit_normal
  EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE, ASSUMED, OBS_PARAMS, OBS_STATE) = range(18)  # fmt: skip
 N_PARTS = 18
 #: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
+#: (MJ_SENSOR -1: the contact is read from the contact list)
 MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_SENSOR = range(N_PARTS + 1, N_PARTS + 7)
+#: then MuJoCo's C API (``mjforce.compiled.mujoco_c``; 0: not bound) and what the physics stage
+#: needs: the functions' and the model's and data's addresses, the physics steps after the
+#: first, whether a lagging motor changes its torque at every physics step
+C_FORWARD, C_STEP, C_STEP2, C_MODEL, C_DATA, C_MORE, C_LAG = range(N_PARTS + 7, N_PARTS + 14)
+N_TABLE = N_PARTS + 14
 #: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
 DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE = range(8)
 
@@ -95,27 +103,32 @@ def physics_c(step2: int, step: int, m: int, d: int, more: int, lag: bool, bus: 
 def terms(
     bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np.ndarray, g: np.ndarray, bias: np.ndarray
 ) -> None:
-    """Pinocchio's terms into the step vector (those given: an empty array is a term not asked
-    for): H with its lower triangle from the upper (as Dynamics.mass_matrix), the tip
-    Jacobian's d task rows, the tip's d coordinates, g, and C(q, v) v + g(q) at the estimator's
-    (Q_MODEL, V_MODEL)."""
+    """Pinocchio's terms into the step vector (those given: None, or an empty array, is a term
+    not asked for or not there yet): H with its lower triangle from the upper (as
+    Dynamics.mass_matrix), the tip Jacobian's d task rows, the tip's d coordinates, g, and
+    C(q, v) v + g(q) at the estimator's (Q_MODEL, V_MODEL). (None is pruned when compiled.)"""
     n, d = L[S.N_JOINTS], L[S.DIM]
-    if H.size:
-        out = part(bus, L, S.H, n * n).reshape(n, n)
-        for i in range(n):
-            for j in range(n):
-                out[i, j] = H[i, j] if j >= i else H[j, i]
-    if J.size:
-        out = part(bus, L, S.J, d * n).reshape(d, n)
-        for a in range(d):
-            for j in range(n):
-                out[a, j] = J[a, j]
-    if tip.size:
-        part(bus, L, S.TIP, d)[:] = tip[:d]
-    if g.size:
-        part(bus, L, S.G, n)[:] = g
-    if bias.size:
-        part(bus, L, S.BIAS, n)[:] = bias
+    if H is not None:
+        if H.size:
+            out = part(bus, L, S.H, n * n).reshape(n, n)
+            for i in range(n):
+                for j in range(n):
+                    out[i, j] = H[i, j] if j >= i else H[j, i]
+    if J is not None:
+        if J.size:
+            out = part(bus, L, S.J, d * n).reshape(d, n)
+            for a in range(d):
+                for j in range(n):
+                    out[a, j] = J[a, j]
+    if tip is not None:
+        if tip.size:
+            part(bus, L, S.TIP, d)[:] = tip[:d]
+    if g is not None:
+        if g.size:
+            part(bus, L, S.G, n)[:] = g
+    if bias is not None:
+        if bias.size:
+            part(bus, L, S.BIAS, n)[:] = bias
 
 
 @jit
@@ -265,6 +278,42 @@ def fused(
     return record(arena, A, L, mj, rec, mujoco_time)
 
 
+@jit
+def advance(
+    est_kind: int,
+    ctrl_kind: int,
+    obs_kind: int,
+    T: np.ndarray,
+    H: np.ndarray | None,
+    J: np.ndarray | None,
+    g: np.ndarray | None,
+    bias: np.ndarray | None,
+    k: int,
+    i: int,
+    mujoco_time: float,
+    on: bool,
+) -> int:
+    """Control step k in one compiled call: ``fused`` (the model terms to the record); then, if
+    ``on`` and the checks found nothing, the physics to t_(k+1) and the sensors of step k + 1
+    (row i + 1 of the blocks), through MuJoCo's C API. With ``on`` False it is ``fused`` alone:
+    the steps the loop looks at, and every step without the C API. The run's long-lived arrays
+    come as one table of addresses (``mjforce.compiled.arena.table``: a call costs 0.06-0.09 us
+    for each array handed over), the tip's position too; Pinocchio's other terms as arrays
+    (None: not asked for)."""
+    arena, A, L, L_obs = ar.f64(T, ar.T_ARENA), ar.i64(T, ar.T_WHERE), ar.i64(T, ar.T_L), ar.i64(T, ar.T_L_OBS)
+    mj, refs, noise, rec = ar.f64(T, ar.T_MJ), ar.f64_2d(T, ar.T_REFS), ar.f64_2d(T, ar.T_NOISE), ar.f64_2d(T, ar.T_REC)
+    tip = ar.f64(T, ar.T_TIP)
+    code = fused(est_kind, ctrl_kind, obs_kind, arena, A, L, L_obs, mj, refs, rec, H, J, tip, g, bias, i,
+                 mujoco_time)  # fmt: skip
+    if not on or code != OK:
+        return code
+    n = L[S.N_JOINTS]
+    physics_c(A[C_STEP2], A[C_STEP], A[C_MODEL], A[C_DATA], A[C_MORE], A[C_LAG] != 0, piece(arena, A, BUS), L,
+              piece(arena, A, ACTUATORS), piece(arena, A, ACTUATOR_STATE), mj[A[MJ_CTRL] : A[MJ_CTRL] + n])  # fmt: skip
+    sense_c(A[C_FORWARD], A[C_MODEL], A[C_DATA], arena, A, L, mj, noise, k + 1, i + 1)
+    return OK
+
+
 def types_of(*args: object) -> tuple:
     """numba's types of the arguments."""
     return tuple(numba.typeof(a) for a in args)
@@ -279,10 +328,11 @@ def entry_point(f: numba.core.registry.CPUDispatcher, types: tuple) -> Callable[
 
 
 def fused_step(est_kind: int, ctrl_kind: int, obs_kind: int, args: tuple) -> Callable[..., int]:
-    """``fused`` for these kernels (compile-time constants) and these arguments: called with
-    (est_kind, ctrl_kind, obs_kind, *args)."""
+    """``advance`` for these kernels (compile-time constants) and these arguments: called with
+    (est_kind, ctrl_kind, obs_kind, *args). One compiled function per combination of kernels
+    serves both the fused step and the whole one (its ``on``), so a run compiles it once."""
     literals = tuple(numba.types.literal(k) for k in (est_kind, ctrl_kind, obs_kind))
-    return entry_point(fused, (*literals, *types_of(*args)))
+    return entry_point(advance, (*literals, *types_of(*args)))
 
 
 def run_arena(

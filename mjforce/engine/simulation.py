@@ -28,6 +28,15 @@ Every stage reads and writes one vector of the step's signals
 ``mjforce.compiled.kernel``): the fast path is taken when both plugins offer a kernel,
 unless ``SimConfig.loop`` says otherwise; with two built-in kernels, stages
 3-6 run as one compiled call. The other stages are the same on both paths.
+
+With two built-in kernels, MuJoCo's C API bound (``mjforce.compiled.mujoco_c``) and the
+contact read from MuJoCo's sensor, most steps run **whole**: Pinocchio's terms in Python,
+then one compiled call from the estimator through the physics to the next step's sensors
+(``Stages.advance``). Python looks at one step in ``LOOK_EVERY`` (50; MuJoCo's warnings, a
+stop asked, the progress, the C path's memory guard), the last, the last of a block of
+references and noise, and a hand-off of rows to a live recording: those run stage by stage as
+above, and a whole step whose checks find something hands its verdict to Python too. The same
+bits either way (tests/test_fast_path.py, tests/test_mujoco_c.py).
 """
 
 from __future__ import annotations
@@ -44,7 +53,7 @@ import numpy as np
 from mjforce.compiled.signals import Layout
 from mjforce.engine.config import SimConfig
 from mjforce.engine.metrics import finish
-from mjforce.engine.stages import FUSED, Stages
+from mjforce.engine.stages import FUSED, WHOLE, Stages
 from mjforce.plugins.controller import Controller
 from mjforce.plugins.estimator import Estimator
 from mjforce.world.model import Robot
@@ -53,8 +62,8 @@ from mjforce.world.task import Task
 
 __all__ = ["Result", "Simulation"]
 
-#: the stages a profile times, the fused one included (physics too)
-STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record", FUSED, "verdict")
+#: the stages a profile times, the fused and whole ones included (physics too)
+STAGES = ("sensors", "model terms", "estimator", "sources", "controller", "record", FUSED, "verdict", WHOLE)
 
 
 #: compiling that takes longer than this is said (a first run, or changed code), s
@@ -88,6 +97,8 @@ class Result:
     metrics: dict[str, Any] = field(default_factory=dict)  #: from every control step (mjforce.engine.metrics)
     fast_path: bool = False  #: the plugins ran as compiled kernels
     compile_s: float = 0.0  #: compiling (or loading) the run's kernels, before the clock of wall_time_s
+    #: the steps ran whole, one compiled call each through MuJoCo's C API (mjforce.engine.stages)
+    whole_steps: bool = False
 
 
 class Simulation:
@@ -174,13 +185,18 @@ class Simulation:
         st.stop = stop
         named = st.stages()
         stages = [f for _, f in named]
-        physics = st.physics
+        physics, advance = st.physics, st.advance
         clock = time.perf_counter
         spent: dict[str, float] = {}
         if profile is not None:
             spent = dict.fromkeys([*(name for name, _ in named), "physics"], 0.0)
             stages = [_timed(f, spent, name) for name, f in named]
             physics = _timed(physics, spent, "physics")
+            if st.whole:  # Pinocchio's terms timed where they are computed, the whole steps' call apart
+                spent[WHOLE] = 0.0
+                stages = [f if name == "model terms" else g for (name, f), g in zip(named, stages, strict=True)]
+                st._terms_at = _timed(st._terms_at, spent, "model terms")
+                advance = _timed_whole(advance, spent, WHOLE)
         notice = None
         if say is not None:  # said only if compiling takes a while: a first run, or changed code
             notice = threading.Timer(COMPILE_NOTICE_S, say, [COMPILE_NOTICE])
@@ -189,13 +205,21 @@ class Simulation:
         compile_s = st.compile()
         if notice is not None:
             notice.cancel()
-        N, k_done = st.N, -1
+        N, k_done, k = st.N, -1, 0
+        whole = st.whole
         wall0 = clock()
         told = say is None
-        for k in range(N):
+        while k < N:
             try:
-                for stage in stages:
-                    stage(k)
+                # whole steps, one compiled call each, up to the next step Python looks at
+                end = st.quiet_until(k, rows_every)
+                if end > k:
+                    k = advance(k, end)
+                if k < end:  # a whole step's checks found something: its verdict, then as below
+                    st.verdict(k)
+                else:
+                    for stage in stages:
+                        stage(k)
                 k_done = k
                 if st.last:
                     break
@@ -210,7 +234,10 @@ class Simulation:
                 if rows is not None and rows_every > 0 and k > 0 and k % rows_every == 0:
                     rows(self._series(st, st.rows), st.rows)
                 physics(k)
+                k += 1
             except Exception as e:  # a plugin (or the physics) failed: keep what is recorded
+                if st.failed_at >= k:  # within whole steps: the step that failed, the one before done
+                    k, k_done = st.failed_at, st.failed_at - 1
                 st.status, st.reason = "failed", f"{type(e).__name__} at t = {k * cfg.control_dt_s:.4f} s: {e}"
                 break
         wall = clock() - wall0
@@ -223,7 +250,7 @@ class Simulation:
             profile.update(spent)
         metrics = finish(st.acc, self.robot.n, cfg.t_eval_s, cfg.control_dt_s, self.task.in_contact)
         return Result(
-            series, st.status, st.reason, k_done * cfg.control_dt_s, wall, st.warnings, metrics, fast, compile_s
+            series, st.status, st.reason, k_done * cfg.control_dt_s, wall, st.warnings, metrics, fast, compile_s, whole
         )
 
     def _series(self, st: Stages, rows: int) -> dict[str, np.ndarray]:
@@ -235,13 +262,29 @@ class Simulation:
         return series
 
 
-def _timed(f: Callable[[int], None], spent: dict[str, float], name: str) -> Callable[[int], None]:
+def _timed(f: Callable[[int], Any], spent: dict[str, float], name: str) -> Callable[[int], Any]:
     """f, adding the seconds it takes to spent[name] (the benchmark's breakdown)."""
     clock = time.perf_counter
 
-    def timed(k: int) -> None:
+    def timed(k: int) -> Any:
         t0 = clock()
-        f(k)
+        out = f(k)
         spent[name] += clock() - t0
+        return out
+
+    return timed
+
+
+def _timed_whole(f: Callable[[int, int], int], spent: dict[str, float], name: str) -> Callable[[int, int], int]:
+    """``Stages.advance`` (steps k .. end - 1), its seconds but those of Pinocchio's terms (timed
+    apart, as "model terms") added to spent[name]."""
+    clock = time.perf_counter
+
+    def timed(k: int, end: int) -> int:
+        terms_before = spent["model terms"]
+        t0 = clock()
+        out = f(k, end)
+        spent[name] += clock() - t0 - (spent["model terms"] - terms_before)
+        return out
 
     return timed

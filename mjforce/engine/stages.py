@@ -14,7 +14,9 @@ other stage is the same on both paths. When both plugins are built-ins
 (``mjforce.engine.dispatch``), the fast path goes one step further: the
 estimator, sources, controller and record stages run as one compiled call
 (``step``), the same compiled stages in the same order, so the result is the
-same to the bit (tests/test_fast_path.py).
+same to the bit (tests/test_fast_path.py); and, with MuJoCo's C API, a whole step
+(``advance``): that call, then the physics and the next step's sensors, Pinocchio's
+terms the only Python between steps.
 
 Only this module and ``mjforce.engine.readout`` touch MuJoCo.
 """
@@ -28,9 +30,11 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from mjforce.compiled import arena as at
 from mjforce.compiled import mujoco_c
 from mjforce.compiled import signals as S
 from mjforce.compiled.arena import mujoco_view
+from mjforce.compiled.arena import table as arena_table
 from mjforce.compiled.kernel import Kernel
 from mjforce.compiled.signals import Layout
 from mjforce.engine import compiled_stages as cs
@@ -46,8 +50,14 @@ from mjforce.world.surface import Surface
 from mjforce.world.task import Task
 
 BLOCK = 10_000  #: control steps of references and noise computed at a time
+#: Python looks at every this many control steps: MuJoCo's warnings, a stop asked (Ctrl-C, a
+#: signal, the API's ``stop()``), the progress; whole steps (``Stages.advance``) run between
+LOOK_EVERY = 50
 #: the name of the fused stage, in a profile
 FUSED = "estimator..record (one call)"
+#: the name of the whole step, in a profile: the estimator to the record, the physics and the
+#: next step's sensors (``Stages.advance``)
+WHOLE = "estimator..next sensors (one call)"
 _WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
@@ -86,6 +96,7 @@ class Stages:
         self.warnings: list[str] = []
         self._model_terms(robot, cfg, kernels)
         self._memory(robot, data, layout, cfg, task, surface, assumed_surface, kernels)
+        self._terms_at = self._terms_function()
         # noise: one seeded stream per signal, drawn a block at a time
         self.rng_q = np.random.default_rng([cfg.seed, 1])
         self.rng_f = np.random.default_rng([cfg.seed, 2])
@@ -108,8 +119,8 @@ class Stages:
         self.bias = "bias" in terms
         self.terms = terms
         self.want = tuple(name in terms for name in ("H", "J", "tip", "g"))
-        self.none, self.none1 = np.zeros((0, 0)), np.zeros(0)  # a term not asked for
-        self.model_out = (self.none, self.none, self.none1, self.none1, self.none1)
+        self.none1 = np.zeros(0)  # the bias before the estimator's first step
+        self.model_out: tuple[np.ndarray | None, ...] = (None,) * 4  # (H, J, g, bias) for the fused step
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
@@ -141,13 +152,16 @@ class Stages:
         if self.from_sensor:
             mj_arrays.append(data.sensordata[robot.contact_sensor : robot.contact_sensor + 5])
         self.mj, mj_at = mujoco_view(data, mj_arrays)
+        if not self.from_sensor:
+            mj_at = np.append(mj_at, -1)
         # the run's own arrays as parts of one vector (mjforce.compiled.arena); the names below are views
         est_k, ctrl_k, obs_k = kernels if kernels is not None else (None, None, None)
         arena = cs.run_arena(layout.new(), cfg, n, surface, assumed_surface, task.in_contact, self.from_sensor,
                              est_k, ctrl_k, obs_k)  # fmt: skip
         self.L_obs = S.observer_offsets(layout.offsets)  # the observer's kernel's view of the step vector
         self.arena = arena.data
-        self.A = np.concatenate([arena.where, mj_at])
+        # the table of where things are (the parts, MuJoCo's arrays), then the C API's (_mujoco_c)
+        self.A = np.concatenate([arena.where, mj_at, np.zeros(cs.N_TABLE - cs.C_FORWARD, dtype=np.int64)])
         (self.bus, self.surface, self.sensors, self.sensor_state, self.actuators, self.actuator_state, self.acc,
          self.loss, self.counts, self.contact) = (arena.view(i) for i in range(cs.SETTINGS))  # fmt: skip
         # slices of the step vector the Python code reads and writes
@@ -183,10 +197,10 @@ class Stages:
                                                             views(cs.OBS_STATE))  # fmt: skip
 
     def _mujoco_c(self, robot: Robot) -> None:
-        """MuJoCo's C API for the sensors' forward and the physics' steps, if it is asked for
-        (MJFORCE_MUJOCO_C=1), binds and its self-test gives the Python bindings' bits
-        (``mjforce.compiled.mujoco_c``); else the bindings, and, if it was asked for, one
-        warning saying why."""
+        """MuJoCo's C API for the sensors' forward and the physics' steps (and, with two built-in
+        kernels, the whole step), if it binds and its self-test gives the Python bindings' bits
+        (``mjforce.compiled.mujoco_c``); else the bindings, with one warning saying why (none if
+        MJFORCE_MUJOCO_C=0 turned it off)."""
         api, why = mujoco_c.api()
         if api is not None:
             why = mujoco_c.self_test(api, self.m, self.d)
@@ -194,10 +208,21 @@ class Stages:
         if why and why != mujoco_c.OFF:
             self.warnings.append(f"MuJoCo's C API not used ({why}): the Python bindings instead")
         self.addresses = (self.m._address, self.d._address)
+        #: the whole control step in one compiled call (``advance``): the C API, two built-in
+        #: kernels, the contact from MuJoCo's sensor
+        self.whole = self.capi is not None and self.fused and self.from_sensor
         if self.capi is not None:
             c = self.capi
             self.physics_args = (c.step2, c.step, *self.addresses, self.more, self.lag, self.bus, self.L,
                                  self.actuators, self.actuator_state, self.ctrl)  # fmt: skip
+            self.A[cs.C_FORWARD :] = [c.forward, c.step, c.step2, *self.addresses, self.more, int(self.lag)]
+
+    def _bindings_from_now(self, k: int) -> None:
+        """The C path's memory guard tripped (``mujoco_c.memory_ok``): the bindings from step k on
+        (the same bits), said once."""
+        self.capi, self.whole = None, False
+        self.warnings.append(f"MuJoCo's C API left at t = {k * self.dt:.4f} s: MuJoCo's memory more than "
+                             f"{mujoco_c.MEMORY_SHARE:.0%} used; the Python bindings from then on")  # fmt: skip
 
     def compile(self) -> float:
         """Compile (or load from numba's cache) every compiled stage this run will call, for its
@@ -213,15 +238,18 @@ class Stages:
             self.physics_c_call = cs.entry_point(cs.physics_c, cs.types_of(*self.physics_args))
         # Pinocchio's terms as they will come (C-ordered float64), or the empty "not asked for"
         terms = (
-            np.zeros((n, n)) if want[0] else self.none,
-            np.zeros((6, n)) if want[1] else self.none,
-            np.zeros(3) if want[2] else self.none1,
-            np.zeros(n) if want[3] else self.none1,
-            np.zeros(n) if self.bias else self.none1,
+            np.zeros((n, n)) if want[0] else None,
+            np.zeros((6, n)) if want[1] else None,
+            np.zeros(3) if want[2] else None,
+            np.zeros(n) if want[3] else None,
+            np.zeros(n) if self.bias else None,
         )
         if self.fused:
-            args = (*self.fused_head, self.mj, self.ref_block, self.rec, *terms, 0, 0.0)
-            self.fused_call = cs.fused_step(*self.kinds, args)
+            tip = self.tip_placement.translation if want[2] else np.zeros(0)  # a view: Pinocchio updates it
+            self.T = arena_table([self.arena, self.A, self.L, self.L_obs, self.mj, tip, self.ref_block,
+                                  self.noise_block, self.rec])  # fmt: skip
+            self._tip_view = tip  # kept alive beside the table that points at it
+            self.fused_call = cs.fused_step(*self.kinds, (self.T, terms[0], terms[1], *terms[3:], 0, 0, 0.0, False))
         else:
             cs.terms_in.compile(cs.types_of(*self.head, *terms))
             cs.sources.compile(cs.types_of(*self.head, self.ref_block, 0))
@@ -246,7 +274,11 @@ class Stages:
 
     # -- 1. sensors ------------------------------------------------------------------------------
     def sense(self, k: int) -> None:
-        """MuJoCo at t_k with the last torque still held; the truth, then the measurements."""
+        """MuJoCo at t_k with the last torque still held; the truth, then the measurements
+        (nothing if the whole step k - 1 did them: ``advance``)."""
+        if self.sensed == k:
+            return
+        self.sensed = k
         if k - self.block_from >= BLOCK:
             self._next_block(k)
         if self.capi is not None and self.from_sensor:  # one compiled call: MuJoCo's C API, then sense
@@ -272,6 +304,8 @@ class Stages:
         else:
             u_q, u_f = self.rng_q.uniform(-1.0, 1.0, (len(ks), self.n)), self.rng_f.uniform(-1.0, 1.0, len(ks))
         self.noise_block = np.ascontiguousarray(np.column_stack([u_q, u_f]), dtype=float)
+        if self.T is not None:  # the whole step's table of addresses: the new blocks
+            self.T[at.T_REFS :] = arena_table([self.ref_block, self.noise_block, self.rec])
 
     # -- 2. model terms --------------------------------------------------------------------------
     def model_terms(self, k: int) -> None:
@@ -280,30 +314,89 @@ class Stages:
         or by the fused step."""
         if not self.terms:
             return
-        pm, pd, want, none = self.pm, self.pd, self.want, self.none
-        q = self.v_qmeas
-        H = pin.crba(pm, pd, q) if want[0] else none
-        if want[1]:  # also places the tip frame
-            J = pin.computeFrameJacobian(pm, pd, q, self.tip_frame, _WORLD)
-        else:
-            J = none
-            if want[2]:
-                pin.framesForwardKinematics(pm, pd, q)
-        tip = self.tip_placement.translation if want[2] else self.none1
-        g = pin.computeGeneralizedGravity(pm, pd, q) if want[3] else self.none1
-        # C(q, v) v + g(q) at the (q, v) the estimator wrote in its last step (none before the first)
-        bias = pin.nonLinearEffects(pm, pd, self.v_qmodel, self.v_vmodel) if self.bias and k > 0 else self.none1
         if self.fused:
-            self.model_out = (H, J, tip, g, bias)
+            self.model_out = self._terms_at(k)  # the tip: read by the fused step in place
         else:
-            cs.terms_in(*self.head, H, J, tip, g, bias)
+            cs.terms_in(*self.head, *self._terms(k))
+
+    def _terms(self, k: int, tip: bool = True) -> tuple[np.ndarray | None, ...]:
+        """(H, J, tip, g, bias) at step k, each None if not asked for; without ``tip``, (H, J, g,
+        bias), Pinocchio's tip frame placed all the same if asked for."""
+        H, J, g, bias = self._terms_at(k)
+        if not tip:
+            return H, J, g, bias
+        return H, J, self.tip_placement.translation if self.want[2] else None, g, bias
+
+    def _terms_function(self) -> Callable[[int], tuple[np.ndarray | None, ...]]:
+        """The function of k giving (H, J, g, bias) (None: not asked for), with the run's handles
+        bound once: it is called every control step."""
+        pm, pd, frame, q, qm, vm, empty = self.pm, self.pd, self.tip_frame, self.v_qmeas, self.v_qmodel, \
+            self.v_vmodel, self.none1  # fmt: skip
+        want_H, want_J, want_tip, want_g = self.want
+        want_bias = self.bias
+        crba, jacobian, place, gravity, bias = (pin.crba, pin.computeFrameJacobian, pin.framesForwardKinematics,
+                                                pin.computeGeneralizedGravity, pin.nonLinearEffects)  # fmt: skip
+
+        def terms_at(k: int) -> tuple[np.ndarray | None, ...]:
+            H = crba(pm, pd, q) if want_H else None
+            J = None
+            if want_J:  # also places the tip frame
+                J = jacobian(pm, pd, q, frame, _WORLD)
+            elif want_tip:
+                place(pm, pd, q)
+            g = gravity(pm, pd, q) if want_g else None
+            if not want_bias:
+                return H, J, g, None
+            # C(q, v) v + g(q) at the (q, v) the estimator wrote in its last step (empty before the first)
+            return H, J, g, bias(pm, pd, qm, vm) if k > 0 else empty
+
+        return terms_at
 
     # -- 3.-6. the estimator to the record, one compiled call ------------------------------------
     def step(self, k: int) -> None:
-        args = (*self.fused_head, self.mj, self.ref_block, self.rec, *self.model_out, k - self.block_from, self.d.time)
+        self.code = self._fused(k, False)
+
+    def _fused(self, k: int, on: bool) -> int:
+        """``cs.advance`` for step k: the estimator to the record, and with ``on`` the physics
+        and the next step's sensors too; returns the checks' code."""
+        args = (self.T, *self.model_out, k, k - self.block_from, self.d.time, on)
         if k < 2:  # the arguments' types are settled once the bias is there (k = 1): check them then
             self.fused_call = cs.fused_step(*self.kinds, args)
-        self.code = self.fused_call(*self.kinds, *args)
+        return self.fused_call(*self.kinds, *args)
+
+    # -- 1.-8.: whole steps, one compiled call each -------------------------------------------
+    def quiet_until(self, k: int, rows_every: int) -> int:
+        """The first step from k on that Python must look at (``whole`` steps run before it): one
+        in LOOK_EVERY (MuJoCo's warnings, a stop asked, the progress), the last, the last of a
+        block of references and noise, a hand-off of rows to a live recording (every
+        ``rows_every`` if > 0), and the first two (the compiled call's types checked)."""
+        if not self.whole or k < 2:
+            return k
+        block = k if k - self.block_from >= BLOCK else self.block_from  # where step k's sensors will put it
+        end = min(k + (-k) % LOOK_EVERY, self.N - 1, block + BLOCK - 1)
+        if rows_every > 0:
+            end = min(end, k + (-k) % rows_every)
+        return end
+
+    def advance(self, k: int, end: int) -> int:
+        """Steps k .. end - 1 whole (``whole``): each its model terms (Pinocchio, here), then one
+        compiled call (``cs.advance``) from the estimator to the next step's sensors. Returns the
+        step reached: ``end`` (its sensors done), or a step whose checks found something, which
+        ran to its record (its code in ``self.code``) and is the verdict's next."""
+        self.sense(k)  # if the step before was one Python looked at
+        call, kinds, d, terms, T = self.fused_call, self.kinds, self.d, self._terms_at, self.T
+        i0, j = self.block_from, k
+        try:
+            for j in range(k, end):
+                code = call(*kinds, T, *terms(j), j, j - i0, d.time, True)
+                if code != cs.OK:
+                    self.code, self.sensed = code, j
+                    return j
+        except Exception:
+            self.failed_at = j  # the loop says which step failed
+            raise
+        self.sensed = end
+        return end
 
     # -- 3. estimator ----------------------------------------------------------------------------
     def estimate(self, k: int) -> None:
@@ -337,7 +430,9 @@ class Stages:
         """Whether this step ends the run (divergence, Ctrl-C, contact loss): the compiled checks'
         code, in words (``mjforce.engine.verdict``); the step that ends a run is always recorded."""
         code = self.code
-        if code != cs.OK or k % 50 == 0:  # the rare cases, and MuJoCo's warnings now and then
+        if code != cs.OK or k % LOOK_EVERY == 0:  # the rare cases, and MuJoCo's warnings now and then
+            if self.capi is not None and not mujoco_c.memory_ok(self.d):
+                self._bindings_from_now(k)
             if code == cs.CONTACT_LOST:
                 lost = verdict.contact_lost(self.loss[0], self.bus[self.L[S.T]])
                 if self.cfg.contact_loss_fails:
@@ -347,7 +442,7 @@ class Stages:
             reason = verdict.divergence(code, self.bus, self.sl, self.cfg.max_joint_velocity_rad_s, self.d)
             if reason:
                 self.status, self.reason = "diverged", reason
-        if self.stop is not None and not self.reason and self.stop():
+        if self.stop is not None and not self.reason and k % LOOK_EVERY == 0 and self.stop():
             self.status, self.reason = "interrupted", "stopped by the user"
         self.last = bool(self.reason) or k == self.N - 1
         if self.last and k % self.cfg.record_every != 0:
@@ -377,3 +472,6 @@ class Stages:
 
     stop = None  # set by the loop: a callable that asks the run to stop
     code = cs.OK  # what the record stage's checks found this step
+    sensed = -1  # the step whose sensors are done
+    failed_at = -1  # the step a whole step's exception came from
+    T: np.ndarray | None = None  # the fused step's arrays by address (mjforce.compiled.arena.table)

@@ -149,6 +149,7 @@ def run_metrics(sc: Scenario, sim: Simulation, result: Result, logging_s: float 
         "control_dt_s": cfg.control_dt_s,
         **result.metrics,  # from every control step, recorded or not
         "loop": "fast" if result.fast_path else "python",
+        "whole_steps": result.whole_steps,  # one compiled call a step, through MuJoCo's C API
         "force_measured": sc["controller.force_source"] == "sensor",
         "wall_time_s": result.wall_time_s,
         "compile_s": result.compile_s,  # numba compiling or loading the kernels, before the run's clock
