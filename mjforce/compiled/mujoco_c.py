@@ -42,8 +42,6 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from mjforce.compiled.kernel import jit
-
 #: the functions bound, with their declarations in mujoco.h (whitespace normalised)
 SIGNATURES = {
     "mj_forward": "MJAPI void mj_forward(const mjModel* m, mjData* d);",
@@ -151,7 +149,10 @@ def self_test(api: CApi, model: object, data: object) -> str:
         return f"MuJoCo's own steps failed: {e}"
     if not memory_ok(b):
         return f"MuJoCo's memory more than {MEMORY_SHARE:.0%} used"
-    _steps(api.forward, api.step, model._address, a._address)
+    # the bound functions at their addresses (through ctypes: no compiling for a self-test)
+    forward, step = (ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(f) for f in (api.forward, api.step))
+    for f in (forward, step, step):
+        f(model._address, a._address)
     for name in ("qpos", "qvel", "qacc", "time"):
         if not np.array_equal(getattr(a, name), getattr(b, name)):
             return f"d.{name} differs from the Python bindings' after a forward and two steps"
@@ -162,14 +163,6 @@ def memory_ok(data: object) -> bool:
     """Whether MuJoCo's memory use so far (its arena's and stack's high-water marks) is within
     MEMORY_SHARE of its memory: the C path's guard against an engine error (module docstring)."""
     return data.maxuse_arena + data.maxuse_stack <= MEMORY_SHARE * data.narena
-
-
-@jit
-def _steps(forward: int, step: int, m: int, d: int) -> None:
-    """The self-test's calls: a forward and two steps."""
-    call2(forward, m, d)
-    call2(step, m, d)
-    call2(step, m, d)
 
 
 _bound: dict[str, tuple[CApi | None, str]] = {}

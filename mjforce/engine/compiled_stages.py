@@ -278,6 +278,10 @@ def fused(
     return record(arena, A, L, mj, rec, mujoco_time)
 
 
+#: what ``advance`` runs: the fused step; the whole step; the physics; the sensors
+FUSED_ONLY, WHOLE, PHYSICS, SENSE = range(4)
+
+
 @jit
 def advance(
     est_kind: int,
@@ -291,26 +295,31 @@ def advance(
     k: int,
     i: int,
     mujoco_time: float,
-    on: bool,
+    mode: int,
 ) -> int:
-    """Control step k in one compiled call: ``fused`` (the model terms to the record); then, if
-    ``on`` and the checks found nothing, the physics to t_(k+1) and the sensors of step k + 1
-    (row i + 1 of the blocks), through MuJoCo's C API. With ``on`` False it is ``fused`` alone:
-    the steps the loop looks at, and every step without the C API. The run's long-lived arrays
-    come as one table of addresses (``mjforce.compiled.arena.table``: a call costs 0.06-0.09 us
-    for each array handed over), the tip's position too; Pinocchio's other terms as arrays
-    (None: not asked for)."""
+    """Control step k, or a part of it, in one compiled call, by ``mode``: FUSED_ONLY, ``fused``
+    (the model terms to the record); WHOLE, that and, if the checks found nothing, the physics to
+    t_(k+1) and the sensors of step k + 1 (row i + 1 of the blocks) through MuJoCo's C API;
+    PHYSICS, the physics alone (after a step Python looked at); SENSE, the sensors of step k
+    (row i) alone. One compiled function for all four, so a run on the C path compiles one.
+    The run's long-lived arrays come as one table of addresses (``mjforce.compiled.arena.table``:
+    a call costs 0.06-0.09 us for each array handed over), the tip's position too; Pinocchio's
+    other terms as arrays (None: not asked for). Returns post's code (OK but for the fused step)."""
     arena, A, L, L_obs = ar.f64(T, ar.T_ARENA), ar.i64(T, ar.T_WHERE), ar.i64(T, ar.T_L), ar.i64(T, ar.T_L_OBS)
     mj, refs, noise, rec = ar.f64(T, ar.T_MJ), ar.f64_2d(T, ar.T_REFS), ar.f64_2d(T, ar.T_NOISE), ar.f64_2d(T, ar.T_REC)
-    tip = ar.f64(T, ar.T_TIP)
-    code = fused(est_kind, ctrl_kind, obs_kind, arena, A, L, L_obs, mj, refs, rec, H, J, tip, g, bias, i,
-                 mujoco_time)  # fmt: skip
-    if not on or code != OK:
-        return code
-    n = L[S.N_JOINTS]
-    physics_c(A[C_STEP2], A[C_STEP], A[C_MODEL], A[C_DATA], A[C_MORE], A[C_LAG] != 0, piece(arena, A, BUS), L,
-              piece(arena, A, ACTUATORS), piece(arena, A, ACTUATOR_STATE), mj[A[MJ_CTRL] : A[MJ_CTRL] + n])  # fmt: skip
-    sense_c(A[C_FORWARD], A[C_MODEL], A[C_DATA], arena, A, L, mj, noise, k + 1, i + 1)
+    if mode != SENSE:
+        if mode != PHYSICS:
+            code = fused(est_kind, ctrl_kind, obs_kind, arena, A, L, L_obs, mj, refs, rec, H, J, ar.f64(T, ar.T_TIP),
+                         g, bias, i, mujoco_time)  # fmt: skip
+            if mode == FUSED_ONLY or code != OK:
+                return code
+        ctrl = mj[A[MJ_CTRL] : A[MJ_CTRL] + L[S.N_JOINTS]]
+        physics_c(A[C_STEP2], A[C_STEP], A[C_MODEL], A[C_DATA], A[C_MORE], A[C_LAG] != 0, piece(arena, A, BUS), L,
+                  piece(arena, A, ACTUATORS), piece(arena, A, ACTUATOR_STATE), ctrl)  # fmt: skip
+        if mode == PHYSICS:
+            return OK
+        k, i = k + 1, i + 1  # the whole step: the next step's sensors
+    sense_c(A[C_FORWARD], A[C_MODEL], A[C_DATA], arena, A, L, mj, noise, k, i)  # one call site: compiled once
     return OK
 
 

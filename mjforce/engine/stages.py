@@ -221,8 +221,12 @@ class Stages:
         """The C path's memory guard tripped (``mujoco_c.memory_ok``): the bindings from step k on
         (the same bits), said once."""
         self.capi, self.whole = None, False
+        self._compile_sense()  # the bindings' sense stage (compiled before the clock for other runs)
         self.warnings.append(f"MuJoCo's C API left at t = {k * self.dt:.4f} s: MuJoCo's memory more than "
                              f"{mujoco_c.MEMORY_SHARE:.0%} used; the Python bindings from then on")  # fmt: skip
+
+    def _compile_sense(self) -> None:
+        self.sense_call = cs.entry_point(cs.sense, cs.types_of(*self.head, self.mj, self.noise_block, 0, 0))
 
     def compile(self) -> float:
         """Compile (or load from numba's cache) every compiled stage this run will call, for its
@@ -230,12 +234,14 @@ class Stages:
         t0 = time.perf_counter()
         self._next_block(0)  # what sense(0) would do first: the same draws
         n, want = self.n, self.want
-        self.sense_call = cs.entry_point(cs.sense, cs.types_of(*self.head, self.mj, self.noise_block, 0, 0))
-        if self.capi is not None:
-            self.sense_c_call = cs.entry_point(
-                cs.sense_c, cs.types_of(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, 0, 0)
-            )
-            self.physics_c_call = cs.entry_point(cs.physics_c, cs.types_of(*self.physics_args))
+        if not self.whole:  # whole steps sense and step through the fused call (cs.advance's modes)
+            self._compile_sense()
+            if self.capi is not None:
+                self.sense_c_call = cs.entry_point(
+                    cs.sense_c,
+                    cs.types_of(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, 0, 0),
+                )
+                self.physics_c_call = cs.entry_point(cs.physics_c, cs.types_of(*self.physics_args))
         # Pinocchio's terms as they will come (C-ordered float64), or the empty "not asked for"
         terms = (
             np.zeros((n, n)) if want[0] else None,
@@ -249,7 +255,8 @@ class Stages:
             self.T = arena_table([self.arena, self.A, self.L, self.L_obs, self.mj, tip, self.ref_block,
                                   self.noise_block, self.rec])  # fmt: skip
             self._tip_view = tip  # kept alive beside the table that points at it
-            self.fused_call = cs.fused_step(*self.kinds, (self.T, terms[0], terms[1], *terms[3:], 0, 0, 0.0, False))
+            self.model_out = (terms[0], terms[1], *terms[3:])  # their types, until the first terms come
+            self.fused_call = cs.fused_step(*self.kinds, (self.T, *self.model_out, 0, 0, 0.0, cs.FUSED_ONLY))
         else:
             cs.terms_in.compile(cs.types_of(*self.head, *terms))
             cs.sources.compile(cs.types_of(*self.head, self.ref_block, 0))
@@ -281,6 +288,9 @@ class Stages:
         self.sensed = k
         if k - self.block_from >= BLOCK:
             self._next_block(k)
+        if self.whole:  # MuJoCo's C API and the sense stage, by the fused call
+            self._fused(k, cs.SENSE)
+            return
         if self.capi is not None and self.from_sensor:  # one compiled call: MuJoCo's C API, then sense
             self.sense_c_call(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, k,
                               k - self.block_from)  # fmt: skip
@@ -354,12 +364,12 @@ class Stages:
 
     # -- 3.-6. the estimator to the record, one compiled call ------------------------------------
     def step(self, k: int) -> None:
-        self.code = self._fused(k, False)
+        self.code = self._fused(k, cs.FUSED_ONLY)
 
-    def _fused(self, k: int, on: bool) -> int:
-        """``cs.advance`` for step k: the estimator to the record, and with ``on`` the physics
-        and the next step's sensors too; returns the checks' code."""
-        args = (self.T, *self.model_out, k, k - self.block_from, self.d.time, on)
+    def _fused(self, k: int, mode: int) -> int:
+        """``cs.advance`` for step k in this mode (the fused step, the whole step, the physics, the
+        sensors); returns the checks' code."""
+        args = (self.T, *self.model_out, k, k - self.block_from, self.d.time, mode)
         if k < 2:  # the arguments' types are settled once the bias is there (k = 1): check them then
             self.fused_call = cs.fused_step(*self.kinds, args)
         return self.fused_call(*self.kinds, *args)
@@ -385,10 +395,10 @@ class Stages:
         ran to its record (its code in ``self.code``) and is the verdict's next."""
         self.sense(k)  # if the step before was one Python looked at
         call, kinds, d, terms, T = self.fused_call, self.kinds, self.d, self._terms_at, self.T
-        i0, j = self.block_from, k
+        i0, j, whole = self.block_from, k, cs.WHOLE
         try:
             for j in range(k, end):
-                code = call(*kinds, T, *terms(j), j, j - i0, d.time, True)
+                code = call(*kinds, T, *terms(j), j, j - i0, d.time, whole)
                 if code != cs.OK:
                     self.code, self.sensed = code, j
                     return j
@@ -458,6 +468,9 @@ class Stages:
     def physics(self, k: int) -> None:
         """MuJoCo to t_(k+1) with the new torque held. mj_forward in ``sense`` did this step's
         position and velocity stages, so mj_step2 finishes the first physics step."""
+        if self.whole:  # through MuJoCo's C API, by the fused call
+            self._fused(k, cs.PHYSICS)
+            return
         if self.capi is not None:  # one compiled call through MuJoCo's C API, the same steps
             self.physics_c_call(*self.physics_args)
             return
