@@ -158,3 +158,20 @@ def test_a_failure_within_whole_steps_names_its_step(monkeypatch: pytest.MonkeyP
     assert whole.status == "failed" and whole.reason == "FloatingPointError at t = 0.1234 s: Pinocchio failed (forced)"
     assert whole.t_end_s == pytest.approx(0.1233)
     _same_series(whole, bindings)
+
+
+def test_a_mujoco_warning_inside_a_whole_step_ends_the_run_as_through_the_bindings() -> None:
+    """A torque MuJoCo refuses (1e200 N m, finite: the compiled checks pass it on) is met inside
+    the whole step's physics: MuJoCo's warning handler (Python) is called from the compiled
+    call, the run lists the warning and, at the next step Python looks at, ends as through
+    the bindings, same bits."""
+    from mjforce.engine.mujoco_warnings import MuJoCoWarning
+
+    sets = ["simulation.duration_s=0.2", "controller.params.Kp=1e200"]
+    with pytest.warns(MuJoCoWarning, match="huge value in CTRL"):
+        (whole,) = both_paths("paper-levant-1khz", sets, loops=("fast",))
+    with pytest.warns(MuJoCoWarning, match="huge value in CTRL"):
+        (bindings,) = both_paths("paper-levant-1khz", sets, loops=("bindings",))
+    assert whole.whole_steps
+    assert whole.status == "diverged" and "mjWARN_BADCTRL" in whole.reason
+    _same_series(whole, bindings)
