@@ -106,18 +106,9 @@ def table(arrays: Sequence[np.ndarray]) -> np.ndarray:
 
 
 @intrinsic
-def _f64_at(typingctx, address):
-    sig = types.CPointer(types.float64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return sig, codegen
-
-
-@intrinsic
-def _i64_at(typingctx, address):
-    sig = types.CPointer(types.int64)(types.int64)
+def _pointer(typingctx, address, like):
+    """The address (an int64) as a pointer to values of ``like``'s type."""
+    sig = types.CPointer(like)(types.int64, like)
 
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
@@ -128,16 +119,16 @@ def _i64_at(typingctx, address):
 @jit
 def f64(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 1-d float64 array it describes."""
-    return numba.carray(_f64_at(t[r, 0]), t[r, 1])
+    return numba.carray(_pointer(t[r, 0], 0.0), t[r, 1])
 
 
 @jit
 def i64(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 1-d int64 array it describes."""
-    return numba.carray(_i64_at(t[r, 0]), t[r, 1])
+    return numba.carray(_pointer(t[r, 0], t[r, 0]), t[r, 1])
 
 
 @jit
 def f64_2d(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 2-d float64 array it describes."""
-    return numba.carray(_f64_at(t[r, 0]), (t[r, 1], t[r, 2]))
+    return numba.carray(_pointer(t[r, 0], 0.0), (t[r, 1], t[r, 2]))
