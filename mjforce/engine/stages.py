@@ -178,7 +178,6 @@ class Stages:
         est_k, ctrl_k, obs_k = kernels if kernels is not None else (None, None, None)
         self.contact_args = (self.m, self.d, *self.geoms)
         self.head = (self.arena, self.A, self.L)
-        self.fused_head = (self.arena, self.A, self.L, self.L_obs)
         self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
         est_kind = dispatch.number(est_k.step) if est_k is not None else dispatch.NOT_LISTED
         ctrl_kind = dispatch.number(ctrl_k.step) if ctrl_k is not None else dispatch.NOT_LISTED
@@ -329,12 +328,10 @@ class Stages:
         else:
             cs.terms_in(*self.head, *self._terms(k))
 
-    def _terms(self, k: int, tip: bool = True) -> tuple[np.ndarray | None, ...]:
-        """(H, J, tip, g, bias) at step k, each None if not asked for; without ``tip``, (H, J, g,
-        bias), Pinocchio's tip frame placed all the same if asked for."""
+    def _terms(self, k: int) -> tuple[np.ndarray | None, ...]:
+        """(H, J, tip, g, bias) at step k, each None if not asked for (the fused step reads the
+        tip where Pinocchio keeps it: ``_terms_at``)."""
         H, J, g, bias = self._terms_at(k)
-        if not tip:
-            return H, J, g, bias
         return H, J, self.tip_placement.translation if self.want[2] else None, g, bias
 
     def _terms_function(self) -> Callable[[int], tuple[np.ndarray | None, ...]]:
