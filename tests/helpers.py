@@ -132,15 +132,16 @@ def three_paths(name: str, overrides: list[str] | dict, patch=None):
 
 
 def assert_three_same(python, bindings, whole) -> None:
-    """The Python path within TOL of the fast one (``assert_same``); the fast path the same to the
-    bit through the bindings and in whole steps, and only the latter in whole steps."""
+    """The three paths the same to the bit, metrics included (the plugins' update() and kernels
+    sum in one order: mjforce.compiled.linalg), and only the last in whole steps."""
     assert_same(python, bindings)
     assert not bindings.whole_steps and whole.whole_steps
-    assert (bindings.status, bindings.reason, bindings.t_end_s) == (whole.status, whole.reason, whole.t_end_s)
-    assert bindings.series.keys() == whole.series.keys()
-    for key in bindings.series:
-        assert np.array_equal(bindings.series[key], whole.series[key], equal_nan=True), key
-    assert bindings.metrics == whole.metrics
+    for other in (bindings, whole):
+        assert (python.status, python.reason, python.t_end_s) == (other.status, other.reason, other.t_end_s)
+        assert python.series.keys() == other.series.keys()
+        for key in python.series:
+            assert np.array_equal(python.series[key], other.series[key], equal_nan=True), key
+        assert python.metrics == other.metrics
 
 
 def assert_same(a, b) -> None:

@@ -1,8 +1,10 @@
 """Issue 11: the compiled fast path against the Python reference path.
 
 The kernels and the references sum in the same order (mjforce.compiled.linalg) and use
-the same compiled solve, so the two paths agree to the last bit; the tests
-hold them to 1e-9 relative, the issue's bound, per recorded series.
+the same compiled solve, so the two paths agree to the last bit; the tests of both paths
+hold them to 1e-9 relative, the issue's bound, per recorded series, and those of the three
+paths (issue 23: the fast path through MuJoCo's bindings and in whole steps through its C
+API) to the bit.
 """
 
 from __future__ import annotations
