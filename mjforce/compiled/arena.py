@@ -28,7 +28,7 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-from mjforce.compiled.kernel import jit
+from mjforce.compiled.kernel import inlined
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ def pack(parts: Sequence[np.ndarray]) -> Arena:
     return Arena(data, where)
 
 
-@jit
+@inlined
 def piece(data: np.ndarray, where: np.ndarray, i: int) -> np.ndarray:
     """Part i of an arena's vector (a view), in compiled code."""
     return data[where[i] : where[i + 1]]
@@ -116,19 +116,19 @@ def _pointer(typingctx, address, like):
     return sig, codegen
 
 
-@jit
+@inlined
 def f64(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 1-d float64 array it describes."""
     return numba.carray(_pointer(t[r, 0], 0.0), t[r, 1])
 
 
-@jit
+@inlined
 def i64(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 1-d int64 array it describes."""
     return numba.carray(_pointer(t[r, 0], t[r, 0]), t[r, 1])
 
 
-@jit
+@inlined
 def f64_2d(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 2-d float64 array it describes."""
     return numba.carray(_pointer(t[r, 0], 0.0), (t[r, 1], t[r, 2]))

@@ -63,6 +63,10 @@ numba.config.CACHE_DIR = str(cache_dir())  # before any kernel below is defined
 
 #: the decorator of every per-step kernel
 jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+#: ``jit`` for a small piece inlined into its callers (numba's IR): not compiled on its own. A
+#: piece called with constants is otherwise compiled once for each (``arena.piece``, called with
+#: each part's index, was compiled 18 times in a run: ~1.5 s of a first run's compiling)
+inlined = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
 TERMS = frozenset({"H", "J", "tip", "g", "bias"})
 

@@ -23,7 +23,7 @@ import numpy as np
 from mjforce.compiled import arena as ar
 from mjforce.compiled import signals as S
 from mjforce.compiled.arena import Arena, pack, piece
-from mjforce.compiled.kernel import Kernel, jit, part
+from mjforce.compiled.kernel import Kernel, inlined, jit, part
 from mjforce.compiled.mujoco_c import call2
 from mjforce.engine import dispatch
 from mjforce.engine.config import FORCE_SOURCES, NORMAL_SOURCES, SimConfig
@@ -77,7 +77,7 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
     measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
 
 
-@jit
+@inlined  # into ``advance``
 def sense_c(forward: int, m: int, d: int, arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray,
             noise: np.ndarray, k: int, i: int) -> None:  # fmt: skip
     """MuJoCo's ``mj_forward`` through its C API (``mjforce.compiled.mujoco_c``), then ``sense``:
@@ -86,7 +86,7 @@ def sense_c(forward: int, m: int, d: int, arena: np.ndarray, A: np.ndarray, L: n
     sense(arena, A, L, mj, noise, k, i)
 
 
-@jit
+@inlined  # into ``advance``
 def physics_c(step2: int, step: int, m: int, d: int, more: int, lag: bool, bus: np.ndarray, L: np.ndarray,
               actuators: np.ndarray, actuator_state: np.ndarray, ctrl: np.ndarray) -> None:  # fmt: skip
     """The physics stage through MuJoCo's C API: ``mj_step2`` (``mj_forward`` in the sensors stage
@@ -245,7 +245,7 @@ def record(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, rec:
                  piece(arena, A, COUNTS), mujoco_time, s[PHYSICS_DT])  # fmt: skip
 
 
-@jit
+@inlined  # into ``advance``
 def fused(
     est_kind: int,
     ctrl_kind: int,
