@@ -19,8 +19,8 @@ code), so the compiled stages that use it stay cached on disk like every other.
 Engine errors. An error inside a step (``mju_error``) cannot come back through compiled code:
 the bindings turn it into ``FatalError`` by a ``longjmp`` to the C++ wrapper of each call,
 which a call from numba does not have, so MuJoCo prints the error and the process exits (the
-run's outputs lost). At run time MuJoCo raises such an error only when its memory (the arena
-and stack of ``<size memory>``) runs out. So the C path is used only while MuJoCo's memory use
+run's outputs lost). Once a model has stepped, what can still raise one in a step is its memory
+(the arena and stack of ``<size memory>``) running out. So the C path is used only while MuJoCo's memory use
 stays under ``MEMORY_SHARE`` of it (``memory_ok``: after the self-test, whose bindings' steps
 come first so that a model that does not fit raises ``FatalError`` as always, and then every
 50 steps); past it the run goes on through the bindings. A contact-rich model whose use jumps
