@@ -339,7 +339,7 @@ def entry_point(f: numba.core.registry.CPUDispatcher, types: tuple) -> Callable[
 def fused_step(est_kind: int, ctrl_kind: int, obs_kind: int, args: tuple) -> Callable[..., int]:
     """``advance`` for these kernels (compile-time constants) and these arguments: called with
     (est_kind, ctrl_kind, obs_kind, *args). One compiled function per combination of kernels
-    serves both the fused step and the whole one (its ``on``), so a run compiles it once."""
+    serves the fused step, the whole one and their parts (its ``mode``), so a run compiles it once."""
     literals = tuple(numba.types.literal(k) for k in (est_kind, ctrl_kind, obs_kind))
     return entry_point(advance, (*literals, *types_of(*args)))
 
