@@ -137,11 +137,16 @@ def assert_three_same(python, bindings, whole) -> None:
     assert_same(python, bindings)
     assert not bindings.whole_steps and whole.whole_steps
     for other in (bindings, whole):
-        assert (python.status, python.reason, python.t_end_s) == (other.status, other.reason, other.t_end_s)
-        assert python.series.keys() == other.series.keys()
-        for key in python.series:
-            assert np.array_equal(python.series[key], other.series[key], equal_nan=True), key
+        assert_same_bits(python, other)
         assert python.metrics == other.metrics
+
+
+def assert_same_bits(a, b) -> None:
+    """Two runs that ended alike, with every recorded series the same to the bit."""
+    assert (a.status, a.reason, a.t_end_s) == (b.status, b.reason, b.t_end_s)
+    assert a.series.keys() == b.series.keys()
+    for key in a.series:
+        assert np.array_equal(a.series[key], b.series[key], equal_nan=True), key
 
 
 def assert_same(a, b) -> None:

@@ -8,21 +8,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import mujoco
-import numpy as np
 import pytest
-from helpers import both_paths
+from helpers import assert_same_bits, both_paths
 
 from mjforce.compiled import mujoco_c
 from mjforce.engine.stages import Stages
 from mjforce.scenario.build import build
 from mjforce.scenario.scenario import load
 from mjforce.world.model import load_robot
-
-
-def _same_series(a, b) -> None:
-    assert (a.status, a.reason, a.t_end_s) == (b.status, b.reason, b.t_end_s)
-    for key, x in a.series.items():
-        assert np.array_equal(x, b.series[key], equal_nan=True), key
 
 
 def test_the_c_api_binds_and_gives_the_bindings_bits() -> None:
@@ -60,7 +53,7 @@ def test_whole_steps_and_the_bindings_give_the_same_bits(name: str, sets: list[s
     assert whole.whole_steps and not bindings.whole_steps
     assert not [w for w in whole.warnings if "C API" in w]
     assert whole.status == "ok"
-    _same_series(whole, bindings)
+    assert_same_bits(whole, bindings)
 
 
 def test_a_failed_self_test_falls_back_with_one_warning(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -74,7 +67,7 @@ def test_a_failed_self_test_falls_back_with_one_warning(monkeypatch: pytest.Monk
     monkeypatch.undo()
     again = build(load("paper-levant-1khz", ["simulation.duration_s=0.1"])).run()
     assert again.whole_steps
-    _same_series(r, again)
+    assert_same_bits(r, again)
 
 
 def test_it_is_off_with_the_switch_and_then_says_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -134,7 +127,7 @@ def test_the_memory_guard_goes_on_through_the_bindings(monkeypatch: pytest.Monke
     assert said == ["MuJoCo's C API left at t = 0.0100 s: MuJoCo's memory more than 25% used; the Python "
                     "bindings from then on"]  # fmt: skip
     assert guarded.whole_steps and plain.whole_steps
-    _same_series(guarded, plain)
+    assert_same_bits(guarded, plain)
 
 
 def test_a_failure_within_whole_steps_names_its_step(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -157,7 +150,7 @@ def test_a_failure_within_whole_steps_names_its_step(monkeypatch: pytest.MonkeyP
     assert whole.whole_steps
     assert whole.status == "failed" and whole.reason == "FloatingPointError at t = 0.1234 s: Pinocchio failed (forced)"
     assert whole.t_end_s == pytest.approx(0.1233)
-    _same_series(whole, bindings)
+    assert_same_bits(whole, bindings)
 
 
 def test_a_mujoco_warning_inside_a_whole_step_ends_the_run_as_through_the_bindings() -> None:
@@ -174,4 +167,4 @@ def test_a_mujoco_warning_inside_a_whole_step_ends_the_run_as_through_the_bindin
         (bindings,) = both_paths("paper-levant-1khz", sets, loops=("bindings",))
     assert whole.whole_steps
     assert whole.status == "diverged" and "mjWARN_BADCTRL" in whole.reason
-    _same_series(whole, bindings)
+    assert_same_bits(whole, bindings)
