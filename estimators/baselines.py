@@ -138,7 +138,9 @@ class Truth(Estimator):
     def update(self, m: Measurement) -> Estimate:
         if m.truth is None:
             raise RuntimeError("the truth estimator was given no ground truth")
-        return Estimate(qdot=m.truth.qdot.copy(), force_N=m.truth.force_N, normal=m.truth.normal.copy())
+        vector = m.truth.force_N * m.truth.normal  # the true normal force, along the true normal
+        return Estimate(qdot=m.truth.qdot.copy(), force_N=m.truth.force_N, normal=m.truth.normal.copy(),
+                        force_vector=vector)  # fmt: skip
 
     def kernel(self) -> Kernel:
         return Kernel(_truth_step, np.zeros(0), np.zeros(0))
@@ -150,3 +152,6 @@ def _truth_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.nd
     part(bus, L, S.QDOT_HAT, n)[:] = part(bus, L, S.QDOT, n)
     bus[L[S.F_HAT]] = bus[L[S.F]]
     part(bus, L, S.NORMAL_HAT, d)[:] = part(bus, L, S.NORMAL, d)
+    vector, normal = part(bus, L, S.F_HAT_VEC, d), part(bus, L, S.NORMAL, d)
+    for a in range(d):
+        vector[a] = bus[L[S.F]] * normal[a]

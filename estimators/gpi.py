@@ -14,7 +14,8 @@ velocity; docs/design.md, "The paper's equations as implemented"). The gains
 are the coefficients of a Hurwitz polynomial s^{p+2} + lambda_{p+1} s^{p+1} + ... +
 lambda_0, by default (s + Lambda)^{p+2}.
 
-Force (eq. 19): lambda^ = || J^-T(q_1) H(q_1) z^_1 ||.
+Force (eq. 19): lambda^ = || J^-T(q_1) H(q_1) z^_1 ||, the norm of the force vector J^-T H z^_1
+(``Estimate.force_vector``, which a controller with a known normal can project instead).
 Surface gradient (eq. 20): d/dt J^_phix^T = gamma / (lambda^ + epsilon) Q^_x J^-T H z^_1,
 Q^_x = I - J^_phix^T J^_phix, kept unit length.
 Friction-aware force and gradient (an option, not the paper's): with surface
@@ -273,7 +274,8 @@ class GPIObserver(Estimator):
             step = self.config.gamma / (force + self.config.epsilon_N) * (w_x - jn * dot(jn, w_x))
             jn = jn + self.context.dt * step  # eq. (20), explicit Euler
             self._normal = jn / np.sqrt(dot(jn, jn))
-        return Estimate(qdot=qdot_hat, force_N=force, normal=self._normal.copy(), disturbance=z_hat)
+        return Estimate(qdot=qdot_hat, force_N=force, normal=self._normal.copy(), force_vector=w_x.copy(),
+                        disturbance=z_hat)  # fmt: skip
 
     def kernel(self) -> Kernel:
         """The same update, compiled. params: [p, dt, gamma, epsilon, estimate_normal, clutch time,
@@ -418,3 +420,4 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     state[0] = 1.0
     bus[L[S.F_HAT]] = force
     part(bus, L, S.NORMAL_HAT, d)[:] = normal
+    part(bus, L, S.F_HAT_VEC, d)[:] = wx[:d]

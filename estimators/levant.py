@@ -17,9 +17,18 @@ Discrete time, step tau = the control period, sample f_j = f(t_j):
   sum_{s=2}^{k-i} tau^s / s! z_{i+s}, which keeps the continuous
   differentiator's accuracy, |z_i - f^(i)| = O(L tau^{k+1-i}).
 
-The estimate returned at t_j is z(t_j), built from the samples before t_j
-(the standard sampled scheme). The first sample initialises z_0 = f(t_0)
-and z_{i>0} = 0, so the start has no spurious peak.
+Both are z(t_{j+1}) = T z(t_j) + tau c(z(t_j), f_j): T the linear part over the step (z_i +
+tau z_{i+1}, and the Taylor terms), c the correction terms, c_i = v_i - z_{i+1} (and zdot_k).
+Which sample the estimate at t_j is made with (``sample``):
+
+- ``previous`` (the default: the standard sampled scheme, and our reading of the paper): the
+  estimate at t_j is z(t_j), built from the samples before t_j;
+- ``current``: predict over the step, then correct with the sample taken now,
+  z(t_j) = T z(t_{j-1}) + tau c(T z(t_{j-1}), f_j), so the estimate at t_j uses f(t_j), as a
+  Kalman filter's update, the GPI observer and the implicit differentiator do (one sample
+  less lag; the same equations, still explicit).
+
+The first sample initialises z_0 = f(t_0) and z_{i>0} = 0, so the start has no spurious peak.
 """
 
 from __future__ import annotations
@@ -31,6 +40,9 @@ import numpy as np
 
 from mjforce.plugins import Estimate, Estimator, EstimatorContext, Kernel, Measurement, jit, part, per_joint, positive
 from mjforce.plugins import signals as S
+
+#: which sample the estimate at t_j is made with (the module's docstring)
+SAMPLES = ("previous", "current")
 
 #: Levant (2003)'s recommended lambda_0 .. lambda_5
 LEVANT_2003 = (1.1, 1.5, 2.0, 3.0, 5.0, 8.0)
@@ -48,12 +60,15 @@ class LevantConfig:
         lipschitz: L, a bound on |f^(k+1)| (rad/s^(k+1)), one number or one per joint.
         gains: "levant2003", "newer", or explicit lambda_0 .. lambda_k.
         discretization: "proper" (Livne-Levant 2014) or "euler".
+        sample: "previous" (the estimate at t_j from the samples before t_j) or "current"
+            (predicted over the step, then corrected with the sample at t_j).
     """
 
     order: int = 3
     lipschitz: float | tuple[float, ...] = 50.0
     gains: str | tuple[float, ...] = "levant2003"
     discretization: str = "proper"
+    sample: str = "previous"
 
     def __post_init__(self) -> None:
         if isinstance(self.order, bool) or not isinstance(self.order, int) or self.order < 1:
@@ -71,6 +86,7 @@ class LevantConfig:
             )
         if self.discretization not in ("proper", "euler"):
             raise ValueError(f"discretization must be 'proper' or 'euler', got {self.discretization!r}")
+        check_sample(self.sample)
 
     @property
     def lambdas(self) -> tuple[float, ...]:
@@ -78,10 +94,20 @@ class LevantConfig:
         return tuple(float(x) for x in g)
 
 
+def check_sample(sample: object) -> None:
+    """Raise ValueError naming the parameter unless it is "previous" or "current"."""
+    if sample not in SAMPLES:
+        raise ValueError(f"sample must be one of {', '.join(map(repr, SAMPLES))}, got {sample!r}")
+
+
 class LevantDifferentiator(Estimator):
     """Model-free velocity (and higher derivatives) from joint positions alone."""
 
     Config = LevantConfig
+
+    @property
+    def sample(self) -> str:
+        return self.config.sample
 
     def __init__(self, config: LevantConfig, context: EstimatorContext) -> None:
         super().__init__(config, context)
@@ -122,11 +148,31 @@ class LevantDifferentiator(Estimator):
             zdot[k] = -c[k] * ((e > 0) - (e < 0))  # -lambda_0 L sign(e)
             self._z[j] = [z[i] + tau * zdot[i] + sum(coef * z[col] for col, coef in T[i]) for i in range(k + 1)]
 
+    def _predict_correct(self, f: list[float]) -> None:
+        """z(t_{j-1}) -> z(t_j) with the samples f = f(t_j): the linear part over the step, then
+        the correction terms at the prediction, with the sample taken now (``sample = "current"``)."""
+        k, tau, T = self.k, self.context.dt, self._T_rows
+        for j, z in enumerate(self._z):
+            c, a = self._cj[j], self._a
+            zp = [z[i] + (tau * z[i + 1] if i < k else 0.0) + sum(coef * z[col] for col, coef in T[i])
+                  for i in range(k + 1)]  # fmt: skip
+            corr = [0.0] * (k + 1)
+            prev = f[j]
+            for i in range(k):
+                e = zp[i] - prev
+                corr[i] = -c[i] * math.copysign(abs(e) ** a[i], e)
+                prev = zp[i + 1] + corr[i]  # v_i
+            e = zp[k] - prev
+            corr[k] = -c[k] * ((e > 0) - (e < 0))
+            self._z[j] = [zp[i] + tau * corr[i] for i in range(k + 1)]
+
     def update(self, m: Measurement) -> Estimate:
         q = np.asarray(m.q, dtype=float)
         if self._f_prev is None:
             for j, z in enumerate(self._z):
                 z[:] = [float(q[j])] + [0.0] * self.k
+        elif self.config.sample == "current":
+            self._predict_correct(q.tolist())
         else:
             self._advance(self._f_prev)
         self._f_prev = q.tolist()
@@ -135,29 +181,48 @@ class LevantDifferentiator(Estimator):
 
     def kernel(self) -> Kernel:
         """params: [k, tau, c (n x (k+1)), a (k+1), taylor (k+1) x (k+1): tau^s / s! at [i, i+s] for
-        the proper discretisation's terms]; state: [started, f_prev (n), z (n x (k+1)), scratch (2 (k+1))]."""
+        the proper discretisation's terms, 1 for the current sample]; state: [started, f_prev (n),
+        z (n x (k+1)), scratch (2 (k+1))]."""
         k, n = self.k, self.context.n
         taylor = np.zeros((k + 1, k + 1))
         for i, row in enumerate(self._T_rows):
             for col, coef in row:
                 taylor[i, col] = coef
-        params = np.concatenate([[k, self.context.dt], np.ravel(self._cj), self._a, taylor.ravel()])
+        current = float(self.config.sample == "current")
+        params = np.concatenate([[k, self.context.dt], np.ravel(self._cj), self._a, taylor.ravel(), [current]])
         return Kernel(_levant_step, params, np.zeros(1 + n + (n + 2) * (k + 1)))
 
 
 @jit
 def _levant_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
-    """``LevantDifferentiator.update`` (eqs. 23-27): advance z with the previous sample, output z_1."""
+    """``LevantDifferentiator.update`` (eqs. 23-27): advance z with the previous sample (or
+    predict it and correct with the current one), output z_1."""
     n, k = L[S.N_JOINTS], int(params[0])
     tau, m = params[1], k + 1
     c = params[2 : 2 + n * m].reshape(n, m)
     a = params[2 + n * m : 2 + n * m + m]
     taylor = params[2 + n * m + m : 2 + n * m + m + m * m].reshape(m, m)
+    current = params[2 + n * m + m + m * m] != 0.0
     q, out = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n)
     f_prev, z = state[1 : 1 + n], state[1 + n : 1 + n + n * m].reshape(n, m)
     zdot, znew = state[1 + n + n * m : 1 + n + (n + 1) * m], state[1 + n + (n + 1) * m : 1 + n + (n + 2) * m]
     for j in range(n):
-        if state[0]:
+        if state[0] and current:  # the prediction into znew, the corrections into zdot
+            for i in range(m):
+                s = 0.0
+                for col in range(i + 2, m):
+                    s += taylor[i, col] * z[j, col]
+                znew[i] = z[j, i] + (tau * z[j, i + 1] if i < k else 0.0) + s
+            prev = q[j]
+            for i in range(k):
+                e = znew[i] - prev
+                zdot[i] = -c[j, i] * math.copysign(abs(e) ** a[i], e)
+                prev = znew[i + 1] + zdot[i]
+            e = znew[k] - prev
+            zdot[k] = -c[j, k] * ((e > 0) - (e < 0))
+            for i in range(m):
+                z[j, i] = znew[i] + tau * zdot[i]
+        elif state[0]:
             prev = f_prev[j]
             for i in range(k):
                 e = z[j, i] - prev

@@ -31,9 +31,15 @@ n_f integrations instead of passing as eps^{(n_d+1-i)/(n_d+1)} (Levant and Livne
 Discrete time, step tau, as Levant and Livne's discrete version: the w's by Euler, the z's
 with the Taylor terms sum_{s=2}^{n_d - i} tau^s / s! z_{i+s} of the proper discretisation
 (Livne and Levant 2014), which keep the accuracy orders O(L tau^{n_d+1-i}) without noise.
-Like ``levant``, the estimate at t_j is built from the samples before t_j; the first sample
-sets z_0 = f, every other state 0. ``levant-implicit`` (levant_implicit.py) is the implicit
-Euler discretisation of the same equations.
+Like ``levant``, the estimate at t_j is built from the samples before t_j (``sample =
+"previous"``), or predicted over the step with the linear part (the sample f(t_j) its input) and
+then corrected with the error at the prediction (``sample = "current"``, as ``levant-implicit``
+and a Kalman filter use f(t_j)). The sample enters at w_{n_f} and reaches the error w_1 through
+the w's Euler steps: a jump of f moves z_1 n_f + 1 steps later with the previous sample, at once
+(n_f <= 1) or n_f - 1 steps later with the current one (tests/test_information.py). The first
+sample sets z_0 = f, every other state 0.
+``levant-implicit`` (levant_implicit.py) is the implicit Euler discretisation of the same
+equations.
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce.estimators.levant import check_sample
 from mjforce.plugins import Estimate, Estimator, EstimatorContext, Kernel, Measurement, jit, part, per_joint, positive
 from mjforce.plugins import signals as S
 
@@ -70,12 +77,15 @@ class FilteringConfig:
         lipschitz: L, a bound on |f^(n_d+1)| (rad/s^(n_d+1)), one number or one per joint.
         gains: explicit lambda_0 .. lambda_n (n = order + filtering_order), or None for
             ``NONRECURSIVE[n]``.
+        sample: "previous" (the estimate at t_j from the samples before t_j) or "current"
+            (predicted over the step, then corrected with the sample at t_j).
     """
 
     order: int = 3
     filtering_order: int = 2
     lipschitz: float | tuple[float, ...] = 1.0
     gains: tuple[float, ...] | None = None
+    sample: str = "previous"
 
     def __post_init__(self) -> None:
         for key, low in (("order", 1), ("filtering_order", 0)):
@@ -93,6 +103,7 @@ class FilteringConfig:
             positive("gains", self.gains)
             if len(self.gains) != n + 1:
                 raise ValueError(f"gains: n = {n} needs {n + 1} values lambda_0..lambda_n, got {len(self.gains)}")
+        check_sample(self.sample)
 
     @property
     def lambdas(self) -> tuple[float, ...]:
@@ -102,15 +113,33 @@ class FilteringConfig:
 
 def _explicit_joint_py(x: np.ndarray, p: np.ndarray, j: int, f: float, started: float) -> None:
     """One joint, in place on x = (w_1 .. w_{n_f}, z_0 .. z_{n_d}, the previous sample): advance
-    with the previous sample, then keep f as the next step's."""
+    with the previous sample, then keep f as the next step's; or (the current sample) predict
+    with f as the input and correct at the prediction."""
     n, nf, tau, nj = int(p[0]), int(p[1]), p[2], int(p[3])
     m = n + 1
     c, at = p[4 + j * m : 4 + (j + 1) * m], 4 + nj * m
     a, taylor = p[at : at + m], p[at + m : at + m + m * m]
+    current = p[at + m + m * m] != 0.0
     if started == 0.0:  # the first sample: z_0 = f, the rest 0
         for i in range(m):
             x[i] = 0.0
         x[nf] = f
+    elif current:
+        new = np.zeros(m)
+        for i in range(m):  # the linear part over the step, the sample taken now as its input
+            s = 0.0
+            for col in range(i + 2, m):
+                s += taylor[i * m + col] * x[col]
+            linear = x[i + 1] if i < n else 0.0
+            if i == nf - 1:
+                linear -= f
+            new[i] = x[i] + tau * linear + s
+        e = new[0] - f if nf == 0 else new[0]  # the error at the prediction
+        for i in range(n):
+            new[i] -= tau * c[i] * math.copysign(abs(e) ** a[i], e)
+        new[n] -= tau * c[n] * (1.0 if e > 0 else (-1.0 if e < 0 else 0.0))
+        for i in range(m):
+            x[i] = new[i]
     else:
         prev = x[m]
         e = x[0] - prev if nf == 0 else x[0]
@@ -158,6 +187,10 @@ class LevantFiltering(Estimator):
     _joint = staticmethod(_explicit_joint_py)
     _step = staticmethod(_filtering_step)
 
+    @property
+    def sample(self) -> str:
+        return self.config.sample
+
     def __init__(self, config: FilteringConfig, context: EstimatorContext) -> None:
         super().__init__(config, context)
         self.nf, self.nd = config.filtering_order, config.order
@@ -170,13 +203,15 @@ class LevantFiltering(Estimator):
         self.reset()
 
     def _params(self) -> np.ndarray:
-        """[n, n_f, tau, joints, c (joints x (n+1)), a (n+1), taylor ((n+1) x (n+1))]: the kernel's params."""
+        """[n, n_f, tau, joints, c (joints x (n+1)), a (n+1), taylor ((n+1) x (n+1)), 1 for the
+        current sample]: the kernel's params."""
         n, nf, tau = self.n, self.nf, self.context.dt
         taylor = np.zeros((n + 1, n + 1))
         for i in range(nf, n + 1):  # the z's only: z_i gets tau^s/s! z_{i+s}, s = 2 .. n_d - i
             for s in range(2, n - i + 1):
                 taylor[i, i + s] = tau**s / math.factorial(s)
-        return np.concatenate([[n, nf, tau, self.context.n], self._c.ravel(), self._a, taylor.ravel()])
+        current = float(self.config.sample == "current")
+        return np.concatenate([[n, nf, tau, self.context.n], self._c.ravel(), self._a, taylor.ravel(), [current]])
 
     def reset(self) -> None:
         # per joint: x (n + 1), the previous sample; then [started]

@@ -64,9 +64,17 @@ class ImplicitConfig(FilteringConfig):
         filtering_order: n_f >= 0; order + filtering_order <= 7 with the built-in gains.
         lipschitz: L, a bound on |f^(n_d+1)| (rad/s^(n_d+1)), one number or one per joint.
         gains: explicit lambda_0 .. lambda_n, or None for the non-recursive table.
+        sample: "current" only: the implicit step solves with the sample at t_j.
     """
 
     filtering_order: int = 0
+    sample: str = "current"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.sample != "current":
+            raise ValueError(f"sample: the implicit step solves with the sample at t_j: only 'current', got "
+                             f"{self.sample!r}")  # fmt: skip
 
 
 def root_py(A: np.ndarray, target: float) -> float:

@@ -11,7 +11,8 @@ obeys rdot = K (tau_ext - r): each joint's r is tau_ext through a first-order lo
 bandwidth K_i (rad/s), with no acceleration and no inverse of H. In contact, tau_ext = J^T F
 with F = lambda J_phix the surface's push on the tip, so the estimates are
 
-    F_hat = J^-T r (least squares when the robot has more joints than task dimensions),
+    F_hat = J^-T r (least squares when the robot has more joints than task dimensions;
+            ``Estimate.force_vector``),
     force_N = |F_hat|,   normal = F_hat / |F_hat|   (as GPI's eq. (19) reads its force).
 
 With surface friction F_hat holds the friction force too, and the normal tilts by its angle.
@@ -130,7 +131,8 @@ class MomentumObserver(Estimator):
         J = dyn.tip_jacobian(q)[:d]
         tau = np.asarray(m.tau, dtype=float)
         force, normal = _momentum_core_py(st, self._p, n, d, H, v, q, tau, bias, J)  # the kernel's code, uncompiled
-        return Estimate(qdot=v.copy(), force_N=float(force), normal=normal.copy())
+        vector = st[1 + 3 * n + n * n + d : 1 + 3 * n + n * n + 2 * d]  # F_hat, in the state's scratch
+        return Estimate(qdot=v.copy(), force_N=float(force), normal=normal.copy(), force_vector=vector.copy())
 
     def kernel(self) -> Kernel:
         return Kernel(_momentum_step, self._p.copy(), self._state.copy(), frozenset({"H", "J", "bias"}))
@@ -197,3 +199,5 @@ def _momentum_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np
         q_model[j], v_model[j], out[j] = q[j], v[j], v[j]
     bus[L[S.F_HAT]] = force
     part(bus, L, S.NORMAL_HAT, d)[:] = normal
+    at = 1 + 3 * n + n * n + d  # F_hat, in the state's scratch
+    part(bus, L, S.F_HAT_VEC, d)[:] = state[at : at + d]

@@ -3,11 +3,12 @@
     import mjforce
     sc = mjforce.load("paper-gpi", set={"estimator.params.Lambda": 50.0})
     r = mjforce.run(sc)                      # nothing written; r.metrics, r.series, r.status
-    r = mjforce.run("paper-levant", out="runs/lev")   # the same outputs as ``mjforce run``
+    r = mjforce.run("paper-levant", out="runs/lev")   # the same outputs as ``mjforce run``, recording.rrd too
     runs = mjforce.compare(["paper-gpi", "paper-levant"], out="runs/paper")
     rows = mjforce.sweep("gpi-rate", out="runs/gpi-rate")
     pairs = mjforce.check(["paper-gpi", "my.toml"])   # load and build, to find problems first
     best = mjforce.tune("examples/tune-gpi-1khz.toml", out="runs/tune")  # Optuna; best.toml
+    series = mjforce.read_series("runs/lev")   # a written run's timeseries.parquet, as r.series
 
 Overrides (``set``) are a dict of dotted keys to Python values, or ``mjforce run``'s
 "key=value" strings. Errors are the CLI's: ``InputError`` with the same one-line message.
@@ -28,9 +29,9 @@ from mjforce.scenario.scenario import Scenario
 
 if TYPE_CHECKING:
     from mjforce.engine.simulation import Simulation
-    from mjforce.outputs.recording import Recorder
+    from mjforce.outputs.recording import Recorder, RecordingOptions
 
-__all__ = ["InputError", "Run", "build", "check", "compare", "load", "run", "sweep", "tune"]
+__all__ = ["InputError", "Run", "build", "check", "compare", "load", "read_series", "run", "sweep", "tune"]
 
 Overrides = Mapping[str, Any] | Sequence[str] | None
 
@@ -63,7 +64,8 @@ class Run:
         scenario: the scenario it ran.
         status: how it ended ("ok", "diverged", "contact_lost", "failed", "interrupted").
         metrics: metrics.json's dict (figures of merit, ``meets_targets``, what it ran on).
-        series: the recorded time series, timeseries.npz's names (SI units in the names).
+        series: the recorded time series, as ``read_series`` gives timeseries.parquet's (SI units
+            in the names).
         warnings: what the run warned about.
         folder: where its files were written, or None.
     """
@@ -78,19 +80,43 @@ class Run:
 
     def dataframe(self) -> Any:
         """The series as a pandas DataFrame indexed by time, one column per component (as
-        timeseries.csv); needs pandas (``pip install pandas``)."""
+        timeseries.parquet); needs pandas (``pip install pandas``)."""
         try:
             import pandas as pd
         except ImportError:
             raise ImportError("Run.dataframe needs pandas: pip install pandas") from None
-        cols: dict[str, np.ndarray] = {}
-        for name, a in self.series.items():
-            if a.ndim == 1:
-                cols[name] = a
-            else:
-                for index in np.ndindex(*a.shape[1:]):
-                    cols[name + "".join(f"[{i}]" for i in index)] = a[(slice(None), *index)]
-        return pd.DataFrame(cols).set_index("t_s")
+        from mjforce.outputs.files import columns
+
+        return pd.DataFrame(dict(columns(self.series))).set_index("t_s")
+
+
+def recording_options(recording: Any, out: Path | None) -> RecordingOptions:
+    """The recording ``run`` and ``compare`` write (``Recording``), as options; ValueError for
+    a file without an output folder, or a value of another kind."""
+    from mjforce.outputs.recording import RecordingOptions
+
+    if isinstance(recording, RecordingOptions):
+        return recording
+    if isinstance(recording, bool):
+        return RecordingOptions(path=out / "recording.rrd" if recording and out is not None else None)
+    if isinstance(recording, str | Path):
+        if out is None:
+            raise ValueError("recording: a recording file is written with the run's other outputs: give out too")
+        return RecordingOptions(path=Path(recording))
+    raise ValueError(f"recording: True, False, a file's path or RecordingOptions, not {recording!r}")
+
+
+def recorder_for(options: RecordingOptions, checked: Sequence[tuple[Scenario, Simulation]]) -> Recorder | None:
+    """One Rerun recording for these runs (one prefix each, side by side), or None if the
+    options ask for none."""
+    from mjforce.outputs.recording import Recorder
+
+    if not options.enabled:
+        return None
+    labels = [sc.name for sc, _ in checked]
+    name = labels[0] if len(labels) == 1 else "compare " + " ".join(labels)
+    n, dim = max(sim.robot.n for _, sim in checked), max(sim.dim for _, sim in checked)
+    return Recorder(options, labels, n, name, dim)
 
 
 def run(
@@ -99,33 +125,58 @@ def run(
     *,
     set: Overrides = None,
     force: bool = False,
+    recording: bool | str | Path | RecordingOptions = True,
     progress: Callable[[int, int], None] | None = None,
-    stop: Callable[[], bool] | None = None,
+    stop: Callable[[], bool | str] | None = None,
     say: Callable[[str], None] | None = None,
     recorder: Recorder | None = None,
     simulation: Simulation | None = None,
 ) -> Run:
     """Run a scenario (a loaded one, or a name or file with ``set``). With ``out``, write the
-    files ``mjforce run`` writes there (``force`` to write into an existing folder).
+    files ``mjforce run`` writes there, the Rerun recording (``out``/recording.rrd) included
+    unless ``recording`` says otherwise (False, another file, ``RecordingOptions``); ``force``
+    to write into an existing folder (what an earlier run wrote there is removed first).
 
-    Optional hooks: ``progress(step, steps)`` every 100 control steps; ``stop()`` asked every 50 control
-    steps, True ends the run as "interrupted" (what is recorded is kept); ``say(text)`` told of
-    a slow first compile and of a long run's time to go; ``recorder`` (with ``out``) a Rerun
-    recording (``mjforce.outputs.recording.Recorder``) the run is logged into; ``simulation``
-    the scenario already built (``check``), not built again."""
-    from mjforce.outputs.files import run_metrics, run_scenario
+    Optional hooks: ``progress(step, steps)`` every 100 control steps; ``stop()`` asked every 50
+    control steps, a true value ends the run as "interrupted" (what is recorded is kept; a string
+    is the reason said, "SIGTERM" say); ``say(text)`` told of a slow first compile and of a long
+    run's time to go; ``recorder`` (with ``out``) a Rerun recording of the caller's
+    (``mjforce.outputs.recording.Recorder``) the run is logged into, in place of its own;
+    ``simulation`` the scenario already built (``check``), not built again."""
+    from mjforce.outputs.files import prepare_folder, run_metrics, run_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load(scenario, set)
     sim = build(sc) if simulation is None else simulation
-    if out is not None:
-        o = run_scenario(sc, Path(out), force=force, progress=progress, stop=stop, recorder=recorder, sim=sim, say=say)
-        return Run(sc, o.metrics["status"], o.metrics, o.result.series, o.metrics["warnings"], Path(out), o)
-    if recorder is not None:
-        raise ValueError("run: a recorder needs an output folder (out)")
-    steps = sim.config.steps
-    result = sim.run(progress=(lambda k: progress(k, steps)) if progress else None, stop=stop, say=say)
-    metrics = run_metrics(sc, sim, result)
-    return Run(sc, result.status, metrics, result.series, metrics["warnings"])
+    if out is None:
+        if recorder is not None:
+            raise ValueError("run: a recorder needs an output folder (out)")
+        recording_options(recording, None)  # a file without a folder is refused
+        steps = sim.config.steps
+        result = sim.run(progress=(lambda k: progress(k, steps)) if progress else None, stop=stop, say=say)
+        metrics = run_metrics(sc, sim, result)
+        return Run(sc, result.status, metrics, result.series, metrics["warnings"])
+    folder = Path(out)
+    own = None
+    if recorder is None:
+        options = recording_options(recording, folder)
+        prepare_folder(folder, force)  # before the recording's file is opened in it
+        own = recorder = recorder_for(options, [(sc, sim)])
+    else:  # the caller's recording (a compare's, in the folder above) is not an earlier output
+        prepare_folder(folder, force, keep=recorder.options.path)
+    try:
+        o = run_scenario(sc, folder, progress=progress, stop=stop, recorder=recorder, sim=sim, say=say, prepared=True)
+    finally:
+        problem = own.close() if own is not None else ""
+    warnings = [*o.metrics["warnings"], *([problem] if problem else [])]
+    return Run(sc, o.metrics["status"], o.metrics, o.result.series, warnings, folder, o)
+
+
+def read_series(path: str | Path) -> dict[str, np.ndarray]:
+    """A written run's time series (its timeseries.parquet, or the run's folder) as ``Run.series``
+    holds them: one array per signal, rows first, SI units in the names."""
+    from mjforce.outputs.files import read_series as read
+
+    return read(path)
 
 
 def build(scenario: Scenario) -> Simulation:
@@ -166,24 +217,37 @@ def compare(
     *,
     set: Overrides = None,
     force: bool = False,
+    recording: bool | str | Path | RecordingOptions = True,
     progress: Callable[[int, int], None] | None = None,
-    stop: Callable[[], bool] | None = None,
+    stop: Callable[[], bool | str] | None = None,
 ) -> dict[str, Run]:
     """Run several scenarios (the same overrides for each), every one checked first
-    (``check``), by name. With ``out``, each run's files in ``out/<name>`` and
-    comparison.md/csv beside them. ``progress`` and ``stop`` as in ``run``; once ``stop()``
-    says so, the scenarios not yet run are left out."""
+    (``check``), by name. With ``out``, each run's files in ``out/<name>``, comparison.md/csv
+    and the comparison figures beside them, and one Rerun recording of them all
+    (``out``/recording.rrd, or as ``recording`` says, as in ``run``). ``progress`` and ``stop``
+    as in ``run``; once ``stop()`` says so, the scenarios not yet run are left out."""
     from mjforce.outputs.files import prepare_folder, write_comparison
 
     checked = check(scenarios, set)
+    recorder = None
     if out is not None:
+        options = recording_options(recording, Path(out))
         prepare_folder(Path(out), force)
+        recorder = recorder_for(options, checked)
     runs: dict[str, Run] = {}
-    for sc, sim in checked:
-        if stop is not None and stop():
-            break
-        folder = None if out is None else Path(out) / sc.name
-        runs[sc.name] = run(sc, folder, force=True, progress=progress, stop=stop, simulation=sim)
+    problem = ""
+    try:
+        for sc, sim in checked:
+            if stop is not None and stop():
+                break
+            folder = None if out is None else Path(out) / sc.name
+            runs[sc.name] = run(sc, folder, force=True, recording=False, progress=progress, stop=stop,
+                                recorder=recorder, simulation=sim)  # fmt: skip
+    finally:
+        if recorder is not None:
+            problem = recorder.close()
+    if problem and runs:
+        next(reversed(runs.values())).warnings.append(problem)
     if out is not None:
         write_comparison({n: r.outcome for n, r in runs.items()}, Path(out), checked[0][0]["simulation.t_eval_s"])
     return runs

@@ -55,6 +55,12 @@ def _validate_model(args: argparse.Namespace) -> int:
 
 #: the signals that stop a run cleanly, and the exit code each ends with (128 + its number)
 STOP_SIGNALS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
+#: how a stop signal is said in a run's reason (metrics.json, the summary line)
+SIGNAL_REASONS = {
+    signal.SIGINT: "Ctrl-C (SIGINT)",
+    signal.SIGTERM: "SIGTERM (terminated: a timeout, a job scheduler, kill)",
+    signal.SIGHUP: "SIGHUP (the terminal was closed)",
+}
 
 
 class _Interrupt:
@@ -79,8 +85,9 @@ class _Interrupt:
         for sig, old in self._old.items():
             signal.signal(sig, old)
 
-    def __call__(self) -> bool:
-        return self.requested
+    def __call__(self) -> str:
+        """The stop's reason once a signal came ("" before): the run's stop() hook."""
+        return SIGNAL_REASONS[self.signum] if self.requested and self.signum in SIGNAL_REASONS else ""
 
     def code(self, code: int) -> int:
         """The exit code for a run that ended with ``code``: the signal's if it was interrupted."""
@@ -107,8 +114,9 @@ def _default_out(name: str) -> Path:
     return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def _run_one(sc, sim, out: Path, quiet: bool, interrupt: _Interrupt, recorder):
-    """``mjforce.run`` into ``out`` with a progress bar, Ctrl-C and the recording."""
+def _run_one(sc, sim, out: Path, quiet: bool, interrupt: _Interrupt, force: bool, recording=False, recorder=None):
+    """``mjforce.run`` into ``out`` with a progress bar, Ctrl-C and the recording (its own, as
+    ``recording`` says, or a compare's ``recorder``)."""
     from mjforce import api
 
     update, close = _progress(quiet, sc.name)
@@ -117,7 +125,8 @@ def _run_one(sc, sim, out: Path, quiet: bool, interrupt: _Interrupt, recorder):
         def say(text: str) -> None:  # a slow compile, a long run's time to go: even when not a terminal
             print(f"mjforce: {sc.name}: {text}", file=sys.stderr, flush=True)
 
-        return api.run(sc, out, force=True, progress=update, stop=interrupt, say=say, recorder=recorder, simulation=sim)
+        return api.run(sc, out, force=force, recording=recording, progress=update, stop=interrupt, say=say,
+                       recorder=recorder, simulation=sim)  # fmt: skip
     finally:
         close()
 
@@ -157,12 +166,11 @@ def _rrd_path(args: argparse.Namespace, out: Path) -> Path | None:
     return None if args.no_rrd else Path(args.rrd) if args.rrd else out / "recording.rrd"
 
 
-def _recorder(args: argparse.Namespace, out: Path, prefixes: list[str], n: int, name: str, dim: int = 2):
-    """The Rerun recording the options ask for, or None."""
-    from mjforce.outputs.recording import Recorder, RecordingOptions
+def _recording(args: argparse.Namespace, out: Path):
+    """The Rerun recording the options ask for (``mjforce.outputs.recording.RecordingOptions``)."""
+    from mjforce.outputs.recording import RecordingOptions
 
-    opts = RecordingOptions(path=_rrd_path(args, out), spawn=args.spawn, connect=args.connect)
-    return Recorder(opts, prefixes, n, name, dim) if opts.enabled else None
+    return RecordingOptions(path=_rrd_path(args, out), spawn=args.spawn, connect=args.connect)
 
 
 def _add_run_flags(p: argparse.ArgumentParser, default_out: str) -> None:
@@ -195,12 +203,24 @@ def _say_before_run(sc, sim) -> None:
 
 def _warn(r) -> None:
     """The run's own warnings (the scenario's were said before it started)."""
-    for w in r.outcome.result.warnings:
-        print(f"mjforce: warning: {r.scenario.name}: {w}", file=sys.stderr)
+    for w in r.warnings:
+        if w not in r.scenario.warnings:
+            print(f"mjforce: warning: {r.scenario.name}: {w}", file=sys.stderr)
 
 
 def _status_code(status: str) -> int:
     return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
+
+
+def verdict(m: dict) -> str:
+    """The summary line's verdict: whether the run meets its targets, or, stopped before its end,
+    that it has no verdict and what its metrics say over the part it ran."""
+    if m.get("targets_so_far") is not None:
+        a, b = m["metrics_window_s"]
+        so_far = "within" if m["targets_so_far"] else "OUTSIDE"
+        return (f" at t = {b:.3f} s of {m['duration_s']:g} s: not finished, no verdict; over [{a:g} s, {b:.3f} s] "
+                f"its metrics are {so_far} the targets")  # fmt: skip
+    return {True: ", meets the targets", False: ", MISSES THE TARGETS", None: ""}[m.get("meets_targets")]
 
 
 def _summary(o) -> str:
@@ -210,11 +230,12 @@ def _summary(o) -> str:
     def f(key: str, scale: float, fmt: str, unit: str) -> str:
         return "n/a" if m.get(key) is None else fmt.format(m[key] * scale) + " " + unit
 
+    limit, lost = m.get("contact_loss_limit_s") or 0.0, bool(m.get("contact_lost"))
     return (
         f"{o.scenario.name}: {m['status']}"
         + (f" ({m['reason']})" if m.get("reason") else "")
-        + (f", BUT CONTACT LOST: {m['contact_lost_s']:.3f} s out of contact" if m.get("contact_lost") else "")
-        + {True: ", meets the targets", False: ", MISSES THE TARGETS", None: ""}[m.get("meets_targets")]
+        + (f", BUT CONTACT LOST: {m['contact_lost_s']:.3f} s out of contact (more than {limit:g} s)" * lost)
+        + verdict(m)
         + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}', 'mm')}"
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
         + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"
@@ -231,7 +252,6 @@ def _summary(o) -> str:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from mjforce import api
-    from mjforce.outputs.files import prepare_folder
     from mjforce.scenario import budget
 
     sc = api.load(args.scenario, args.set)
@@ -243,13 +263,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # from before the folder exists, a stop signal ends the run cleanly: it writes what it has
     existed = out.exists()
     with _Interrupt() as interrupt:
-        prepare_folder(out, args.force)
-        recorder = _recorder(args, out, [sc.name], sim.robot.n, sc.name, sim.surface.dim)
-        try:
-            o = _run_one(sc, sim, out, args.quiet, interrupt, recorder)
-        finally:
-            if recorder is not None and (problem := recorder.close()):
-                print(f"mjforce: warning: {problem}", file=sys.stderr)
+        o = _run_one(sc, sim, out, args.quiet, interrupt, args.force, recording=_recording(args, out))
     if o.metrics["status"] == "interrupted" and not o.metrics.get("t_end_s") and not existed:
         import shutil
 
@@ -272,7 +286,6 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     names = [n for arg in args.scenarios for n in (PAPER if arg == "paper" else (arg,))]
     checked = api.check(names, args.set)  # every scenario loaded and built before any run
     scenarios, sims = [sc for sc, _ in checked], [sim for _, sim in checked]
-    labels = [sc.name for sc in scenarios]
     _check_viewer(args)
     out = Path(args.out) if args.out else _default_out("compare")
     budget.check(list(zip(scenarios, sims, strict=True)), out, _rrd_path(args, out))
@@ -282,14 +295,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     code = EXIT_OK
     with _Interrupt() as interrupt:
         prepare_folder(out, args.force)
-        dim = max(s.surface.dim for s in sims)
-        recorder = _recorder(args, out, labels, max(s.robot.n for s in sims), "compare " + " ".join(labels), dim)
+        recorder = api.recorder_for(_recording(args, out), checked)
         try:
             for sc, sim in zip(scenarios, sims, strict=True):
                 if interrupt():
                     break
                 try:
-                    o = _run_one(sc, sim, out / sc.name, args.quiet, interrupt, recorder)
+                    o = _run_one(sc, sim, out / sc.name, args.quiet, interrupt, True, recorder=recorder)
                 except Exception as e:  # one failing scheme does not stop the others
                     if args.debug:
                         raise
@@ -377,6 +389,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     space = tune.load(args.space, args.trials)  # every range's ends and variant built before anything runs
     out = Path(args.out) if args.out else _default_out(f"tune-{space.source.stem}")
+    tune.check_folder(out, args.resume, args.force)  # refused before anything is said or started
     if args.ray is not None:  # before anything is written
         sweeps.connect_ray(args.ray)
     workers = args.workers or os.cpu_count() or 1
@@ -602,7 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("study", help="a built-in study name or a study file (.toml)")
     s.add_argument("--out", help="study folder (default runs/sweep-<study>-<timestamp>)")
     _add_worker_flags(s)
-    s.add_argument("--keep-series", action="store_true", help="keep each point's timeseries.npz")
+    s.add_argument("--keep-series", action="store_true", help="keep each point's timeseries.parquet")
     s.add_argument("--resume", action="store_true", help="run only the points not finished in --out")
     s.add_argument("--force", action="store_true", help="write into an existing study folder, from scratch")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -647,6 +660,8 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("scenario", help="a built-in scenario name or a .toml file")
     sh.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key (repeatable)")
     sh.set_defaults(func=_cmd_show)
+    for command in sub.choices.values():  # --debug after the command too (SUPPRESS: not unset when before it)
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     return p
 
 

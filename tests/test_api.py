@@ -13,6 +13,7 @@ import pytest
 
 import mjforce
 from mjforce import plugins
+from mjforce.outputs.files import read_series
 
 
 def test_run_from_python_equals_the_cli(tmp_path: Path) -> None:
@@ -152,8 +153,8 @@ def test_the_example_plugin_package_installs_and_runs_on_both_paths(tmp_path: Pa
         r = subprocess.run([sys.executable, "-m", "mjforce", *args], env=env, capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         assert json.loads((out / "metrics.json").read_text())["loop"] == loop
-        series[loop] = np.load(out / "timeseries.npz")
-    for key in series["fast"].files:
+        series[loop] = read_series(out)
+    for key in series["fast"]:
         assert np.array_equal(series["fast"][key], series["python"][key], equal_nan=True), key
 
 

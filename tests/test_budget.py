@@ -54,8 +54,12 @@ def test_files_larger_than_the_free_disk_are_refused(
     code = main(["run", "paper-levant", "--out", str(out), "--set", "simulation.duration_s=10", *QUIET])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1, err
-    assert str(out) in err and "timeseries.csv" in err and "outputs.csv = false" in err and "2 MB is free" in err
+    assert str(out) in err and "timeseries.parquet" in err and "2 MB is free" in err
     assert not out.exists()
+    code = main(["run", "paper-levant", "--out", str(out), "--set", "simulation.duration_s=10",
+                 "--set", "outputs.csv=true", *QUIET])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "timeseries.csv" in err and "outputs.csv = false" in err, err
     # without the CSV and the recording the same run fits
     code = main(["run", "paper-levant", "--out", str(out), "--set", "simulation.duration_s=0.5",
                  "--set", "outputs.csv=false", "--no-rrd", *QUIET])  # fmt: skip
@@ -65,18 +69,19 @@ def test_files_larger_than_the_free_disk_are_refused(
 def test_the_estimates_bound_a_real_runs_files(tmp_path: Path) -> None:
     """Each file's estimate is at least its real size, and not wildly more (within 3x)."""
     out = tmp_path / "out"
-    assert main(["run", "paper-levant", "--out", str(out), "--set", "simulation.duration_s=2", "--quiet"]) == 0
-    sc = load("paper-levant", ["simulation.duration_s=2"])
+    sets = ["simulation.duration_s=2", "outputs.csv=true"]
+    assert main(["run", "paper-levant", "--out", str(out), *(a for s in sets for a in ("--set", s)), "--quiet"]) == 0
+    sc = load("paper-levant", sets)
     n = budget.needs(sc, build(sc), True)
     figures = sum(p.stat().st_size for p in (out / "figures").iterdir())
     for est, real in (
-        (n.npz, (out / "timeseries.npz").stat().st_size),
+        (n.series, (out / "timeseries.parquet").stat().st_size),
         (n.csv, (out / "timeseries.csv").stat().st_size),
         (n.rrd, (out / "recording.rrd").stat().st_size),
         (n.figures, figures),
     ):
         assert real <= est, (real, est)
-    assert n.npz <= 3 * (out / "timeseries.npz").stat().st_size
+    assert n.series <= 3 * (out / "timeseries.parquet").stat().st_size
     assert n.csv <= 3 * (out / "timeseries.csv").stat().st_size
 
 

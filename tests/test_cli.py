@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjforce.outputs.files import read_series
+
 SHORT = ["--set", "simulation.duration_s=0.3", "--set", "simulation.t_eval_s=0.1", "--quiet"]
 METRIC_KEYS = {
     "status",
@@ -59,19 +61,20 @@ def test_a_built_in_name_wins_over_a_folder_of_that_name(tmp_path: Path) -> None
 
 def test_run_writes_metrics_series_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    r = mjforce("run", "paper-gpi", "--out", str(out), *SHORT)
+    r = mjforce("run", "paper-gpi", "--out", str(out), *SHORT, "--set", "outputs.csv=true")
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert METRIC_KEYS <= set(m)
     assert m["status"] == "ok" and m["scenario"] == "paper-gpi" and m["duration_s"] == 0.3
     assert m["rms_force_estimate_error_N"] is not None  # GPI estimates the force
-    z = np.load(out / "timeseries.npz")
-    assert len(z["t_s"]) == 301 and z["qdot_hat_rad_s"].shape == (301, 2)
+    z = read_series(out / "timeseries.parquet")
+    assert len(z["t_s"]) == 301 and z["qdot_hat_rad_s"].shape == (301, 2) and z["joints_m"].shape == (301, 2, 3)
+    assert z["in_contact"].dtype == bool
     lines = (out / "timeseries.csv").read_text().splitlines()
     header = lines[0].split(",")
     assert "t_s" in header and "qdot_hat_rad_s[1]" in header and "joints_m[1][2]" in header
     # one number per cell, one column per component of every series (the joints' n x 3 too)
-    assert len(header) == sum(int(np.prod(z[k].shape[1:])) for k in z.files)
+    assert len(header) == sum(int(np.prod(z[k].shape[1:])) for k in z)
     assert all(float(v) == float(v) or v == "nan" for v in lines[1].split(","))
     assert np.allclose(
         [float(v) for v in lines[-1].split(",")][header.index("joints_m[1][2]")], z["joints_m"][-1, 1, 2]

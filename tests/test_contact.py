@@ -28,13 +28,20 @@ def test_press_force_and_penetration(paper: Robot, angle: float, force: float) -
 
 
 def test_tip_point_touches_the_circle_exactly(paper: Robot) -> None:
-    """The tip sphere's radius is taken off the surface geom: zero distance at first touch."""
+    """The tip sphere's radius is taken off the surface geom: zero distance at first touch, to
+    rounding (the sign of a 1e-17 distance, and with it whether MuJoCo lists a contact there,
+    differs between CPUs: measured 2.8e-17, no contact, on an AMD EPYC); a micrometre in, one
+    contact of that depth; a micrometre out, none."""
     m = paper.mj
     d = mujoco.MjData(m)
-    d.qpos[:] = two_link_ik(surface_point((0.4, 0.0), 0.1, 90.0))
-    mujoco.mj_forward(m, d)
     assert paper.surface.centre == (0.4, 0.0) and paper.surface.radius == pytest.approx(0.1)
-    assert d.ncon == 1 and abs(d.contact.dist[0]) < 1e-12
+    for radius, contacts in ((0.1, None), (0.1 - 1e-6, 1), (0.1 + 1e-6, 0)):
+        d.qpos[:] = two_link_ik(surface_point((0.4, 0.0), radius, 90.0))
+        mujoco.mj_forward(m, d)
+        dist = mujoco.mj_geomDistance(m, d, paper.surface_geom, paper.tip_geom, 1.0, None)
+        assert abs(dist - (radius - 0.1)) < 1e-12, (radius, dist)
+        if contacts is not None:
+            assert d.ncon == contacts and (contacts == 0 or abs(d.contact.dist[0] - (radius - 0.1)) < 1e-12)
 
 
 def test_rigid_multiplier_in_a_quasi_staticpress(paper: Robot) -> None:

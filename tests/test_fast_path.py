@@ -155,6 +155,8 @@ ESTIMATORS = {
     "levant-filtering": {"order": 2, "filtering_order": 2, "lipschitz": 5.0},
     "levant-implicit": {"order": 3, "filtering_order": 1, "lipschitz": 50.0},
     "momentum": {"gain": 30.0, "initial_normal": (-0.8, 0.6)},
+    "levant[current]": {"lipschitz": 5.0, "sample": "current"},
+    "levant-filtering[current]": {"order": 2, "filtering_order": 2, "lipschitz": 5.0, "sample": "current"},
 }
 
 
@@ -179,6 +181,7 @@ def _bus(lay: Layout, rng: np.random.Generator, t: float, dyn) -> np.ndarray:
     ):
         lay.view(b, sig)[:] = rng.uniform(-1, 1, lay.sizes[sig])
     lay.view(b, S.NORMAL_USED)[:] /= np.linalg.norm(lay.view(b, S.NORMAL_USED))
+    lay.view(b, S.NORMAL)[:] /= np.linalg.norm(lay.view(b, S.NORMAL))  # the truth's normal is a unit one
     b[lay.offsets[S.T]] = t
     b[lay.offsets[S.F]] = b[lay.offsets[S.F_MEAS]] = b[lay.offsets[S.F_USED]] = rng.uniform(5, 50)
     b[lay.offsets[S.F_D]] = rng.uniform(5, 50)
@@ -193,7 +196,7 @@ def _bus(lay: Layout, rng: np.random.Generator, t: float, dyn) -> np.ndarray:
 @pytest.mark.parametrize("name", list(ESTIMATORS))
 def test_each_estimator_kernel_matches_its_update_on_random_inputs(name: str, paper) -> None:
     dyn, dt = paper.dynamics, 1e-3
-    cls = registry.load(registry.ESTIMATORS, name)
+    cls = registry.load(registry.ESTIMATORS, name.split("[")[0])
     ref = cls(cls.Config(**ESTIMATORS[name]), EstimatorContext(dyn, dt, 2))
     kern = cls(cls.Config(**ESTIMATORS[name]), EstimatorContext(dyn, dt, 2)).kernel()
     lay, rng = Layout(2, 2), np.random.default_rng(7)
@@ -221,6 +224,11 @@ def test_each_estimator_kernel_matches_its_update_on_random_inputs(name: str, pa
         assert math.isnan(f_hat) if est.force_N is None else f_hat == pytest.approx(est.force_N, rel=TOL)
         if est.normal is not None:
             np.testing.assert_allclose(lay.view(b, S.NORMAL_HAT), est.normal, rtol=TOL, atol=1e-15)
+        if est.force_vector is not None:  # the vector the force is the norm of (eq. 19)
+            np.testing.assert_allclose(lay.view(b, S.F_HAT_VEC), est.force_vector, rtol=TOL, atol=1e-12)
+            assert np.linalg.norm(est.force_vector) == pytest.approx(est.force_N, rel=1e-12, abs=1e-12)
+        else:
+            assert np.all(np.isnan(lay.view(b, S.F_HAT_VEC)))
 
 
 @pytest.mark.parametrize("name", ["hybrid", "pd"])

@@ -14,6 +14,7 @@ import pytest
 
 import mjforce
 from mjforce.engine.mujoco_warnings import MuJoCoWarning
+from mjforce.outputs.files import read_series
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -126,7 +127,7 @@ def test_a_run_lists_mujocos_warnings_and_writes_no_log_file(tmp_path: Path) -> 
     assert "MuJoCo: Nan, Inf or huge value in CTRL" in warnings
     assert "WARNING" not in r.stdout  # MuJoCo's own print to stdout is gone too
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
-    assert np.isfinite(np.load(tmp_path / "out" / "timeseries.npz")["t_s"]).all()
+    assert np.isfinite(read_series(tmp_path / "out")["t_s"]).all()
 
 
 def test_the_repository_tracks_no_log_file() -> None:

@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjforce.cli import main
+from mjforce.outputs.files import read_series
 from mjforce.scenario.scenario import resolve
 from mjforce.scenario.schema import SCHEMA
 from mjforce.world.model import PAPER_MODEL
@@ -397,7 +398,7 @@ def test_mutated_scenarios_are_rejected_without_a_traceback(
 
 def _readable(out: Path) -> dict:
     metrics = json.loads((out / "metrics.json").read_text())
-    z = np.load(out / "timeseries.npz")
+    z = read_series(out)
     assert len(z["t_s"]) > 1 and np.all(np.isfinite(z["t_s"]))
     assert rc.RrdReader(out / "recording.rrd").recordings()
     return metrics
@@ -486,11 +487,11 @@ def test_same_scenario_and_seed_give_identical_series(tmp_path: Path) -> None:
     noisy = ["--set", "sensors.position_noise_rad=1e-5", "--set", "sensors.force_noise_N=0.05"]
     for name in ("a", "b"):
         assert main(["run", "paper-gpi", "--out", str(tmp_path / name), *SHORT, *noisy]) == 0
-    a, b = np.load(tmp_path / "a" / "timeseries.npz"), np.load(tmp_path / "b" / "timeseries.npz")
-    assert set(a.files) == set(b.files)
-    for key in a.files:
+    a, b = read_series(tmp_path / "a"), read_series(tmp_path / "b")
+    assert set(a) == set(b)
+    for key in a:
         assert np.array_equal(a[key], b[key], equal_nan=True), key
     assert not np.array_equal(a["q_meas_rad"], a["q_rad"])  # the noise is there, and seeded
     assert main(["run", "paper-gpi", "--out", str(tmp_path / "c"), *SHORT, *noisy, "--set", "seed=1"]) == 0
-    c = np.load(tmp_path / "c" / "timeseries.npz")
+    c = read_series(tmp_path / "c")
     assert not np.array_equal(a["q_meas_rad"], c["q_meas_rad"])

@@ -122,7 +122,7 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path: Path) -> None:
         assert {k: v for k, v in ra.items() if k not in skip} == {k: v for k, v in rb.items() if k not in skip}
     assert (tmp_path / "1" / "figures" / "rms_force_error_N.png").is_file()
     assert "[[points]]" in (tmp_path / "1" / "study.toml").read_text()
-    assert not (tmp_path / "1" / "points" / "point-0000" / "timeseries.npz").exists()
+    assert not (tmp_path / "1" / "points" / "point-0000" / "timeseries.parquet").exists()
     assert (tmp_path / "1" / "points" / "point-0000" / "scenario.json").is_file()
 
 
@@ -239,3 +239,54 @@ def test_a_study_folder_runs_again_as_it_ran(tmp_path: Path) -> None:
     (out / "edited.toml").write_text(text)
     with pytest.raises(InputError, match=r"points\[1\]"):
         load(str(out / "edited.toml"))
+
+
+_RAY_HEAD = """
+import sys
+import ray
+from mjforce.study.sweeps import connect_ray
+connect_ray("local")
+node = ray._private.worker.global_worker.node
+print(node.gcs_address, node.address_info.get("webui_url") or "no-dashboard", flush=True)
+sys.stdin.readline()  # held until the test is done
+"""
+_RAY_CALLER = """
+import sys
+import ray
+try:
+    ray.init(address=sys.argv[1], log_to_driver=False)
+    print("joined")
+except Exception as e:
+    print("refused", type(e).__name__)
+"""
+
+
+@pytest.mark.slow
+def test_a_local_ray_refuses_callers_without_its_token_and_runs_no_dashboard(tmp_path: Path) -> None:
+    """--ray local: Ray's servers listen on the machine's address (Ray 2.61 binds them to every
+    interface), so what keeps others out is its token: a caller without it (another user, another
+    machine) is refused by the cluster, this user's own process joins; no dashboard, so no
+    job-submission endpoint."""
+    head = subprocess.Popen([sys.executable, "-c", _RAY_HEAD], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)  # fmt: skip
+    try:
+        gcs, dashboard = head.stdout.readline().split()
+        assert dashboard == "no-dashboard"
+        env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+        stranger = {**env, "HOME": str(tmp_path), "RAY_AUTH_MODE": "disabled"}  # no token, and not asking for one
+        for caller, expected in ((stranger, "refused AuthenticationError"), (env, "joined")):
+            r = subprocess.run([sys.executable, "-c", _RAY_CALLER, gcs], env=caller, capture_output=True, text=True,
+                               timeout=120)  # fmt: skip
+            assert r.stdout.strip().splitlines()[-1] == expected, r.stderr[-2000:]
+    finally:
+        head.communicate("\n", timeout=120)
+
+
+def test_a_ray_without_token_authentication_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    import ray
+
+    from mjforce.study import sweeps
+
+    monkeypatch.setattr(ray, "__version__", "2.58.0")
+    with pytest.raises(InputError, match=r"Ray 2\.58\.0 does not authenticate its callers by default"):
+        sweeps.connect_ray("local")

@@ -81,3 +81,30 @@ def test_a_theory_needs_its_axis(tmp_path: Path) -> None:
     bad.write_text('scenario = "paper-levant"\ntheory = "contact-lift"\n[axes]\n"simulation.duration_s" = [0.2]\n')
     with pytest.raises(InputError, match=r"theory: 'contact-lift' draws its prediction along surface\.friction"):
         load_study(str(bad))
+
+
+def test_contact_lift_draws_each_contacts_own_line_and_no_other(tmp_path: Path) -> None:
+    """A study of two scenarios, the default (elliptic) contact and a pyramidal one, over mu:
+    each scenario's figures get the lift-off of its own contact (the pyramidal cone's friction
+    rows take the normal row's damping, b = 2 / (d t_c)); no line for a contact no point uses."""
+    from mjforce.scenario.scenario import load
+    from mjforce.scenario.show import scenario_toml
+    from mjforce.study import theories
+
+    pyr = tmp_path / "pyramidal.toml"
+    pyr.write_text(scenario_toml(load("paper-levant", ['contact.cone="pyramidal"', 'name="levant-pyramidal"'])))
+    study = tmp_path / "s.toml"
+    study.write_text(f'scenario = ["paper-levant", "{pyr}"]\ntheory = "contact-lift"\n[axes]\n'
+                     '"surface.friction" = [0.1, 0.2]\n')  # fmt: skip
+    th = theories.contact_lift(load_study(str(study)), [])
+    label = "predicted lift-off (rho = 1)"
+    assert th.overlay["lines"] == {} and set(th.overlays) == {"paper-levant", str(pyr)}
+    assert all(set(o["lines"]) == {label} for o in th.overlays.values())  # no line of MuJoCo's defaults
+    elliptic, pyramidal = (th.overlays[k]["lines"][label][None] for k in ("paper-levant", str(pyr)))
+    b = {r["case"].split(",")[0]: r["friction_damping_per_s"] for r in th.table}
+    assert b["paper-levant"] == 100.0 and b[str(pyr)] == pytest.approx(2.0 / (0.7 * 2e-4), rel=1e-12)
+    assert elliptic / pyramidal == pytest.approx(b[str(pyr)] / b["paper-levant"], rel=1e-12)  # rho is linear in b_f
+    one = tmp_path / "one.toml"
+    one.write_text('scenario = "paper-levant"\ntheory = "contact-lift"\n[axes]\n"surface.friction" = [0.1, 0.2]\n')
+    single = theories.contact_lift(load_study(str(one)), [])
+    assert single.overlays == {} and single.overlay["lines"][label][None] == pytest.approx(elliptic, rel=1e-12)

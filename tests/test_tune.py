@@ -84,7 +84,7 @@ def test_a_list_of_whole_numbers_stays_whole_numbers(tmp_path: Path) -> None:
     assert [p.choices for p in loaded.params if p.kind == "choices"] == [(2, 3)]
 
 
-def test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes(tmp_path: Path) -> None:
+def test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes(tmp_path: Path, capsys) -> None:
     """trials.csv, best.toml (a scenario holding the best trial's keys, which runs), the
     held-out table and Optuna's plots; the same seed gives the same trials; --resume goes on
     from the trials already told."""
@@ -98,6 +98,10 @@ def test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes(tmp_path: Path)
     sc = load(str(a / "best.toml"))
     assert sc["estimator.params"]["Lambda"] == pytest.approx(float(best["estimator.params.Lambda"]), rel=1e-12)
     assert sc["controller.params"]["kFi"] == pytest.approx(float(best["controller.params.kFi"]), rel=1e-12)
+    # its own name and description: not the scenario's, which describe the values before tuning
+    assert sc.name == "gpi-lambda50-1khz-tuned" and "Lambda = 50" not in sc["description"]
+    lam = sc["estimator.params"]["Lambda"]
+    assert "tuned by mjforce tune (space.toml: trial" in sc["description"] and repr(lam) in sc["description"]
     with open(a / "validate.csv") as f:
         cases = [r["case"] for r in csv.DictReader(f)]
     assert cases == ["tuned", "validate[0]"] and (a / "figures" / "history.png").is_file()
@@ -105,7 +109,10 @@ def test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes(tmp_path: Path)
     # a second tuning, stopped after 2 trials: the same trials as the first's (the same seed gives
     # the same trials); then resumed, it goes on where it stopped
     assert main(["tune", str(space), "--out", str(c), "--workers", "1", "--trials", "2", "--quiet"]) == 0
+    capsys.readouterr()
     assert main(["tune", str(space), "--out", str(c), "--workers", "1", "--quiet"]) == 2  # exists: needs --resume
+    said = capsys.readouterr()
+    assert "trials of" not in said.out and "already exists" in said.err  # refused before its start line
     assert main(["tune", str(space), "--out", str(c), "--workers", "1", "--resume", "--quiet"]) == 0
     resumed = _trials(c)  # after the resume TPE's own random state is new: the third trial is its own
     assert len(resumed) == 3 and [[r[k] for k in same] for r in resumed[:2]] == [[r[k] for k in same] for r in rows[:2]]

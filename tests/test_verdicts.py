@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -100,9 +101,50 @@ def test_a_stop_signal_writes_what_was_recorded(tmp_path: Path, sig: int, code: 
     if out.exists():
         m = _metrics(out)
         assert m["status"] == "interrupted" and m["outputs"] == "complete" and m["t_end_s"] > 0
+        assert signal.Signals(sig).name in m["reason"] and "user" not in m["reason"]  # the signal, named
+        assert m["meets_targets"] is None and isinstance(m["targets_so_far"], bool)
         assert not [p for p in out.rglob("*.tmp")]
     else:
         assert b"nothing written" in err
+
+
+def test_an_interrupted_run_has_no_verdict_and_says_what_its_metrics_cover() -> None:
+    """paper-levant stopped at 2 s of 3 by a SIGTERM: not "MISSES THE TARGETS" (it was stopped,
+    and meets them so far), but no verdict, the window its metrics cover, and what they say."""
+    from mjforce import api
+    from mjforce.cli import _summary
+
+    looks = [0]
+
+    def stop() -> str:  # asked every 50 control steps (5 ms at the paper's rate)
+        looks[0] += 1
+        return "SIGTERM (terminated: a timeout, a job scheduler, kill)" if looks[0] > 400 else ""
+
+    r = api.run("paper-levant", set={"simulation.duration_s": 3.0}, stop=stop)
+    m = r.metrics
+    assert r.status == "interrupted" and m["reason"].startswith("SIGTERM")
+    assert m["meets_targets"] is None and m["targets_so_far"] is True
+    assert m["metrics_window_s"][0] == 1.0 and m["metrics_window_s"][1] == pytest.approx(2.0, abs=0.01)
+    line = _summary(SimpleNamespace(metrics=m, scenario=r.scenario, folder=Path("x")))
+    assert "MISSES" not in line and "no verdict" in line and "within the targets" in line and "of 3 s" in line
+    table, _ = comparison_table({"paper-levant": m}, 1.0)
+    assert "no verdict (interrupted; within them so far)" in table
+    finished = api.run("paper-levant", set={"simulation.duration_s": 2.0}).metrics
+    assert finished["meets_targets"] is True and finished["targets_so_far"] is None
+
+
+def test_the_comparison_says_which_limit_contact_lost_means() -> None:
+    """comparison.md: "contact lost: no" beside 0.162 s out of contact reads as a contradiction
+    unless the limit it was held to is in the table: each run's own."""
+    runs = {
+        "a": {"status": "ok", "contact_lost": False, "contact_lost_s": 0.162, "contact_loss_limit_s": 0.2},
+        "b": {"status": "ok", "contact_lost": True, "contact_lost_s": 0.162, "contact_loss_limit_s": 0.1},
+    }
+    md, rows = comparison_table(runs, 1.0)
+    assert "| contact lost | no | yes |" in md
+    assert "| contact lost: more out of contact than [s] | 0.200 | 0.100 |" in md
+    labels = [r[0] for r in rows]
+    assert labels.index("contact lost: more out of contact than [s]") == labels.index("contact lost") + 1
 
 
 def test_a_failed_write_names_the_file_and_keeps_the_metrics(tmp_path: Path, monkeypatch) -> None:
@@ -112,12 +154,15 @@ def test_a_failed_write_names_the_file_and_keeps_the_metrics(tmp_path: Path, mon
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(np, "savez", full)
+    import pyarrow.parquet as pq
+
+    monkeypatch.setattr(pq, "write_table", full)
     out = tmp_path / "run"
-    with pytest.raises(OutputError, match=r"timeseries\.npz: could not be written \(No space left on device; needs"):
+    with pytest.raises(OutputError, match=r"timeseries\.parquet: could not be written \(No space left on device; nee"):
         run_scenario(scenario.load("paper-levant", ["simulation.duration_s=0.2"]), out)
     assert _metrics(out)["outputs"].startswith("incomplete: ")
-    assert (out / "scenario.json").is_file() and not list(out.glob(".*.tmp")) and not (out / "timeseries.npz").exists()
+    assert (out / "scenario.json").is_file() and not list(out.glob(".*.tmp"))
+    assert not (out / "timeseries.parquet").exists()
     assert main(["run", "paper-levant", "--set", "simulation.duration_s=0.2", "--out", str(tmp_path / "cli"),
                  "--no-rrd", "--quiet"]) == 1  # fmt: skip
 
@@ -218,8 +263,8 @@ def test_long_runs_say_how_long(monkeypatch) -> None:
 @pytest.mark.parametrize(
     ("sets", "message"),
     [
-        (["sensors.force_delay_steps=2000", "simulation.duration_s=0.1"], r"sensors\.force_delay_steps: 2000 control"),
-        (["simulation.record_every=5000", "simulation.duration_s=0.1"], r"simulation\.record_every: 5000 control"),
+        (["sensors.force_delay_steps=2000", "simulation.duration_s=0.1"], r"sensors\.force_delay_steps = 2000 control"),
+        (["simulation.record_every=5000", "simulation.duration_s=0.1"], r"simulation\.record_every = 5000 control"),
         (["simulation.contact_loss_fails=true", "simulation.contact_loss_limit_s=20"], r"could never end it"),
     ],
 )

@@ -18,7 +18,8 @@ serves any number of joints n and task dimension d.
 | Q_MEAS, F_MEAS | q_meas_rad, force_meas_N | n, 1 | what the estimator sees (NaN force: no sensor) |
 | QD, QD_DOT, QD_DDOT, XD, F_D | qd_rad, ... force_d_N | n, n, n, d, 1 | the task's references |
 | QDOT_HAT, F_HAT, NORMAL_HAT | qdot_hat_rad_s, force_hat_N, normal_hat | n, 1, d | estimates (NaN: not estimated) |
-| F_OBS, NORMAL_OBS | force_obs_N, normal_obs | 1, d | the observer's estimates (NaN: no observer, or not estimated) |
+| F_HAT_VEC | force_hat_vec_N | d | N, the estimated force on the tip as a vector (F_HAT its norm, eq. 19) |
+| F_OBS, NORMAL_OBS, F_OBS_VEC | force_obs_N, normal_obs, force_obs_vec_N | 1, d, d | the observer's (NaN: none) |
 | F_USED, NORMAL_USED | force_used_N, normal_used | 1, d | what the controller was given |
 | TAU | tau_Nm | n | N m, the torque the controller commands for the next period |
 | TAU_APPLIED | tau_applied_Nm | n | N m, what MuJoCo got at the period's first physics step |
@@ -30,18 +31,19 @@ serves any number of joints n and task dimension d.
 The observer (an optional second estimator, given the estimator's velocity) runs the same
 kernels with the offsets ``observer_offsets`` makes: what a kernel reads as QDOT_GIVEN is the
 estimator's QDOT_HAT, and what it writes as QDOT_HAT, F_HAT, NORMAL_HAT lands in QDOT_OBS,
-F_OBS, NORMAL_OBS.
+F_OBS, NORMAL_OBS (and F_HAT_VEC in F_OBS_VEC).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-# signal indices into Layout.offsets (the recorded ones first, in this order)
+# signal indices into Layout.offsets (where each lies in the step vector is SIGNALS' order: the
+# recorded ones first)
 (T, Q, QDOT, X, JOINTS, F, PENETRATION, IN_CONTACT, NORMAL, Q_MEAS, F_MEAS, QD, QD_DOT, QD_DDOT, XD, F_D,
  QDOT_HAT, F_HAT, NORMAL_HAT, F_OBS, NORMAL_OBS, F_USED, NORMAL_USED, TAU, TAU_APPLIED,
- TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS, QDOT_GIVEN, QDOT_OBS) = range(35)  # fmt: skip
-N_SIGNALS = 35
+ TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS, QDOT_GIVEN, QDOT_OBS, F_HAT_VEC, F_OBS_VEC) = range(37)  # fmt: skip
+N_SIGNALS = 37
 #: Layout.offsets[N_JOINTS] is n, [DIM] is d, [RECORDED] the length of a recorded row
 N_JOINTS, DIM, RECORDED = N_SIGNALS, N_SIGNALS + 1, N_SIGNALS + 2
 
@@ -66,8 +68,10 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (QDOT_HAT, "qdot_hat_rad_s", lambda n, d: n),
     (F_HAT, "force_hat_N", lambda n, d: 1),
     (NORMAL_HAT, "normal_hat", lambda n, d: d),
+    (F_HAT_VEC, "force_hat_vec_N", lambda n, d: d),
     (F_OBS, "force_obs_N", lambda n, d: 1),
     (NORMAL_OBS, "normal_obs", lambda n, d: d),
+    (F_OBS_VEC, "force_obs_vec_N", lambda n, d: d),
     (F_USED, "force_used_N", lambda n, d: 1),
     (NORMAL_USED, "normal_used", lambda n, d: d),
     (TAU, "tau_Nm", lambda n, d: n),
@@ -95,6 +99,7 @@ def observer_offsets(offsets: np.ndarray) -> np.ndarray:
     out = offsets.copy()
     out[QDOT_GIVEN] = offsets[QDOT_HAT]
     out[QDOT_HAT], out[F_HAT], out[NORMAL_HAT] = offsets[QDOT_OBS], offsets[F_OBS], offsets[NORMAL_OBS]
+    out[F_HAT_VEC] = offsets[F_OBS_VEC]
     return out
 
 

@@ -46,7 +46,7 @@ MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_SENSOR = range(N_PARTS + 1, N_
 C_FORWARD, C_STEP, C_STEP2, C_MODEL, C_DATA, C_MORE, C_LAG = range(N_PARTS + 7, N_PARTS + 14)
 N_TABLE = N_PARTS + 14
 #: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
-DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE = range(8)
+DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT = range(9)
 
 
 @jit
@@ -150,15 +150,14 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
     """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
     force and normal the controller uses, from the source the scenario names: force 0 sensor,
     1 estimator, 2 none, 3 observer; normal 0 surface (at the model's tip), 1 estimator, 2 none,
-    3 observer (``mjforce.engine.config``'s FORCE_SOURCES and NORMAL_SOURCES)."""
+    3 observer (``mjforce.engine.config``'s FORCE_SOURCES and NORMAL_SOURCES). An estimated
+    force is its norm (eq. 19), or with PROJECT its vector's part along the normal used."""
     bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
     d = L[S.DIM]
     a = L[S.QD]
     for c in range(refs.shape[1]):
         bus[a + c] = refs[i, c]
     fm, nm = s[FORCE_MODE], s[NORMAL_MODE]
-    source = S.F_MEAS if fm == 0.0 else S.F_HAT if fm == 1.0 else S.F_OBS if fm == 3.0 else -1
-    bus[L[S.F_USED]] = bus[L[source]] if source >= 0 else np.nan
     out = part(bus, L, S.NORMAL_USED, d)
     if nm == 0.0:
         unit_normal(piece(arena, A, ASSUMED), part(bus, L, S.TIP, d), out)
@@ -168,6 +167,15 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
         out[:] = part(bus, L, S.NORMAL_OBS, d)
     else:
         out[:] = np.nan
+    source = S.F_MEAS if fm == 0.0 else S.F_HAT if fm == 1.0 else S.F_OBS if fm == 3.0 else -1
+    if s[PROJECT] != 0.0:  # the estimator's or the observer's force vector along the normal used
+        vector = part(bus, L, S.F_HAT_VEC if fm == 1.0 else S.F_OBS_VEC, d)
+        along = 0.0
+        for c in range(d):
+            along += out[c] * vector[c]
+        bus[L[S.F_USED]] = along
+    else:
+        bus[L[S.F_USED]] = bus[L[source]] if source >= 0 else np.nan
 
 
 #: what post returns: nothing to say, a state or estimate not finite, a joint too fast, the
@@ -215,9 +223,9 @@ def post(
             loss[4] = 1.0
             code = CONTACT_LOST
     prev, applied = part(bus, L, S.TAU_PREV, n), part(bus, L, S.TAU_APPLIED, n)
-    for j in range(n):
-        prev[j] = tau[j]  # what the estimator will know was commanded
-        if ideal_actuators:  # else the physics stage applies it through the actuator models
+    if ideal_actuators:  # else the motor models applied it, and told the estimators (``command``)
+        for j in range(n):
+            prev[j] = tau[j]  # what the estimator will know was commanded
             ctrl[j] = tau[j]
             applied[j] = tau[j]
     accumulate(bus, L, acc, t_eval_s)
@@ -362,10 +370,11 @@ def run_arena(
     read from the contact list, the settings, the kernels' parameters and states (empty on
     the Python path), the assumed surface, and the observer's parameters and state (empty
     without one)."""
-    settings = np.zeros(8)
-    settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE]] = (
+    settings = np.zeros(9)
+    settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT]] = (
         cfg.control_dt_s, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(cfg.actuators.ideal), cfg.physics_dt_s,
         float(from_sensor), FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source),
+        float(cfg.force_projection == "normal"),
     )  # fmt: skip
     none = np.zeros(0)
     return pack(

@@ -13,6 +13,8 @@ LOOPS = ("auto", "fast", "python")
 FORCE_SOURCES = ("sensor", "estimator", "none", "observer")
 #: where its surface normal comes from: the (assumed) surface, the estimator, none, the observer
 NORMAL_SOURCES = ("surface", "estimator", "none", "observer")
+#: what an estimated force is to the controller: its norm (eq. 19), or its part along the normal used
+FORCE_PROJECTIONS = ("norm", "normal")
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,9 @@ class SimConfig:
             "none".
         normal_source: where its surface normal comes from: "surface" (known), "estimator",
             "observer", "none".
+        force_projection: an estimated force as the controller gets it: "norm" (eq. 19: with
+            surface friction it holds the friction force too) or "normal" (the estimate's force
+            vector along the normal of normal_source).
         sensors, actuators: the measurement and motor models (``mjforce.instruments``).
         seed: seed of the noise generators (one stream per signal).
         max_joint_velocity_rad_s: a faster joint means the run diverged.
@@ -43,6 +48,7 @@ class SimConfig:
     duration_s: float = 10.0
     force_source: str = "sensor"
     normal_source: str = "surface"
+    force_projection: str = "norm"
     sensors: Sensors = field(default_factory=Sensors)
     actuators: Actuators = field(default_factory=Actuators)
     seed: int = 0

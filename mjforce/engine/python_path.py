@@ -64,11 +64,13 @@ class PythonPath:
         b[sl[S.QDOT_HAT]] = est.qdot
         b[L[S.F_HAT]] = np.nan if est.force_N is None else est.force_N
         b[sl[S.NORMAL_HAT]] = np.nan if est.normal is None else est.normal
+        b[sl[S.F_HAT_VEC]] = np.nan if est.force_vector is None else est.force_vector
         if self.observer is not None:
             seen = truth if self.observer_truth else None
             obs = self.observer.update(replace(m, truth=seen, qdot_estimate=b[sl[S.QDOT_HAT]].copy()))
             b[L[S.F_OBS]] = np.nan if obs.force_N is None else obs.force_N
             b[sl[S.NORMAL_OBS]] = np.nan if obs.normal is None else obs.normal
+            b[sl[S.F_OBS_VEC]] = np.nan if obs.force_vector is None else obs.force_vector
 
     def control(self) -> None:
         """The estimates, the reference and the sources' force and normal (None where the source

@@ -449,8 +449,9 @@ class Stages:
             reason = verdict.divergence(code, self.bus, self.sl, self.cfg.max_joint_velocity_rad_s, self.d)
             if reason:
                 self.status, self.reason = "diverged", reason
-        if self.stop is not None and not self.reason and k % LOOK_EVERY == 0 and self.stop():
-            self.status, self.reason = "interrupted", "stopped by the user"
+        if self.stop is not None and not self.reason and k % LOOK_EVERY == 0 and (asked := self.stop()):
+            # the stop's own words where it gives them (the CLI names the signal)
+            self.status, self.reason = "interrupted", asked if isinstance(asked, str) else "stop() asked for it"
         self.last = bool(self.reason) or k == self.N - 1
         if self.last and k % self.cfg.record_every != 0:
             self.rec[int(self.counts[0])] = self.bus[: self.lay.recorded]

@@ -2,15 +2,20 @@
 
 Layout of a run folder:
 
-    metrics.json       figures of merit and how the run ended (written first; its "outputs"
-                       says "complete" once the rest is written, or which file failed)
-    timeseries.npz     one array per signal (names carry their SI units)
-    timeseries.csv     the same, one column per component
-    scenario.json      every scenario key as it was used, defaults filled in
-    figures/*.png      the paper's Figs. 2-11 for this run, plus force tracking
+    metrics.json         figures of merit and how the run ended (written first; its "outputs"
+                         says "complete" once the rest is written, or which file failed)
+    timeseries.parquet   the recorded rows, one column per component (names carry their SI
+                         units: q_rad[0], force_N, ...), zstd-compressed; ``read_series`` gives
+                         the arrays back, pandas (``read_parquet``) and polars read it as a table
+    timeseries.csv       the same columns as text, only with ``outputs.csv = true``
+    scenario.json        every scenario key as it was used, defaults filled in
+    figures/*.png        the paper's Figs. 2-11 for this run, plus force tracking
+    recording.rrd        the Rerun recording (written by the caller: ``mjforce.api.run``)
 
 Every file is written to a temporary name and renamed, so a file that exists
 is complete; a write that fails is an OutputError naming the file and the space.
+A folder written into again (``--force``) first loses what an earlier run wrote there
+(``EARLIER_OUTPUTS``), so nothing of it can be read beside the new run's files.
 """
 
 from __future__ import annotations
@@ -45,15 +50,49 @@ if TYPE_CHECKING:
 # matplotlib and Rerun are imported where figures are drawn: a sweep's points draw none, and
 # their workers start faster without them
 
+SERIES_FILE = "timeseries.parquet"
+#: what mjforce writes into a folder (a run's, a compare's, a study's, a tuning's; the
+#: timeseries.npz of earlier versions): removed before a run is written into it again
+EARLIER_OUTPUTS = (
+    "metrics.json", "scenario.json", SERIES_FILE, "timeseries.npz", "timeseries.csv", "recording.rrd",
+    "recording.rrd.incomplete", "figures", "comparison.md", "comparison.csv", "study.toml", "points",
+    "results.csv", "theory.csv", "seeds.csv", "study.db", "trials.csv", "best.toml", "validate", "validate.csv",
+)  # fmt: skip
 
-def prepare_folder(out: Path, force: bool) -> None:
-    """Refuse an existing folder (unless force) and check it can be written, before a run."""
-    if out.exists() and not force and not (out.is_dir() and not any(out.iterdir())):  # an empty one is fine
+
+def _remove_earlier_outputs(out: Path, keep: Path | None = None) -> None:
+    """What an earlier run wrote into ``out``: ``EARLIER_OUTPUTS``, the temporary files of an
+    interrupted write, and the folders of a compare's runs (a folder holding a metrics.json);
+    not ``keep`` (a recording being written). Anything else in the folder (a user's own file)
+    stays."""
+    for entry in out.iterdir():
+        if keep is not None and entry.absolute() == keep.absolute():
+            continue
+        ours = (
+            entry.name in EARLIER_OUTPUTS
+            or (entry.name.startswith(".") and entry.name.endswith(".tmp"))
+            or (entry.is_dir() and not entry.is_symlink() and (entry / "metrics.json").is_file())
+        )
+        if not ours:
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+
+
+def prepare_folder(out: Path, force: bool, resume: bool = False, keep: Path | None = None) -> None:
+    """Make the output folder ready before a run: an existing, non-empty one is refused unless
+    ``force`` (what an earlier run wrote there is removed first, but ``keep``) or ``resume`` (a
+    study's or a tuning's: kept, to be finished); then check it can be written."""
+    if out.exists() and not (force or resume) and not (out.is_dir() and not any(out.iterdir())):
         raise InputError(
             f"{out}: output folder already exists (--force on the command line, force=True from Python, writes into it)"
         )
     try:
         out.mkdir(parents=True, exist_ok=True)
+        if force and not resume:
+            _remove_earlier_outputs(out, keep)
         probe = out / ".mjforce-write-test"
         probe.write_text("")
         probe.unlink()
@@ -79,37 +118,69 @@ def _atomic(path: Path, write: Callable[[Path], None], size_hint: int | None = N
         raise OutputError(f"{path}: could not be written ({e.strerror or e}; {need}{free})") from None
 
 
-def write_series(series: dict[str, np.ndarray], out: Path, csv_too: bool = True) -> None:
-    def npz(p: Path) -> None:
-        with open(p, "wb") as f:
-            np.savez(f, **series)
-
-    _atomic(out / "timeseries.npz", npz, sum(a.nbytes for a in series.values()))
-
-    columns: list[tuple[str, np.ndarray]] = []
+def columns(series: dict[str, np.ndarray]) -> list[tuple[str, np.ndarray]]:
+    """The series as columns, one per component: name, name[i], or name[i][j] for a series of
+    matrices (the joints' anchors); the layout of timeseries.parquet, timeseries.csv and
+    ``Run.dataframe``."""
+    out: list[tuple[str, np.ndarray]] = []
     for name, a in series.items():
         if a.ndim == 1:
-            columns.append((name, a))
+            out.append((name, a))
             continue
-        # one column per component: name[i], or name[i][j] for a series of matrices (the joints)
         for index in np.ndindex(*a.shape[1:]):
-            columns.append((name + "".join(f"[{i}]" for i in index), a[(slice(None), *index)]))
+            out.append((name + "".join(f"[{i}]" for i in index), a[(slice(None), *index)]))
+    return out
+
+
+#: timeseries.parquet's key-value metadata: each series' row shape, so ``read_series`` rebuilds it
+SHAPES_KEY = b"mjforce.shapes"
+
+
+def write_series(series: dict[str, np.ndarray], out: Path, csv_too: bool = False) -> None:
+    """timeseries.parquet (and timeseries.csv with ``csv_too``). Parquet's byte-stream-split
+    encoding with zstd keeps a float column in about a third of its 8 bytes a value (docs/reference.md,
+    "Outputs"), and pandas, polars and pyarrow read it without mjforce."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols = columns(series)
+    shapes = json.dumps({name: list(a.shape[1:]) for name, a in series.items()})
+    table = pa.table({c: np.ascontiguousarray(v) for c, v in cols}, metadata={SHAPES_KEY: shapes})
+    floats = [c for c, v in cols if v.dtype.kind == "f"]
+
+    def parquet(p: Path) -> None:
+        pq.write_table(table, p, compression="zstd", use_dictionary=False, use_byte_stream_split=floats)
+
+    _atomic(out / SERIES_FILE, parquet, sum(a.nbytes for a in series.values()))
 
     def write_csv(p: Path) -> None:
         with open(p, "w", newline="") as f:
             w = csv.writer(f)
-            w.writerow([c for c, _ in columns])
-            w.writerows(
-                zip(
-                    *(col.astype(float) if col.dtype == bool else col for _, col in columns),
-                    strict=True,
-                )
-            )
+            w.writerow([c for c, _ in cols])
+            w.writerows(zip(*(col.astype(float) if col.dtype == bool else col for _, col in cols), strict=True))
 
     if csv_too:
         _atomic(out / "timeseries.csv", write_csv)
-    else:
-        (out / "timeseries.csv").unlink(missing_ok=True)  # no stale one from an earlier --force run
+
+
+def read_series(path: str | Path) -> dict[str, np.ndarray]:
+    """A run's time series as ``Run.series`` holds them (one array per signal, rows first), from
+    its timeseries.parquet or the run folder that holds it."""
+    import pyarrow.parquet as pq
+
+    p = Path(path)
+    table = pq.read_table(p / SERIES_FILE if p.is_dir() else p)
+    meta = table.schema.metadata or {}
+    if SHAPES_KEY not in meta:
+        raise InputError(f"{p}: not a time series written by mjforce (no {SHAPES_KEY.decode()} metadata)")
+    out: dict[str, np.ndarray] = {}
+    for name, shape in json.loads(meta[SHAPES_KEY]).items():
+        if not shape:
+            out[name] = table.column(name).to_numpy()
+            continue
+        parts = [table.column(name + "".join(f"[{i}]" for i in index)).to_numpy() for index in np.ndindex(*shape)]
+        out[name] = np.stack(parts, axis=1).reshape(table.num_rows, *shape)
+    return out
 
 
 def write_json(obj: Any, path: Path) -> None:
@@ -140,6 +211,7 @@ def run_metrics(sc: Scenario, sim: Simulation, result: Result, logging_s: float 
         "warnings": [*sc.warnings, *result.warnings],
         "scenario": sc.name,
         "estimator": sc["estimator.name"],
+        "estimator_sample": sim.estimator.sample,  # the estimate at t_k from q(t_k), or from samples before
         "observer": sc["observer.name"],
         "controller": sc["controller.name"],
         "seed": sc["seed"],
@@ -161,16 +233,25 @@ def run_metrics(sc: Scenario, sim: Simulation, result: Result, logging_s: float 
     }
     lost = metrics.get("contact_lost_s")
     # a flag of its own beside the status (which contact_loss_fails alone decides): the summary line,
-    # comparison.md, results.csv and the study maps all show it
+    # comparison.md, results.csv and the study maps all show it, with the limit it was held to
     metrics["contact_lost"] = None if lost is None else bool(lost > cfg.contact_loss_limit_s)
+    metrics["contact_loss_limit_s"] = cfg.contact_loss_limit_s
     # what the model-based plugins' model got wrong ({}: the exact model; mjforce.world.model_error)
     metrics["model_error"] = model_error.describe(model_error_of(sc))
     metrics["surface_error"] = surface_error_of(sc).describe()  # {}: the plan's surface is MuJoCo's
-    # the verdict beside the numbers (None for a free-motion task: nothing to meet)
     metrics["targets"] = {
         k: sc[f"targets.{k}"] for k in ("rms_force_error_N", "rms_position_error_m", "contact_lost_s")
     }
-    metrics["meets_targets"] = meets_targets(metrics) if sim.task.in_contact else None
+    # the window the metrics cover: [t_eval_s, end] or, too short a window, the whole run
+    metrics["metrics_window_s"] = [cfg.t_eval_s if metrics["metrics_window"] == "from t_eval_s" else 0.0, sim_time]
+    # the verdict beside the numbers (None for a free-motion task: nothing to meet); a run stopped
+    # before its end gets none (None), and what its metrics say so far under targets_so_far
+    metrics["meets_targets"], metrics["targets_so_far"] = None, None
+    if sim.task.in_contact:
+        if result.status == "interrupted":
+            metrics["targets_so_far"] = meets_targets({**metrics, "status": "ok"})
+        else:
+            metrics["meets_targets"] = meets_targets(metrics)
     if metrics["force_measured"]:
         metrics["rms_force_estimate_error_N"] = None  # null when the force is measured
         metrics["max_force_estimate_error_N"] = None
@@ -183,20 +264,23 @@ def run_scenario(
     out: Path,
     force: bool = False,
     progress: Callable[[int, int], None] | None = None,
-    stop: Callable[[], bool] | None = None,
+    stop: Callable[[], bool | str] | None = None,
     recorder: Recorder | None = None,
     sim: Simulation | None = None,
     series: bool = True,
     say: Callable[[str], None] | None = None,
+    prepared: bool = False,
 ) -> RunOutcome:
-    """Check, run and write one scenario (and its part of a Rerun recording).
+    """Check, run and write one scenario (and its part of a Rerun recording) into ``out``, made
+    ready first (``prepare_folder``, with ``force``) unless the caller ``prepared`` it.
 
     InputError before anything is written; ``sim`` may be given already built; ``series``
     False writes no time series (a study's points keep only their metrics by default); ``say``
     is told of a slow compile and a long run's time to go (``Simulation.run``).
     """
     sim = build(sc) if sim is None else sim
-    prepare_folder(out, force)
+    if not prepared:
+        prepare_folder(out, force)
     steps = sim.config.steps
     logger, every = None, 0
     logged_before = recorder.seconds if recorder is not None else 0.0
@@ -260,6 +344,7 @@ TABLE_ROWS = [
     ("status", "status", None, "{}"),
     ("meets_targets", "meets_targets", None, "{}"),  # the name scripts read, as in metrics.json
     ("contact_lost", "contact lost", None, "{}"),
+    ("contact_loss_limit_s", "contact lost: more out of contact than [s]", 1.0, "{:.3f}"),
     ("rms_position_error_m", "RMS position error [mm]", 1e3, "{:.3f}"),
     ("max_position_error_m", "max position error [mm]", 1e3, "{:.3f}"),
     ("rms_tangential_position_error_m", "RMS position error along the surface [mm]", 1e3, "{:.3f}"),
@@ -284,6 +369,8 @@ OBSERVER_ROWS = ("rms_observer_force_error_N", "rms_observer_normal_error_deg")
 
 def _cell(metrics: dict[str, Any], key: str, scale: float | None, fmt: str) -> str:
     v = metrics.get(key)
+    if key == "meets_targets" and metrics.get("targets_so_far") is not None:  # stopped before its end
+        return f"no verdict (interrupted; {'within' if metrics['targets_so_far'] else 'outside'} them so far)"
     if v is None:
         return "n/a"
     if isinstance(v, bool):

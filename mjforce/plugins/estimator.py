@@ -63,8 +63,12 @@ class Estimate:
 
     Attributes:
         qdot: joint velocity estimate, rad/s.
-        force_N: contact force estimate, N (None if not estimated).
+        force_N: contact force estimate, N (None if not estimated): the norm of ``force_vector``
+            where there is one (eq. 19), so it holds a friction force too.
         normal: unit surface-normal estimate J_phix in task space (None if not estimated).
+        force_vector: the estimated force of the surface on the tip, task space, N (None if not
+            estimated): what a controller with a known normal projects
+            (``controller.force_projection = "normal"``).
         derivatives: (order + 1) x n array z_0 .. z_k of position derivatives (Levant).
         disturbance: p x n array of the extended states z_1 .. z_p (GPI), 1/s^2 ...
     """
@@ -72,6 +76,7 @@ class Estimate:
     qdot: np.ndarray
     force_N: float | None = None
     normal: np.ndarray | None = None
+    force_vector: np.ndarray | None = None
     derivatives: np.ndarray | None = None
     disturbance: np.ndarray | None = None
 
@@ -91,6 +96,15 @@ class Estimator(Plugin):
     #: True if it needs another estimator's velocity (``Measurement.qdot_estimate``): it can
     #: only be a scenario's [observer]
     needs_velocity: ClassVar[bool] = False
+
+    @property
+    def sample(self) -> str:
+        """Which sample the estimate at t_j is made with: "current" (the positions measured at
+        t_j, as a Kalman filter's update, the GPI observer and finite differences), or "previous"
+        (only the samples before t_j, as Levant's explicit differentiators by default). An
+        estimator whose parameters choose it returns its own (metrics.json's
+        ``estimator_sample``; the leaderboard states it)."""
+        return "current"
 
     @abstractmethod
     def update(self, m: Measurement) -> Estimate:

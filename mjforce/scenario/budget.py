@@ -8,8 +8,9 @@ bytes (one row per ``simulation.record_every`` control steps). From that:
   ``BASE_MEMORY + MEMORY_FACTOR x record``. Calibrated on this project's
   machines (docs/reference.md, "Long runs"): a 10-minute 1 kHz run records 183 MB and
   peaks at 890 MB resident; the model says 1.03 GB.
-- disk: timeseries.npz is the record; timeseries.csv about ``CSV_BYTES`` per
-  value; recording.rrd about ``RRD_FACTOR`` x the record; figures a few MB.
+- disk: timeseries.parquet at most the record (zstd keeps 0.3-0.65 of it, measured on the
+  built-ins); timeseries.csv (on request) about ``CSV_BYTES`` per value; recording.rrd about
+  ``RRD_FACTOR`` x the record; figures a few MB.
 
 A compare holds every run's record until its comparison figures are drawn,
 so its memory is the sum over its runs. What does not fit is an ``InputError``
@@ -35,7 +36,7 @@ MEMORY_FACTOR = 4.0  #: peak memory per byte recorded (the record and the output
 CSV_BYTES = 24  #: bytes per value in timeseries.csv (a float64 written in full, and a comma)
 RRD_FACTOR = 2.5  #: recording.rrd bytes per byte recorded (measured: 1.9)
 FIGURES = 5e6  #: bytes of one run's PNG figures
-NPZ_HEADER = 1024  #: bytes of zip and .npy headers per series in timeseries.npz
+PARQUET_HEADER = 1024  #: bytes of Parquet's metadata per column of timeseries.parquet (a bound)
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,7 @@ class Needs:
     """What one run needs, bytes."""
 
     memory: float
-    npz: float
+    series: float
     csv: float
     rrd: float
     figures: float
@@ -55,7 +56,7 @@ def needs(sc: Scenario, sim: Simulation, recording: bool) -> Needs:
     values = sum(math.prod(shape) for shape, _ in sim.series_spec().values())
     return Needs(
         memory=MEMORY_FACTOR * record,
-        npz=record + NPZ_HEADER * len(sim.series_spec()),
+        series=record + PARQUET_HEADER * values,
         csv=float(rows) * values * CSV_BYTES if sc["outputs.csv"] else 0.0,
         rrd=RRD_FACTOR * record if recording else 0.0,
         figures=FIGURES if sc["outputs.figures"] else 0.0,
@@ -133,7 +134,7 @@ def check(runs: Sequence[tuple[Scenario, Simulation]], out: Path, rrd: Path | No
     free[out_dev] = out_free
     for (sc, _), n in zip(runs, all_needs, strict=True):
         label = f"{sc.name}/" if len(runs) > 1 else ""
-        by_device[out_dev] += [(f"{label}timeseries.npz", n.npz), (f"{label}figures", n.figures)]
+        by_device[out_dev] += [(f"{label}timeseries.parquet", n.series), (f"{label}figures", n.figures)]
         if n.csv:
             by_device[out_dev].append((f"{label}timeseries.csv", n.csv))
     if rrd is not None:

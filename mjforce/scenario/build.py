@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +22,9 @@ from mjforce.engine.simulation import Simulation
 from mjforce.errors import InputError
 from mjforce.instruments.actuators import Actuators
 from mjforce.instruments.sensors import Sensors
-from mjforce.plugins import registry
 from mjforce.plugins.controller import ControllerContext
 from mjforce.plugins.estimator import EstimatorContext
-from mjforce.plugins.params import build_config
-from mjforce.scenario.scenario import Scenario
+from mjforce.scenario.scenario import Scenario, plugin_config, plugin_error
 from mjforce.world import contact, model_error, surface_error
 from mjforce.world.contact import ContactModel
 from mjforce.world.ik import PathIK
@@ -192,27 +189,14 @@ def build_task(
     return SurfaceTask(path, sc["task.tf_s"], force, ik)
 
 
-def _plugin(sc: Scenario, kind: str, group: str, context: Any) -> Any:
-    where = sc.where(f"{kind}.params")
+def _plugin(sc: Scenario, kind: str, context: Any) -> Any:
+    """The scenario's plugin of this kind, made with its context: its Config checked at load
+    (``scenario.plugin_config``), what only the context can check (a length per joint) here."""
+    cls, config = plugin_config(sc, kind)
     try:
-        cls = registry.load(group, sc[f"{kind}.name"])
-    except ValueError as e:
-        raise InputError(f"{sc.where(f'{kind}.name')}: {kind}.name: {e}") from None
-    params = dict(sc[f"{kind}.params"])
-    for k, v in params.items():
-        if isinstance(v, list):
-            params[k] = tuple(v)
-    try:
-        return cls(build_config(cls.Config, params, repr(sc[f"{kind}.name"])), context)
+        return cls(config, context)
     except (ValueError, TypeError) as e:
-        msg = str(e)
-        unknown = re.match(r"unknown parameter '([^']+)'", msg)
-        first = msg.split()[0].rstrip(":") if msg else ""
-        fields = {f.name for f in dataclasses.fields(cls.Config)}
-        name = unknown.group(1) if unknown else first if first in fields else ""
-        w = sc.where(f"{kind}.params.{name}") if name else where
-        key = f"{kind}.params.{name}" if name else f"{kind}.params"
-        raise InputError(f"{w}: {key}: {msg}") from None
+        raise plugin_error(sc, kind, cls, e) from None
 
 
 def _per_joint(sc: Scenario, key: str, n: int, default: float) -> tuple[float, ...]:
@@ -244,6 +228,7 @@ def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
         torque_resolution_Nm=sc["actuators.torque_resolution_Nm"],
         bandwidth_hz=sc["actuators.bandwidth_hz"],
         delay_steps=sc["actuators.delay_steps"],
+        known_delay_steps=sc["actuators.known_delay_steps"],
     )
     return sensors, actuators
 
@@ -370,14 +355,14 @@ def build(sc: Scenario) -> Simulation:
     dt = sc["simulation.control_dt_s"]
     sensors, actuators = _instruments(sc, robot.n)  # the estimator is told the encoders' precision
     context = EstimatorContext(robot.dynamics, dt, surface.dim, sensors.position_std_rad(robot.n))
-    estimator = _plugin(sc, "estimator", registry.ESTIMATORS, context)
+    estimator = _plugin(sc, "estimator", context)
     if type(estimator).needs_velocity:
         raise InputError(
             f"{sc.where('estimator.name')}: estimator.name: {sc['estimator.name']!r} needs a velocity from another "
             "estimator: make it the [observer] and name a velocity estimator here"
         )
-    observer = _plugin(sc, "observer", registry.ESTIMATORS, context) if sc["observer.name"] is not None else None
-    controller = _plugin(sc, "controller", registry.CONTROLLERS, ControllerContext(robot.dynamics, dt, surface.dim))
+    observer = _plugin(sc, "observer", context) if sc["observer.name"] is not None else None
+    controller = _plugin(sc, "controller", ControllerContext(robot.dynamics, dt, surface.dim))
     _check_sources(sc, estimator, observer)
     if observer is not None:
         _check_terms(sc, estimator, observer)
@@ -394,6 +379,7 @@ def build(sc: Scenario) -> Simulation:
         duration_s=sc["simulation.duration_s"],
         force_source=sc["controller.force_source"],
         normal_source=sc["controller.normal_source"],
+        force_projection=sc["controller.force_projection"],
         sensors=sensors,
         actuators=actuators,
         seed=sc["seed"],
@@ -434,3 +420,11 @@ def _check_sources(sc: Scenario, estimator: Any, observer: Any) -> None:
             raise InputError(
                 f"{sc.where(key)}: {key}: the {source} {sc[source + '.name']!r} does not estimate the {what}"
             )
+    if sc["controller.force_projection"] == "normal":  # an estimate's vector along a normal: both needed
+        key = "controller.force_projection"
+        if sc["controller.force_source"] not in plugins:
+            raise InputError(f"{sc.where(key)}: {key}: 'normal' projects an estimated force vector; "
+                             f"controller.force_source is {sc['controller.force_source']!r}, not 'estimator' or "
+                             "'observer'")  # fmt: skip
+        if sc["controller.normal_source"] == "none":
+            raise InputError(f"{sc.where(key)}: {key}: 'normal' needs a normal (controller.normal_source is 'none')")

@@ -21,6 +21,7 @@ import difflib
 import itertools
 import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -29,6 +30,8 @@ from typing import Any
 
 from mjforce.engine.metrics import MIN_WINDOW_STEPS
 from mjforce.errors import InputError, did_you_mean
+from mjforce.plugins import registry
+from mjforce.plugins.params import build_config
 from mjforce.scenario.schema import SCHEMA, Field, coerce
 
 _BUILT_IN = "mjforce.scenario.built_in"
@@ -62,19 +65,19 @@ def _suggest(key: str) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def parse_override(text: str) -> tuple[str, Any]:
+def parse_override(text: str, origin: str = "--set") -> tuple[str, Any]:
     """'a.b=1' -> ('a.b', 1); the value as TOML, or a string if it is not TOML."""
     if "=" not in text:
-        raise InputError(f"--set: {text}: must be key=value")
+        raise InputError(f"{origin}: {text}: must be key=value")
     key, raw = (s.strip() for s in text.split("=", 1))
     if not key:
-        raise InputError(f"--set: {text}: the key is empty")
+        raise InputError(f"{origin}: {text}: the key is empty")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
     except RecursionError:
-        raise InputError(f"--set: {key}: the value is nested too deeply") from None
+        raise InputError(f"{origin}: {key}: the value is nested too deeply") from None
     return key, value
 
 
@@ -158,32 +161,68 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise InputError(f"{path}: cannot read it: {e}") from None
 
 
-def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Read, override and check a scenario; InputError on the first problem."""
+#: the plugin kinds a scenario names, and the entry-point group each is found in
+PLUGIN_GROUPS = {"estimator": registry.ESTIMATORS, "observer": registry.ESTIMATORS, "controller": registry.CONTROLLERS}
+
+
+def load(name_or_path: str, overrides: list[str] | tuple[str, ...] = (), origin: str = "--set") -> Scenario:
+    """Read, override and check a scenario, its plugins' parameters included; InputError on the
+    first problem. ``origin`` is where the overrides come from, as messages name it ("--set", a
+    study's point, a tuning's space file)."""
     path = resolve(name_or_path)
     raw = read_toml(path)
     flat = {k: (v, str(path)) for k, v in _flatten(raw).items()}
     file_values = {k: v for k, (v, _) in flat.items()}
     for text in overrides:
-        key, value = parse_override(text)
-        flat[key] = (value, "--set")
-    kinds = ("estimator", "observer", "controller")
-    notes = [_drop_params_of_replaced_plugin(flat, kind, file_values) for kind in kinds]
+        key, value = parse_override(text, origin)
+        flat[key] = (value, origin)
+    notes = [_drop_params_of_replaced_plugin(flat, kind, file_values, origin) for kind in PLUGIN_GROUPS]
     sc = check(flat, path)
+    for kind in PLUGIN_GROUPS:
+        if sc[f"{kind}.name"] is not None:
+            plugin_config(sc, kind)  # a parameter's typo or bad value said now, not at the run
     return dataclasses.replace(sc, warnings=(*(n for n in notes if n), *sc.warnings))
 
 
-def _drop_params_of_replaced_plugin(flat: dict[str, tuple[Any, str]], kind: str, file_values: dict[str, Any]) -> str:
-    """When --set names another plugin than the file did, the file's parameters belong to the
-    file's plugin: drop them (the new one runs with its defaults and whatever --set gives it)
-    and say so once. Returns the warning, or ""."""
+def plugin_config(sc: Scenario, kind: str) -> tuple[type, Any]:
+    """The plugin class the scenario names for ``kind`` ("estimator", "observer", "controller")
+    and its Config from the scenario's parameters; InputError naming the file and the key."""
+    try:
+        cls = registry.load(PLUGIN_GROUPS[kind], sc[f"{kind}.name"])
+    except ValueError as e:
+        raise InputError(f"{sc.where(f'{kind}.name')}: {kind}.name: {e}") from None
+    params = {k: tuple(v) if isinstance(v, list) else v for k, v in sc[f"{kind}.params"].items()}
+    try:
+        return cls, build_config(cls.Config, params, repr(sc[f"{kind}.name"]))
+    except (ValueError, TypeError) as e:
+        raise plugin_error(sc, kind, cls, e) from None
+
+
+def plugin_error(sc: Scenario, kind: str, cls: type, e: Exception) -> InputError:
+    """A plugin's ValueError (its message starts with the parameter's name) as an InputError
+    naming the file or override and the parameter's key."""
+    msg = str(e)
+    unknown = re.match(r"unknown parameter '([^']+)'", msg)
+    first = msg.split()[0].rstrip(":") if msg else ""
+    fields = {f.name for f in dataclasses.fields(cls.Config)}
+    name = unknown.group(1) if unknown else first if first in fields else ""
+    key = f"{kind}.params.{name}" if name else f"{kind}.params"
+    return InputError(f"{sc.where(key) if name else sc.where(f'{kind}.params')}: {key}: {msg}")
+
+
+def _drop_params_of_replaced_plugin(
+    flat: dict[str, tuple[Any, str]], kind: str, file_values: dict[str, Any], origin: str
+) -> str:
+    """When an override names another plugin than the file did, the file's parameters belong
+    to the file's plugin: drop them (the new one runs with its defaults and whatever the
+    overrides give it) and say so once. Returns the warning, or ""."""
     name_key, table = f"{kind}.name", f"{kind}.params"
     old, (new, where) = file_values.get(name_key), flat.get(name_key, (None, ""))
-    if where != "--set" or old is None or new == old:
+    if where != origin or old is None or new == old:
         return ""
     dropped: list[str] = []
     for key, (v, w) in list(flat.items()):
-        if w == "--set":
+        if w == origin:
             continue
         if key == table and isinstance(v, dict):
             dropped.extend(v)
@@ -194,7 +233,7 @@ def _drop_params_of_replaced_plugin(flat: dict[str, tuple[Any, str]], kind: str,
     if not dropped:
         return ""
     return (
-        f"--set: {name_key}: {new!r} replaces the file's {old!r}; the file's {table} "
+        f"{origin}: {name_key}: {new!r} replaces the file's {old!r}; the file's {table} "
         f"({', '.join(sorted(dropped))}) belong to {old!r} and are not used"
     )
 
@@ -241,73 +280,98 @@ def check(flat: dict[str, tuple[Any, str]], path: Path | None) -> Scenario:
 
 
 def _where(flat: dict[str, tuple[Any, str]], key: str, default: str) -> str:
+    """Where ``key``'s value came from: the file, or an override ("--set", a study's point)."""
     return flat[key][1] if key in flat else default
 
 
+class _Said:
+    """Keys with their values in a message about keys that disagree: it starts with the source
+    of the first key an override set (the one that made them disagree), else the first key's
+    file, and names the source of every other key that came from elsewhere."""
+
+    def __init__(self, v: dict[str, Any], flat: dict[str, tuple[Any, str]], default: str, *keys: str) -> None:
+        self.v, self.sources = v, {k: _where(flat, k, default) for k in keys}
+        self.lead = next((w for w in self.sources.values() if w != default), self.sources[keys[0]])
+
+    def __call__(self, key: str, unit: str = "") -> str:
+        """'key = value unit' (as TOML writes the value), and 'in its source' if that is not the
+        message's lead."""
+        value = self.v[key]
+        shown = str(value).lower() if isinstance(value, bool) else repr(value) if isinstance(value, str) else (
+            str(value) if isinstance(value, int) else f"{value:g}")  # fmt: skip
+        text = f"{key} = {shown}{' ' + unit if unit else ''}"
+        return text if self.sources[key] == self.lead else f"{text} in {self.sources[key]}"
+
+    def error(self, text: str) -> InputError:
+        return InputError(f"{self.lead}: {text}")
+
+
 def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]]) -> list[str]:
-    """Raise InputError on keys that contradict each other; return the warnings."""
+    """Raise InputError on keys that contradict each other; return the warnings. Each message
+    starts with the override that made keys disagree, where one did, and names every key's value."""
     notes: list[str] = []
     phys, ctrl = v["simulation.physics_dt_s"], v["simulation.control_dt_s"]
     ratio = ctrl / phys
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-        w = _where(flat, "simulation.control_dt_s", where)
-        raise InputError(
-            f"{w}: simulation.control_dt_s: {ctrl:g} s is not a whole multiple of simulation.physics_dt_s = {phys:g} s"
+        k = _Said(v, flat, where, "simulation.control_dt_s", "simulation.physics_dt_s")
+        raise k.error(
+            f"{k('simulation.control_dt_s', 's')} is not a whole multiple of {k('simulation.physics_dt_s', 's')}"
         )
-    for key, step, what in (
-        ("sensors.force_bandwidth_hz", ctrl, "the control period"),
-        ("actuators.bandwidth_hz", phys, "the physics step"),
+    for key, step_key, what in (
+        ("sensors.force_bandwidth_hz", "simulation.control_dt_s", "the control period"),
+        ("actuators.bandwidth_hz", "simulation.physics_dt_s", "the physics step"),
     ):
-        if v[key] > 0.5 / step:
-            w = _where(flat, key, where)
-            raise InputError(
-                f"{w}: {key}: {v[key]:g} Hz is above the Nyquist rate {0.5 / step:g} Hz of {what} it is discretised at"
-            )
-    if v["simulation.duration_s"] < ctrl:
-        w = _where(flat, "simulation.duration_s", where)
-        raise InputError(f"{w}: simulation.duration_s: shorter than one control period")
-    steps = round(v["simulation.duration_s"] / ctrl)
-    for key in ("sensors.position_delay_steps", "sensors.force_delay_steps", "actuators.delay_steps"):
+        if v[key] > 0.5 / v[step_key]:
+            k = _Said(v, flat, where, key, step_key)
+            raise k.error(f"{k(key, 'Hz')} is above the Nyquist rate {0.5 / v[step_key]:g} Hz of {what} it is "
+                          f"discretised at ({k(step_key, 's')})")  # fmt: skip
+    duration = v["simulation.duration_s"]
+    if duration < ctrl:
+        k = _Said(v, flat, where, "simulation.duration_s", "simulation.control_dt_s")
+        raise k.error(f"{k('simulation.duration_s', 's')} is shorter than one control period "
+                      f"({k('simulation.control_dt_s', 's')})")  # fmt: skip
+    steps = round(duration / ctrl)
+    for key in ("sensors.position_delay_steps", "sensors.force_delay_steps", "actuators.delay_steps",
+                "actuators.known_delay_steps"):  # fmt: skip
         if v[key] >= steps:  # the run would end before a delayed sample or torque arrived
-            w = _where(flat, key, where)
-            raise InputError(
-                f"{w}: {key}: {v[key]} control periods ({v[key] * ctrl:g} s) is as long as the whole run "
-                f"(simulation.duration_s = {v['simulation.duration_s']:g} s)"
-            )
+            k = _Said(v, flat, where, key, "simulation.duration_s")
+            raise k.error(f"{k(key, 'control periods')} ({v[key] * ctrl:g} s) is as long as the whole run "
+                          f"({k('simulation.duration_s', 's')})")  # fmt: skip
     if v["simulation.record_every"] > steps:
-        w = _where(flat, "simulation.record_every", where)
-        raise InputError(
-            f"{w}: simulation.record_every: {v['simulation.record_every']} control steps is more than the run's "
-            f"{steps} (simulation.duration_s / simulation.control_dt_s): nothing between its ends would be recorded"
+        k = _Said(v, flat, where, "simulation.record_every", "simulation.duration_s", "simulation.control_dt_s")
+        raise k.error(
+            f"{k('simulation.record_every', 'control steps')} is more than the run's {steps} "
+            f"({k('simulation.duration_s', 's')} / {k('simulation.control_dt_s', 's')}): nothing between its ends "
+            "would be recorded"
         )
-    if v["simulation.contact_loss_fails"] and v["simulation.contact_loss_limit_s"] >= v["simulation.duration_s"]:
-        w = _where(flat, "simulation.contact_loss_limit_s", where)
-        raise InputError(
-            f"{w}: simulation.contact_loss_limit_s: {v['simulation.contact_loss_limit_s']:g} s is as long as the "
-            f"run (simulation.duration_s = {v['simulation.duration_s']:g} s): contact_loss_fails could never end it"
-        )
-    window_steps = round((v["simulation.duration_s"] - v["simulation.t_eval_s"]) / ctrl) + 1
+    if v["simulation.contact_loss_fails"] and v["simulation.contact_loss_limit_s"] >= duration:
+        k = _Said(v, flat, where, "simulation.contact_loss_limit_s", "simulation.duration_s",
+                  "simulation.contact_loss_fails")  # fmt: skip
+        raise k.error(f"{k('simulation.contact_loss_limit_s', 's')} is as long as the run "
+                      f"({k('simulation.duration_s', 's')}): contact_loss_fails could never end it")  # fmt: skip
+    window_steps = round((duration - v["simulation.t_eval_s"]) / ctrl) + 1
     if window_steps < MIN_WINDOW_STEPS:  # the metrics' rule (mjforce.engine.metrics), said before the run
-        w = _where(flat, "simulation.t_eval_s", where)
+        k = _Said(v, flat, where, "simulation.t_eval_s", "simulation.duration_s", "simulation.control_dt_s")
         held = "no control step" if window_steps <= 0 else f"{window_steps} control step" + "s" * (window_steps > 1)
         notes.append(
-            f"{w}: simulation.t_eval_s: the window from {v['simulation.t_eval_s']:g} s to the end of the run "
-            f"({v['simulation.duration_s']:g} s) holds {held}, fewer than {MIN_WINDOW_STEPS}: "
+            f"{k.lead}: the metrics' window from {k('simulation.t_eval_s', 's')} to the end of the run "
+            f"({k('simulation.duration_s', 's')}) holds {held}, fewer than {MIN_WINDOW_STEPS}: "
             "the metrics cover the whole run"
         )
     if v["force.profile"] == "table":
         pts = v["force.table"]
-        w = _where(flat, "force.table", where)
+        w = f"{_where(flat, 'force.table', where)}: force.table"
         if len(pts) < 1:
-            raise InputError(f"{w}: force.table: the table profile needs at least one [t_s, force_N] point")
+            raise InputError(f"{w}: the table profile needs at least one [t_s, force_N] point")
         if any(b[0] <= a[0] for a, b in itertools.pairwise(pts)):
-            raise InputError(f"{w}: force.table: times must increase")
+            raise InputError(f"{w}: times must increase")
         if any(p[1] < 0 for p in pts):
-            raise InputError(f"{w}: force.table: forces must be >= 0")
+            raise InputError(f"{w}: forces must be >= 0")
     if v["controller.force_source"] == "sensor" and not v["sensors.force_sensor"]:
-        w = _where(flat, "controller.force_source", where)
-        raise InputError(f"{w}: controller.force_source: 'sensor' but sensors.force_sensor is false")
+        k = _Said(v, flat, where, "controller.force_source", "sensors.force_sensor")
+        raise k.error(f"{k('controller.force_source')} but {k('sensors.force_sensor')}")
     if v["task.kind"] == "free" and v["controller.normal_source"] == "surface" and v["controller.name"] == "hybrid":
-        w = _where(flat, "task.kind", where)
-        raise InputError(f"{w}: task.kind: a free-motion task has no contact for the hybrid controller")
+        k = _Said(v, flat, where, "task.kind", "controller.name", "controller.normal_source")
+        raise k.error(f"{k('task.kind')} has no contact for {k('controller.name')} (its normal from "
+                      f"{k('controller.normal_source')})")  # fmt: skip
     return notes

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from mjforce.engine.config import FORCE_SOURCES, LOOPS, NORMAL_SOURCES
+from mjforce.engine.config import FORCE_PROJECTIONS, FORCE_SOURCES, LOOPS, NORMAL_SOURCES
 from mjforce.instruments.sensors import NOISES
 from mjforce.world.contact import CONES
 
@@ -192,6 +192,9 @@ SCHEMA: dict[str, Field] = {
     "actuators.torque_resolution_Nm": Field("float", 0.0, _nonneg, help="quantization step, N m; 0 = none"),
     "actuators.bandwidth_hz": Field("float", 0.0, _nonneg, help="first-order lag of the torque, Hz; 0 = none"),
     "actuators.delay_steps": Field("int", 0, _nonneg, help="control periods between computing and applying"),
+    "actuators.known_delay_steps": Field(
+        "int", 0, _nonneg, help="the delay the estimators are told of (the torque commanded this many periods back)"
+    ),
     "estimator.name": Field("str", None, required=True, help="an installed estimator"),
     "estimator.params": Field("table", {}, help="the estimator's Config fields"),
     "observer.name": Field("str", None, help="an installed estimator run after the first, given its velocity"),
@@ -200,8 +203,14 @@ SCHEMA: dict[str, Field] = {
     "controller.params": Field("table", {}, help="the controller's Config fields"),
     "controller.force_source": Field("str", "sensor", _one_of(*FORCE_SOURCES)),
     "controller.normal_source": Field("str", "surface", _one_of(*NORMAL_SOURCES)),
-    "outputs.figures": Field("bool", True),
-    "outputs.csv": Field("bool", True),
+    "controller.force_projection": Field(
+        "str",
+        "norm",
+        _one_of(*FORCE_PROJECTIONS),
+        help="an estimated force as the controller gets it: its norm (eq. 19) or its part along the normal used",
+    ),
+    "outputs.figures": Field("bool", True, help="the run's figures (figures/*.png)"),
+    "outputs.csv": Field("bool", False, help="timeseries.csv beside timeseries.parquet (the same columns as text)"),
 }
 
 

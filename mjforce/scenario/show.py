@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from pathlib import Path
 from typing import Any
 
 from mjforce.plugins import registry
@@ -61,13 +62,13 @@ def scenario_toml(sc: Scenario) -> str:
     for key, field in SCHEMA.items():
         if key in skip or key == "name" or key.endswith(".params"):
             continue
-        value = sc[key]
+        value, note = sc[key], field.help
         if key == "model.file" and value is not None:
-            value = str(sc.model_path())  # found from anywhere the copy is saved
+            value, note = _model_file(sc)
         head, _, rest = key.partition(".")
         line = f"# {rest or head} = (unset)" if value is None else f"{rest or head} = {_literal(_plain(value))}"
-        if field.help:
-            line += f"  # {field.help}"
+        if note:
+            line += f"  # {note}"
         (sections.setdefault(head, []) if rest else top).append(line)
     out = [f"# mjforce show {sc.name}: every key, defaults filled in ({sc.source or 'built in'})", *top, ""]
     for head in sorted(sections, key=lambda h: _ORDER.index(h) if h in _ORDER else len(_ORDER)):
@@ -75,6 +76,17 @@ def scenario_toml(sc: Scenario) -> str:
         if head in _PLUGINS and sc[f"{head}.name"] is not None:  # (a scenario without an observer)
             out += [f"[{head}.params]", *_plugin_params(head, sc), ""]
     return "\n".join(out)
+
+
+def _model_file(sc: Scenario) -> tuple[str, str]:
+    """model.file as the copy writes it, so that it is found from wherever the copy is saved, and
+    the comment that says which it is: one of mjforce's models by its name, any other absolute."""
+    from mjforce.world.model import MODELS_DIR
+
+    found = sc.model_path()
+    if found.absolute().parent == Path(MODELS_DIR).absolute():
+        return found.name, "MJCF file: mjforce's models/ holds it (a file of that name beside this one comes first)"
+    return str(found.absolute()), "MJCF file, its absolute path (the original gave it relative to its own file)"
 
 
 def _plain(v: Any) -> Any:

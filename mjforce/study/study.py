@@ -276,13 +276,14 @@ def load(name_or_path: str) -> Study:
         values = {a.key: v for a, v in zip(axes, combo, strict=True)}
         keys = {k: v for k, v in values.items() if k != SCENARIO_AXIS}
         overrides = [*base, *(f"{k}={_literal(v)}" for k, v in keys.items()), f"seed={seed}"]
+        origin = f"{path}: point {len(points)}"  # what the point's warnings blame: the study, not --set
         try:
-            sc = scenarios.load(locate(path, values.get(SCENARIO_AXIS, names[0])), overrides)
+            sc = scenarios.load(locate(path, values.get(SCENARIO_AXIS, names[0])), overrides, origin)
             build(sc)  # the model and the plugins' parameters, checked like a run's
         except InputError as e:
             axis = next((k for k in values if k in str(e)), None)
             at = f"axes.{axis} = {values[axis]!r}: " if axis else ""
-            raise InputError(f"{path}: {at}{str(e).replace('--set: ', '')}") from None
+            raise InputError(f"{path}: {at}{str(e).replace(f'{origin}: ', '')}") from None
         points.append(Point(len(points), values, seed, sc))
     if not points:
         raise InputError(f"{path}: axes: the study has no points")

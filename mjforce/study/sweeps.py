@@ -3,7 +3,7 @@
     study.toml     the study as run, every point listed
     results.csv    one row per point: index, axis values, seed, status, every scalar metric,
                    wall time (rebuilt from the points' folders, so it survives a crash)
-    points/point-NNNN/   each point's metrics.json and scenario.json (timeseries.npz
+    points/point-NNNN/   each point's metrics.json and scenario.json (timeseries.parquet
                    with --keep-series)
     figures/       each main metric against one axis, or a heat map over two
 
@@ -62,7 +62,7 @@ def _run_point(folder: str, scenario: Any, keep_series: bool) -> dict[str, Any]:
     values["outputs.csv"] = False
     sc = dataclasses.replace(scenario, values=values)
     t0 = time.perf_counter()
-    o = run_scenario(sc, Path(folder), force=True, series=keep_series)
+    o = run_scenario(sc, Path(folder), force=True, series=keep_series)  # nothing of a first try is left
     # the whole point (model build, run, outputs) beside the run's own wall time
     wall = time.perf_counter() - t0
     write_json({**o.metrics, "point_wall_s": wall}, Path(folder) / "metrics.json")
@@ -326,20 +326,39 @@ def write_study(study: Study, path: Path) -> None:
     os.replace(tmp, path)
 
 
+#: the first Ray that authenticates every caller of every cluster by default (a token, Ray's
+#: "token authentication", on by default for local instances from 2.59 and for all from 2.61)
+RAY_WITH_TOKENS = (2, 61)
+
+
 def connect_ray(address: str) -> None:
     """Join the Ray cluster at ``address`` ("auto", "local" for a Ray started here, or a head
-    node's address); InputError if Ray is missing or no cluster answers."""
+    node's address); InputError if Ray is missing or no cluster answers.
+
+    A Ray started here ("local") requires its token of every caller (``RAY_AUTH_MODE=token``; Ray
+    writes the token to ~/.ray/auth_token, readable by this user only) and runs no dashboard,
+    so no job-submission endpoint: Ray's own gRPC servers listen on every interface whatever
+    node address they are given (Ray 2.61, measured), so the token is what keeps the network
+    out (docs/results.md, "Studies on Ray"). A Ray older than ``RAY_WITH_TOKENS`` is refused."""
     from mjforce.errors import InputError
 
     try:
         import ray
     except ImportError:
         raise InputError("--ray: Ray is not installed (pip install 'mjforce[ray]')") from None
+    version = tuple(int(x) for x in ray.__version__.split(".")[:2] if x.isdigit())
+    if version < RAY_WITH_TOKENS:
+        need = ".".join(map(str, RAY_WITH_TOKENS))
+        raise InputError(f"--ray: Ray {ray.__version__} does not authenticate its callers by default; its servers "
+                         f"would take work from anyone who reaches them (pip install 'ray>={need}')")  # fmt: skip
     if ray.is_initialized():
         return
     try:
-        # "local": a Ray instance of this machine's own (Ray binds it to the machine's own address)
-        ray.init(address=None if address == "local" else address, log_to_driver=False)
+        if address == "local":
+            os.environ["RAY_AUTH_MODE"] = "token"  # the instance and its processes: callers need the token
+            ray.init(address=None, log_to_driver=False, include_dashboard=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
     except (ConnectionError, RuntimeError, ValueError) as e:
         raise InputError(f"--ray: {address}: no Ray cluster to join ({str(e).splitlines()[0]})") from None
 
@@ -387,7 +406,7 @@ def prepare(study: Study, out: Path, resume: bool, force: bool) -> tuple[list[in
 
     if out.exists() and not (resume or force):
         raise InputError(f"{out}: output folder already exists (resume to finish it, force to overwrite)")
-    prepare_folder(out, True)
+    prepare_folder(out, force, resume)  # --force: nothing of an earlier study stays; --resume: kept
     write_study(study, out / "study.toml")
     done = done_points(study, out) if resume else set()
     return [p.index for p in study.points if p.index not in done], len(done)
@@ -418,7 +437,8 @@ def finish(study: Study, out: Path) -> tuple[list[dict[str, Any]], Any]:
         others = [a for a in axes if a != SCENARIO_AXIS]
         for name in next(a.values for a in study.axes if a.key == SCENARIO_AXIS):
             mine = [r for r in rows if r[SCENARIO_AXIS] == name]
-            study_figures(mine, others, metrics, out / "figures" / Path(name).stem, overlay, name)
+            own = theory.overlays.get(name, overlay) if theory is not None else overlay  # its own lines, if any
+            study_figures(mine, others, metrics, out / "figures" / Path(name).stem, own, name)
     else:
         study_figures(rows, axes, metrics, out / "figures", overlay)
     return rows, theory

@@ -6,9 +6,10 @@ extra metrics to plot, and predicted-against-measured pairs for a scatter figure
 
 - ``gpi-stability`` (mjforce.study.stability): the GPI loop's critical Lambda and damping lines.
 - ``contact-lift`` (mjforce.world.contact): along the plan, the largest lift ratio
-  rho = mu b_f |v_t| / ((1 - d)/d A^ f_n) of the point's contact, the friction at which it
-  reaches 1 (with the point's contact and with MuJoCo's default friction damping), and
-  atan(mu), the tilt of the sliding contact force that the paper's gradient estimate follows.
+  rho = mu b_f |v_t| / ((1 - d)/d A^ f_n) of the point's contact (b_f its friction rows' damping:
+  its own with the elliptic cone, the normal row's with the pyramidal one), the friction at which
+  it reaches 1, drawn per scenario where it applies, and atan(mu), the tilt of the sliding
+  contact force that the paper's gradient estimate follows.
 - ``model-error`` (mjforce.world.model_error): the GPI force estimate's static bias
   -n . J^-T (g_truth - g_model), averaged over the plan, against the measured mean.
 - ``surface-error`` (mjforce.world.surface_error): the planned path's RMS distance from the true
@@ -39,6 +40,7 @@ class Theory:
         table: the rows of theory.csv.
         overlay: for the figures: {"axis": key, "lines": {label: {other axis value: position}},
             "curves": {metric: {label: (xs, ys)}}} (mjforce.outputs.figures.study_figures).
+        overlays: per scenario (a study of several), that scenario's overlay.
         metrics: metrics to plot beside the study's main ones.
         pairs: (title, x label, y label, [(predicted, measured, label)]) for a scatter figure.
     """
@@ -47,6 +49,8 @@ class Theory:
     overlay: dict[str, Any] | None = None
     metrics: tuple[str, ...] = ()
     pairs: list[tuple[str, str, str, list[tuple[float, float, str]]]] = field(default_factory=list)
+    #: a study of several scenarios: each one's overlay for its own figures, where it differs
+    overlays: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def _window(sim: Simulation, step_s: float = 0.01) -> np.ndarray:
@@ -65,15 +69,32 @@ def _label(p: Any) -> str:
     return ", ".join(f"{k}={v}" if k != SCENARIO_AXIS else str(v) for k, v in p.values.items())
 
 
+def _friction_damping(mj: Any, pair: int, cone: str, b_f: float, d: float) -> float | None:
+    """The friction rows' damping b_f a point's contact has, 1/s: its own (``contact.
+    friction_damping_per_s``) with the elliptic cone; with the pyramidal cone, whose edges mix
+    the normal row's reference into friction, the normal row's b = 2 / (d t_c), d the impedance
+    with friction and t_c the row's time constant (at least 2 dt); None where that row is a set
+    stiffness (no time constant)."""
+    if cone == "elliptic":
+        return b_f
+    timeconst = float(mj.pair_solref[pair, 0])
+    if timeconst <= 0:
+        return None
+    return 2.0 / (d * max(timeconst, 2.0 * mj.opt.timestep))
+
+
 def contact_lift(study: Study, rows: list[dict]) -> Theory:
+    """The friction at which each point's contact lifts off along its plan (rho = 1), one line per
+    scenario (and per value of a second axis) where the points' contacts give it, and atan(mu)."""
     from mjforce.scenario.build import build, contact_model
+    from mjforce.study.study import SCENARIO_AXIS
     from mjforce.world import contact
 
-    table, lines, mus = [], {}, set()
-    lift_own, lift_default = (
-        "predicted lift-off, this contact (rho = 1)",
-        "predicted lift-off, MuJoCo's friction damping",
-    )
+    table, mus = [], set()
+    lift = "predicted lift-off (rho = 1)"
+    # a second axis besides friction (and the scenarios, which get figures of their own): a line per value
+    others = [a.key for a in study.axes if len(a.values) > 1 and a.key not in ("surface.friction", SCENARIO_AXIS)]
+    by_scenario: dict[Any, dict[Any, float]] = {}
     for p in study.points:
         sim = build(p.scenario)
         cm = contact_model(p.scenario)
@@ -83,40 +104,46 @@ def contact_lift(study: Study, rows: list[dict]) -> Theory:
         speed = np.array(
             [np.linalg.norm(dyn.tip_jacobian(q)[: sim.dim] @ v) for q, v in zip(ref.qd, ref.qd_dot, strict=True)]
         )
-        # the impedance with friction (a frictionless point keeps the model's, but its line is
+        pair = contact.pair_of(mj, sim.robot.surface_geom, sim.robot.tip_geom)
+        # the impedance with friction (a frictionless point keeps the model's, but its value is
         # where friction would lift this contact)
         d = cm.impedance if cm.impedance is not None else contact.FRICTION_IMPEDANCE
+        b_f = _friction_damping(mj, pair, cm.cone, cm.friction_damping_per_s, d)
         a_hat = float(mj.body_invweight0[int(mj.site_bodyid[site]), 0])
         mu = float(p.scenario["surface.friction"])
         mus.add(mu)
         # rho is linear in mu: its largest value along the plan per unit of friction
-        per_mu = max(
-            contact.lift_ratio(1.0, cm.friction_damping_per_s, v, d, a_hat, f)
-            for v, f in zip(speed, ref.force_N, strict=True)
+        per_mu = (
+            max(contact.lift_ratio(1.0, b_f, v, d, a_hat, f) for v, f in zip(speed, ref.force_N, strict=True))
+            if b_f is not None
+            else math.nan
         )
-        # MuJoCo's own friction damping: the normal row's b = 2 / (d t_c), t_c = 2 dt, d = 0.99
-        b_default = 2.0 / (0.99 * 2.0 * mj.opt.timestep)
-        per_mu_default = max(
-            contact.lift_ratio(1.0, b_default, v, 0.99, a_hat, f) for v, f in zip(speed, ref.force_N, strict=True)
-        )
-        row = {"point": p.index, "case": _label(p), "friction": mu, "predicted_max_rho": mu * per_mu,
-               "predicted_lift": bool(mu * per_mu > 1.0),
+        row = {"point": p.index, "case": _label(p), "friction": mu, "friction_damping_per_s": b_f,
+               "predicted_lift_friction": 1.0 / per_mu if per_mu > 0 else math.inf,
+               "predicted_max_rho": mu * per_mu, "predicted_lift": bool(mu * per_mu > 1.0),
                "predicted_tilt_deg": math.degrees(math.atan(mu))}  # fmt: skip
         got = _row(rows, p.index)
         if got is not None:
             row["simulated_contact_lost_s"] = got.get("contact_lost_s")
             row["simulated_rms_normal_estimate_error_deg"] = got.get("rms_normal_estimate_error_deg")
         table.append(row)
-        lines.setdefault(lift_own, {None: 1.0 / per_mu})
-        lines.setdefault(lift_default, {None: 1.0 / per_mu_default})
+        if math.isfinite(per_mu) and per_mu > 0:  # a line only where the theory applies to the point
+            at = p.values.get(others[0]) if len(others) == 1 else None
+            by_scenario.setdefault(p.values.get(SCENARIO_AXIS), {}).setdefault(at, 1.0 / per_mu)
     xs = np.linspace(0.0, max(mus), 50)
     curves = {
         "rms_normal_estimate_error_deg": {
             "atan(mu): the sliding force's tilt (eq. 20 follows it)": (xs, np.degrees(np.arctan(xs)))
         }
     }
-    overlay = {"axis": "surface.friction", "lines": lines, "curves": curves}
-    return Theory(table, overlay, ("rms_normal_estimate_error_deg", "rms_tangential_position_error_m"))
+
+    def overlay(lines: dict[Any, float] | None) -> dict[str, Any]:
+        return {"axis": "surface.friction", "lines": {lift: lines} if lines else {}, "curves": curves}
+
+    first = next(iter(by_scenario.values()), None)
+    per = {name: overlay(lines) for name, lines in by_scenario.items() if name is not None}
+    metrics = ("rms_normal_estimate_error_deg", "rms_tangential_position_error_m")
+    return Theory(table, overlay(first if not per else None), metrics, overlays=per)
 
 
 def model_error_bias(study: Study, rows: list[dict]) -> Theory:

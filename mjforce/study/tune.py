@@ -91,7 +91,7 @@ class Space:
         from mjforce.scenario import scenario as scenarios
 
         given = {**self.fixed, **values, **(extra or {})}
-        return scenarios.load(self.scenario, [f"{k}={_literal(v)}" for k, v in given.items()])
+        return scenarios.load(self.scenario, [f"{k}={_literal(v)}" for k, v in given.items()], str(self.source))
 
 
 def _number(path: Path, key: str, v: Any, *, whole: bool = False, low: float | None = None) -> Any:
@@ -179,7 +179,7 @@ def load(path_like: str | Path, trials: int | None = None) -> Space:
         try:
             build(space.scenario_for(values, extra))
         except InputError as e:
-            raise InputError(f"{path}: {where}: {str(e).replace('--set: ', '')}") from None
+            raise InputError(f"{path}: {where}: {str(e).replace(f'{space.source}: ', '')}") from None
     return space
 
 
@@ -234,6 +234,14 @@ class _Batch:
     points: dict[int, Point]
 
 
+def check_folder(out: Path, resume: bool, force: bool) -> None:
+    """InputError unless ``out`` can take this tuning: new, or --resume with its study.db, or --force."""
+    if out.exists() and not (resume or force) and not (out.is_dir() and not any(out.iterdir())):
+        raise InputError(f"{out}: output folder already exists (--resume to go on, --force to overwrite)")
+    if resume and not (out / "study.db").is_file():
+        raise InputError(f"{out}: --resume: no study.db there to resume")
+
+
 def tune(
     space: Space,
     out: Path,
@@ -255,13 +263,8 @@ def tune(
     from mjforce.study import sweeps
 
     db = out / "study.db"
-    if out.exists() and not (resume or force):
-        raise InputError(f"{out}: output folder already exists (--resume to go on, --force to overwrite)")
-    if resume and not db.is_file():
-        raise InputError(f"{out}: --resume: no study.db there to resume")
-    if force and not resume and db.exists():
-        db.unlink()
-    prepare_folder(out, True)
+    check_folder(out, resume, force)
+    prepare_folder(out, force, resume)  # --force: the earlier study.db and trials go too
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=STUDY_NAME, storage=f"sqlite:///{db}", sampler=_sampler(space),
                                 direction="minimize", load_if_exists=resume)  # fmt: skip
@@ -338,9 +341,14 @@ def finish(space: Space, study: Any, out: Path) -> str:
     if not _complete(study):
         return f"{len(study.trials)} trials, none complete -> {out}"
     best = study.best_trial
-    sc = space.scenario_for(best.params)
+    tuned_keys = ", ".join(f"{k} = {_literal(v)}" for k, v in best.params.items())
+    base = space.scenario_for({})
+    # its own name and description: the scenario's would describe the values it had before tuning
+    about = (f"{base.name} tuned by mjforce tune ({space.source.name}: trial {best.number} of {len(study.trials)}, "
+             f"objective {best.value:.6g}): {tuned_keys}")  # fmt: skip
+    sc = space.scenario_for(best.params, {"name": f"{base.name}-tuned", "description": about})
     head = (f"# mjforce tune {space.source}: trial {best.number} of {len(study.trials)}, objective {best.value:.6g}\n"
-            f"# tuned: " + ", ".join(f"{k} = {_literal(v)}" for k, v in best.params.items()) + "\n")  # fmt: skip
+            f"# tuned: {tuned_keys}\n")  # fmt: skip
     (out / "best.toml").write_text(head + scenario_toml(sc))
     cases = [("tuned", {})] + [(f"validate[{i}]", v) for i, v in enumerate(space.validate)]
     table = []
