@@ -22,7 +22,13 @@ def test_every_entry_is_a_valid_space_under_every_condition(tmp_path: Path, cond
         space.write_text(lb.space_toml(lb.CONDITIONS[condition], entry))
         sp = tune.load(space)
         assert sp.scenario == lb.CONDITIONS[condition].scenario and sp.trials == lb.CONDITIONS[condition].trials
-        assert len(sp.validate) == 1 and sp.require_targets and sp.fixed["estimator.name"] == name.split("+")[0]
+        assert (
+            len(sp.validate) == 1
+            and sp.require_targets
+            and sp.fixed["estimator.name"] == name.split("+")[0].removesuffix("-current")
+        )
+        sample = sp.scenario_for({})["estimator.params"].get("sample")
+        assert sample == ("current" if name.endswith("-current") else None)
 
 
 def test_a_small_leaderboard_is_written_and_read_back(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -36,7 +42,8 @@ def test_a_small_leaderboard_is_written_and_read_back(tmp_path: Path, capsys: py
     assert float(rows[0]["objective_tuned"]) > 0 and float(rows[0]["objective_held_out"]) > 0
     assert rows[0]["trials"] == "2"
     md = (out / "leaderboard.md").read_text()
-    assert "| finite-difference |" in md and "## 1khz" in md and "| entry | 1khz |" in md
+    assert "| finite-difference | current |" in md and "## 1khz" in md and "| entry | sample | 1khz |" in md
+    assert rows[0]["sample"] == "current"  # finite differences use q(t_k)
     trials = out / "1khz" / "finite-difference" / "tune" / "trials.csv"
     before = trials.stat().st_mtime_ns
     capsys.readouterr()

@@ -102,9 +102,15 @@ ENTRIES = {
     for e in (
         Entry("levant", "Levant, explicit (proper)", {"estimator.name": "levant", "estimator.params": {"order": 3}},
               {"estimator.params.lipschitz": {"log": [0.01, 1e8]}}),
+        Entry("levant-current", "Levant, explicit (proper), on the current sample",
+              {"estimator.name": "levant", "estimator.params": {"order": 3, "sample": "current"}},
+              {"estimator.params.lipschitz": {"log": [0.01, 1e8]}}),
         Entry("levant-filtering", "Levant's filtering differentiator", {"estimator.name": "levant-filtering",
               "estimator.params": {"order": 3}}, {"estimator.params.lipschitz": {"log": [0.01, 1e8]},
                                                   "estimator.params.filtering_order": [1, 2, 3]}),
+        Entry("levant-filtering-current", "Levant's filtering differentiator, on the current sample",
+              {"estimator.name": "levant-filtering", "estimator.params": {"order": 3, "sample": "current"}},
+              {"estimator.params.lipschitz": {"log": [0.01, 1e8]}, "estimator.params.filtering_order": [1, 2, 3]}),
         Entry("levant-implicit", "Levant, implicit Euler", {"estimator.name": "levant-implicit",
               "estimator.params": {"order": 3}}, {"estimator.params.lipschitz": {"log": [1.0, 1e8]},
                                                   "estimator.params.filtering_order": [0, 1, 2]}),
@@ -187,6 +193,7 @@ def _row(condition: Condition, entry: Entry, folder: Path, info: dict[str, Any])
     row: dict[str, Any] = {"condition": condition.name, "entry": entry.name}
     for case, tag in (("tuned", "tuned"), ("validate[0]", "held_out")):
         metrics = json.loads((folder / "validate" / case / "metrics.json").read_text())
+        row["sample"] = metrics.get("estimator_sample")  # the estimate at t_k from q(t_k), or only before
         row[f"objective_{tag}"] = float(cases[case]["objective"])
         for key in REPORTED:
             row[f"{key}_{tag}"] = metrics.get(key)
@@ -263,14 +270,15 @@ def summary(rows: list[dict[str, Any]]) -> list[str]:
     def obj(v: float) -> str:
         return "missed" if v > MISSED else f"{v:.3g}"
 
-    out = ["| entry | " + " | ".join(conds) + " |", "|---|" + "---|" * len(conds)]
+    sample = {r["entry"]: r.get("sample") or "?" for r in rows}
+    out = ["| entry | sample | " + " | ".join(conds) + " |", "|---|---|" + "---|" * len(conds)]
     for e in entries:
         cells = []
         for c in conds:
             r = cell.get((c, e))
             text = "-" if r is None else f"{obj(r['objective_tuned'])} / {obj(r['objective_held_out'])}"
             cells.append(f"**{text}**" if r is not None and best[c] == e else text)
-        out.append(f"| {e} | " + " | ".join(cells) + " |")
+        out.append(f"| {e} | {sample[e]} | " + " | ".join(cells) + " |")
     return out
 
 
@@ -286,7 +294,9 @@ def write(rows: list[dict[str, Any]], out: Path) -> None:
     md = ["# mjforce leaderboard", "",
           "Tuned on the condition's path / run on the held-out path (`mjforce leaderboard`; "
           "mjforce/study/leaderboard.py). Objective: RMS force error + 1000 x RMS position error + 0.5 x "
-          "force error peak-to-peak, a trial missing the targets penalised.", "", *summary(rows), ""]  # fmt: skip
+          "force error peak-to-peak, a trial missing the targets penalised. Sample: which position sample the "
+          "velocity estimate at t_k is made with (current: q(t_k); previous: only those before t_k).", "",
+          *summary(rows), ""]  # fmt: skip
     for c in dict.fromkeys(r["condition"] for r in rows):
         cond = CONDITIONS[c]
         md += [f"## {c}: {cond.about} (`{cond.scenario}`)", "",

@@ -37,14 +37,14 @@ where Coulomb friction stops it within 2 ms). The smaller d gives the normal
 row the room to absorb the lift of a stiff friction: (1 - d) / d is 43 times
 0.99's, and rho = 0.17 at mu = 0.3, 2 cm/s and 20 N. The contact stays
 rigid: the normal row still meets a d share of its reference (penetration
-~1e-7 m at 20 N). A frictionless contact has no friction rows and keeps the
+1.0e-7 m at 20 N, measured; tests/test_docs.py). A frictionless contact has no friction rows and keeps the
 model's impedance (0.99): a frictionless run is bit-identical to one before
 these keys existed.
 
 Surface stiffness (``surface.stiffness_N_per_m``): unset, the contact is the
-model's rigid one (MuJoCo's stiffness floor, impedance 0.99: ~1e-8 m of
-penetration at 20 N). Set, it is a spring-damper of K N/m with damping ratio
-zeta on the tip's effective normal mass m = 1 / A_nn at the task's start
+model's rigid one (MuJoCo's stiffness floor, impedance 0.99: 3.3e-9 m of
+penetration at 20 N, 1.0e-8 m at 60 N, measured; tests/test_docs.py). Set, it
+is a spring-damper of K N/m with damping ratio zeta on the tip's effective normal mass m = 1 / A_nn at the task's start
 posture (A_nn = J_n H^-1 J_n^T, exact; it varies along the path, and with it
 the dynamic, not the static, behaviour): MuJoCo's blend
 a = a0 + beta (aref - a0) is made small (beta = 0.01) so that the constraint
