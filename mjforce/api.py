@@ -91,8 +91,9 @@ class Run:
 
 
 def recording_options(recording: Any, out: Path | None) -> RecordingOptions:
-    """The recording ``run`` and ``compare`` write (``Recording``), as options; ValueError for
-    a file without an output folder, or a value of another kind."""
+    """The recording ``run`` and ``compare`` are asked for (True: ``out``/recording.rrd, False, a
+    file's path, or RecordingOptions) as options; ValueError for a file without an output folder,
+    or a value of another kind."""
     from mjforce.outputs.recording import RecordingOptions
 
     if isinstance(recording, RecordingOptions):

@@ -57,9 +57,9 @@ def _validate_model(args: argparse.Namespace) -> int:
 STOP_SIGNALS = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
 #: how a stop signal is said in a run's reason (metrics.json, the summary line)
 SIGNAL_REASONS = {
-    signal.SIGINT: "Ctrl-C (SIGINT)",
-    signal.SIGTERM: "SIGTERM (terminated: a timeout, a job scheduler, kill)",
-    signal.SIGHUP: "SIGHUP (the terminal was closed)",
+    signal.SIGINT: "SIGINT: Ctrl-C",
+    signal.SIGTERM: "SIGTERM: terminated by a timeout, a job scheduler or kill",
+    signal.SIGHUP: "SIGHUP: the terminal was closed",
 }
 
 

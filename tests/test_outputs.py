@@ -119,6 +119,11 @@ def test_read_series_refuses_a_file_mjforce_did_not_write(tmp_path: Path) -> Non
     pq.write_table(pa.table({"x": [1.0, 2.0]}), tmp_path / "other.parquet")
     with pytest.raises(mjforce.InputError, match="not a time series written by mjforce"):
         read_series(tmp_path / "other.parquet")
+    with pytest.raises(mjforce.InputError, match="cannot be read as a time series"):
+        read_series(tmp_path / "nothing-here")
+    (tmp_path / "broken.parquet").write_text("not parquet")
+    with pytest.raises(mjforce.InputError, match="cannot be read as a time series"):
+        read_series(tmp_path / "broken.parquet")
 
 
 def test_csv_is_written_on_request_with_the_parquet_columns(tmp_path: Path) -> None:

@@ -118,7 +118,7 @@ def test_an_interrupted_run_has_no_verdict_and_says_what_its_metrics_cover() -> 
 
     def stop() -> str:  # asked every 50 control steps (5 ms at the paper's rate)
         looks[0] += 1
-        return "SIGTERM (terminated: a timeout, a job scheduler, kill)" if looks[0] > 400 else ""
+        return "SIGTERM: terminated by a timeout, a job scheduler or kill" if looks[0] > 400 else ""
 
     r = api.run("paper-levant", set={"simulation.duration_s": 3.0}, stop=stop)
     m = r.metrics

@@ -166,10 +166,14 @@ def write_series(series: dict[str, np.ndarray], out: Path, csv_too: bool = False
 def read_series(path: str | Path) -> dict[str, np.ndarray]:
     """A run's time series as ``Run.series`` holds them (one array per signal, rows first), from
     its timeseries.parquet or the run folder that holds it."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     p = Path(path)
-    table = pq.read_table(p / SERIES_FILE if p.is_dir() else p)
+    try:
+        table = pq.read_table(p / SERIES_FILE if p.is_dir() else p)
+    except (OSError, pa.ArrowInvalid) as e:
+        raise InputError(f"{p}: cannot be read as a time series ({str(e).splitlines()[0]})") from None
     meta = table.schema.metadata or {}
     if SHAPES_KEY not in meta:
         raise InputError(f"{p}: not a time series written by mjforce (no {SHAPES_KEY.decode()} metadata)")
