@@ -59,10 +59,10 @@ class HybridConfig:
         Kp: the position gain, N m/rad.
         Kv: the velocity gain, N m s/rad.
         Ki: the position integral gain, N m/(rad s).
-        kFi: the force integral gain, m^2/s: DeltaF (N s) through J^_phi^+ (rad/m) to a torque (N m).
-            In a rigid contact that torque changes the force by its own value over J_phi J_phi^T
-            (m^2), so the force integral's pole is kFi / (J_phi J_phi^T) 1/s: it depends on the
-            posture (the paper's 0.5 on its path: 1.9 to 7.1 1/s).
+        kFi: the force integral gain, m^2/s (DeltaF in N s, through J^_phi^+ in rad/m, to a torque
+            in N m). In a rigid contact that torque changes the force by its own value over
+            J_phi J_phi^T (m^2), so the force integral's pole is kFi / (J_phi J_phi^T) 1/s, which
+            depends on the posture (the paper's 0.5 on its path gives 1.9 to 7.1 1/s).
         mu_hat: the surface friction coefficient the feed-forward assumes (0 = none; module docstring).
         friction_speed_m_s: v_eps, the tip speed below which the feed-forward fades out, m/s.
     """

@@ -81,7 +81,7 @@ def test_kfis_unit_and_the_force_integrals_pole_as_hybrid_py_says() -> None:
     so kFi's pole is kFi / (J_phi J_phi^T), 1.9 to 7.1 1/s on the paper's path at kFi = 0.5."""
     doc = " ".join((HybridConfig.__doc__ or "").split())
     assert "kFi: the force integral gain, m^2/s" in doc
-    low, high = _number(r"path: (\S+) to", doc), _number(r"path: \S+ to (\S+) 1/s", doc)
+    low, high = _number(r"path gives (\S+) to", doc), _number(r"path gives \S+ to (\S+) 1/s", doc)
     sim = mjforce.build(mjforce.load("paper-gpi"))
     dyn, surf = sim.robot.dynamics, sim.surface
     poles = []
