@@ -212,7 +212,7 @@ def _status_code(status: str) -> int:
     return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
 
 
-def verdict(m: dict) -> str:
+def _verdict(m: dict) -> str:
     """The summary line's verdict: whether the run meets its targets, or, stopped before its end,
     that it has no verdict and what its metrics say over the part it ran."""
     if m.get("targets_so_far") is not None:
@@ -235,7 +235,7 @@ def _summary(o) -> str:
         f"{o.scenario.name}: {m['status']}"
         + (f" ({m['reason']})" if m.get("reason") else "")
         + (f", BUT CONTACT LOST: {m['contact_lost_s']:.3f} s out of contact (more than {limit:g} s)" * lost)
-        + verdict(m)
+        + _verdict(m)
         + f"; position RMS {f('rms_position_error_m', 1e3, '{:.3f}', 'mm')}"
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
         + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"

@@ -207,7 +207,7 @@ def plugin_error(sc: Scenario, kind: str, cls: type, e: Exception) -> InputError
     fields = {f.name for f in dataclasses.fields(cls.Config)}
     name = unknown.group(1) if unknown else first if first in fields else ""
     key = f"{kind}.params.{name}" if name else f"{kind}.params"
-    return InputError(f"{sc.where(key) if name else sc.where(f'{kind}.params')}: {key}: {msg}")
+    return InputError(f"{sc.where(key)}: {key}: {msg}")
 
 
 def _drop_params_of_replaced_plugin(
