@@ -50,10 +50,11 @@ def _overrides(set_: Overrides) -> list[str]:
 
 
 def load(name_or_path: str | Path, set: Overrides = None) -> Scenario:
-    """A checked scenario: a built-in name or a .toml file, with overrides."""
+    """A checked scenario: a built-in name or a .toml file, with overrides. Messages about an
+    override name it as given: "set" for a dict, "--set" for the CLI's "key=value" strings."""
     from mjforce.scenario import scenario
 
-    return scenario.load(str(name_or_path), _overrides(set))
+    return scenario.load(str(name_or_path), _overrides(set), "set" if isinstance(set, Mapping) else "--set")
 
 
 @dataclass
@@ -144,7 +145,7 @@ def run(
     run's time to go; ``recorder`` (with ``out``) a Rerun recording of the caller's
     (``mjforce.outputs.recording.Recorder``) the run is logged into, in place of its own;
     ``simulation`` the scenario already built (``check``), not built again."""
-    from mjforce.outputs.files import prepare_folder, run_metrics, run_scenario
+    from mjforce.outputs.files import note_written, prepare_folder, run_metrics, run_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load(scenario, set)
     sim = build(sc) if simulation is None else simulation
@@ -168,6 +169,7 @@ def run(
         o = run_scenario(sc, folder, progress=progress, stop=stop, recorder=recorder, sim=sim, say=say, prepared=True)
     finally:
         problem = own.close() if own is not None else ""
+        note_written(folder)
     warnings = [*o.metrics["warnings"], *([problem] if problem else [])]
     return Run(sc, o.metrics["status"], o.metrics, o.result.series, warnings, folder, o)
 
@@ -227,7 +229,7 @@ def compare(
     and the comparison figures beside them, and one Rerun recording of them all
     (``out``/recording.rrd, or as ``recording`` says, as in ``run``). ``progress`` and ``stop``
     as in ``run``; once ``stop()`` says so, the scenarios not yet run are left out."""
-    from mjforce.outputs.files import prepare_folder, write_comparison
+    from mjforce.outputs.files import NOT_RUN, note_written, prepare_folder, write_comparison
 
     checked = check(scenarios, set)
     recorder = None
@@ -237,10 +239,13 @@ def compare(
         recorder = recorder_for(options, checked)
     runs: dict[str, Run] = {}
     problem = ""
+    reason = ""  # why the scenarios not run were not: the table says so
     try:
         for sc, sim in checked:
-            if stop is not None and stop():
-                break
+            if not reason and stop is not None and (asked := stop()):
+                reason = asked if isinstance(asked, str) else "stop() asked for it"
+            if reason:
+                continue
             folder = None if out is None else Path(out) / sc.name
             runs[sc.name] = run(sc, folder, force=True, recording=False, progress=progress, stop=stop,
                                 recorder=recorder, simulation=sim)  # fmt: skip
@@ -250,7 +255,10 @@ def compare(
     if problem and runs:
         next(reversed(runs.values())).warnings.append(problem)
     if out is not None:
-        write_comparison({n: r.outcome for n, r in runs.items()}, Path(out), checked[0][0]["simulation.t_eval_s"])
+        table = {sc.name: runs[sc.name].outcome if sc.name in runs else dict(NOT_RUN, reason=f"stopped before it "
+                 f"began ({reason})") for sc, _ in checked}  # fmt: skip
+        write_comparison(table, Path(out))
+        note_written(Path(out))
     return runs
 
 

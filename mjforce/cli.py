@@ -280,7 +280,7 @@ PAPER = ("paper-gpi", "paper-levant")
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from mjforce import api
-    from mjforce.outputs.files import prepare_folder, write_comparison
+    from mjforce.outputs.files import NOT_RUN, note_written, prepare_folder, write_comparison
     from mjforce.scenario import budget
 
     names = [n for arg in args.scenarios for n in (PAPER if arg == "paper" else (arg,))]
@@ -298,8 +298,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         recorder = api.recorder_for(_recording(args, out), checked)
         try:
             for sc, sim in zip(scenarios, sims, strict=True):
-                if interrupt():
-                    break
+                if interrupt():  # the rest are not run: the table and the console say so
+                    outcomes[sc.name] = dict(NOT_RUN, reason=f"stopped before it began ({interrupt()})")
+                    print(f"mjforce: {sc.name}: not run ({interrupt()})", file=sys.stderr)
+                    continue
                 try:
                     o = _run_one(sc, sim, out / sc.name, args.quiet, interrupt, True, recorder=recorder)
                 except Exception as e:  # one failing scheme does not stop the others
@@ -317,10 +319,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         finally:
             if recorder is not None and (problem := recorder.close()):
                 print(f"mjforce: warning: {problem}", file=sys.stderr)
-    md = write_comparison(outcomes, out, scenarios[0]["simulation.t_eval_s"])
+    md = write_comparison(outcomes, out)
+    note_written(out)
     print()
     print(md, end="")
-    print(f"\nwritten: {out / 'comparison.md'}, {out / 'comparison.csv'}, {out / 'figures'}")
+    figures = f", {out / 'figures'}" if (out / "figures").is_dir() else ""
+    print(f"\nwritten: {out / 'comparison.md'}, {out / 'comparison.csv'}{figures}")
     return interrupt.code(code)
 
 
@@ -568,7 +572,11 @@ def _add_worker_flags(p: argparse.ArgumentParser) -> None:
     """Where sweep's points and tune's trials run: local workers, or a Ray cluster."""
     p.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
     p.add_argument(
-        "--ray", nargs="?", const="auto", metavar="ADDRESS", help="run on a Ray cluster ('auto' or an address)"
+        "--ray",
+        nargs="?",
+        const="auto",
+        metavar="ADDRESS",
+        help="run on a Ray cluster ('auto', a head node's address, or 'local': a Ray instance started here)",
     )
 
 

@@ -55,11 +55,15 @@ def test_files_larger_than_the_free_disk_are_refused(
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1, err
     assert str(out) in err and "timeseries.parquet" in err and "2 MB is free" in err
+    assert "outputs.csv" not in err and "outputs.figures" not in err  # both off here: not said to help
     assert not out.exists()
     code = main(["run", "paper-levant", "--out", str(out), "--set", "simulation.duration_s=10",
                  "--set", "outputs.csv=true", *QUIET])  # fmt: skip
     err = capsys.readouterr().err.strip()
     assert code == 2 and "timeseries.csv" in err and "outputs.csv = false" in err, err
+    code = main(["run", "paper-levant", "--out", str(out), "--set", "simulation.duration_s=10", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "outputs.figures = false" in err, err  # figures on: their 5 MB could go
     # without the CSV and the recording the same run fits
     code = main(["run", "paper-levant", "--out", str(out), "--set", "simulation.duration_s=0.5",
                  "--set", "outputs.csv=false", "--no-rrd", *QUIET])  # fmt: skip

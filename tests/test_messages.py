@@ -22,13 +22,13 @@ SHORT = ["--set", "simulation.duration_s=0.2", "--set", "simulation.t_eval_s=0.1
     [
         (
             {"estimator.params.Lamda": 50.0},
-            r"--set: estimator\.params\.Lamda: unknown parameter 'Lamda' \(did you mean",
+            r"^set: estimator\.params\.Lamda: unknown parameter 'Lamda' \(did you mean",
         ),
-        ({"estimator.params.Lambda": -1.0}, r"--set: estimator\.params\.Lambda: Lambda must be positive"),
-        ({"controller.params.kfi": 1.0}, r"--set: controller\.params\.kfi: unknown parameter"),
+        ({"estimator.params.Lambda": -1.0}, r"^set: estimator\.params\.Lambda: Lambda must be positive"),
+        (["controller.params.kfi=1.0"], r"^--set: controller\.params\.kfi: unknown parameter"),  # the CLI's strings
     ],
 )
-def test_a_plugin_parameter_is_checked_when_the_scenario_is_loaded(sets: dict, message: str) -> None:
+def test_a_plugin_parameter_is_checked_when_the_scenario_is_loaded(sets: dict | list, message: str) -> None:
     with pytest.raises(mjforce.InputError, match=message):
         mjforce.load("paper-gpi", set=sets)
 

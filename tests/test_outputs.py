@@ -34,9 +34,42 @@ def test_a_forced_rerun_leaves_nothing_of_the_earlier_run(tmp_path: Path) -> Non
     (out / "notes.txt").write_text("mine")
     assert main(["run", "paper-gpi", "--out", str(out), "--force", "--no-rrd", *SHORT,
                  *_sets("outputs.figures=false")]) == 0  # fmt: skip
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt", "scenario.json", "timeseries.parquet"]
+    names = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))  # the folder's manifest aside
+    assert names == ["metrics.json", "notes.txt", "scenario.json", "timeseries.parquet"]
     m = json.loads((out / "metrics.json").read_text())
     assert m["scenario"] == "paper-gpi" and m["outputs"] == "complete"
+
+
+def test_force_removes_only_what_mjforce_wrote(tmp_path: Path) -> None:
+    """--force into a folder mjforce never wrote: nothing of it goes, whatever its names (a user's
+    figures/, results.csv, an earlier run kept in a subfolder); into one it wrote, only that."""
+    out = tmp_path / "mine"
+    (out / "figures" / "sub").mkdir(parents=True)
+    (out / "figures" / "my_plot.png").write_bytes(b"png")
+    (out / "results.csv").write_text("mine\n")
+    assert main(["run", "paper-levant", "--out", str(out / "kept-run"), *SHORT]) == 0  # an earlier run, kept here
+    before = {p.relative_to(out) for p in out.rglob("*")}
+    assert main(["run", "paper-gpi", "--out", str(out), "--force", "--no-rrd", *SHORT]) == 0
+    after = {p.relative_to(out) for p in out.rglob("*")}
+    assert before <= after  # nothing the folder held is gone
+    assert main(["run", "paper-levant", "--out", str(out), "--force", "--no-rrd", *SHORT,
+                 *_sets("outputs.figures=false")]) == 0  # fmt: skip
+    now = {p.relative_to(out) for p in out.rglob("*")}
+    assert before <= now and not (out / "figures" / "xy_path.png").exists()  # paper-gpi's figures went
+    assert json.loads((out / "metrics.json").read_text())["scenario"] == "paper-levant"
+
+
+def test_force_over_a_folder_written_before_the_manifest(tmp_path: Path) -> None:
+    """A run folder of an earlier version (no manifest): its files and figures go, a user's stay."""
+    out = tmp_path / "old"
+    assert main(["run", "paper-levant", "--out", str(out), *SHORT]) == 0
+    (out / ".mjforce-folder.json").unlink()
+    (out / "timeseries.npz").write_bytes(b"npz")
+    (out / "notes.txt").write_text("mine")
+    assert main(["run", "paper-gpi", "--out", str(out), "--force", "--no-rrd", *SHORT,
+                 *_sets("outputs.figures=false")]) == 0  # fmt: skip
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "metrics.json", "notes.txt", "scenario.json", "timeseries.parquet"]  # fmt: skip
 
 
 def test_a_forced_compare_drops_the_runs_it_does_not_have(tmp_path: Path) -> None:
@@ -102,11 +135,11 @@ def test_the_series_are_written_once_and_read_back_the_same(tmp_path: Path) -> N
     assert frame.height == len(r.series["t_s"]) and np.array_equal(frame["force_N"].to_numpy(), r.series["force_N"])
 
 
-def test_a_long_run_writes_about_a_tenth_of_a_megabyte_per_simulated_second(tmp_path: Path) -> None:
-    """README's figure: paper-levant-1khz, every step recorded, 20 s: the series in under half of
-    the raw float64 bytes that timeseries.npz held, under 0.25 MB per simulated second."""
-    r = mjforce.run("paper-levant-1khz", out=tmp_path / "run", set={"simulation.duration_s": 20.0,
-                    "outputs.figures": False}, recording=False)  # fmt: skip
+def test_a_moving_run_writes_under_a_quarter_megabyte_per_simulated_second(tmp_path: Path) -> None:
+    """README's figure: paper-levant-1khz along a 20 s path, every step recorded: the series in
+    under half of the raw float64 bytes that timeseries.npz held, under 0.25 MB per simulated second."""
+    sets = {"simulation.duration_s": 20.0, "task.tf_s": 20.0, "outputs.figures": False}
+    r = mjforce.run("paper-levant-1khz", out=tmp_path / "run", set=sets, recording=False)
     raw = sum(a.nbytes for a in r.series.values())
     size = (tmp_path / "run" / "timeseries.parquet").stat().st_size
     assert size < 0.5 * raw and size / 20.0 < 0.25e6, (size, raw)
@@ -119,7 +152,7 @@ def test_read_series_refuses_a_file_mjforce_did_not_write(tmp_path: Path) -> Non
     pq.write_table(pa.table({"x": [1.0, 2.0]}), tmp_path / "other.parquet")
     with pytest.raises(mjforce.InputError, match="not a time series written by mjforce"):
         read_series(tmp_path / "other.parquet")
-    with pytest.raises(mjforce.InputError, match="cannot be read as a time series"):
+    with pytest.raises(mjforce.InputError, match="nothing-here: no such file or folder"):
         read_series(tmp_path / "nothing-here")
     (tmp_path / "broken.parquet").write_text("not parquet")
     with pytest.raises(mjforce.InputError, match="cannot be read as a time series"):
@@ -133,3 +166,28 @@ def test_csv_is_written_on_request_with_the_parquet_columns(tmp_path: Path) -> N
     import pyarrow.parquet as pq
 
     assert header == pq.read_schema(out / "timeseries.parquet").names
+
+
+def test_a_stopped_compare_says_which_schemes_it_did_not_run(tmp_path: Path) -> None:
+    asked = [0]
+
+    def stop() -> str:
+        asked[0] += 1
+        return "SIGTERM: terminated by a timeout, a job scheduler or kill" if asked[0] > 3 else ""
+
+    sets = {"simulation.duration_s": 0.2, "outputs.figures": False}
+    runs = mjforce.compare(["paper-levant", "paper-gpi"], out=tmp_path / "cmp", set=sets, stop=stop, recording=False)
+    md = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert list(runs) == ["paper-levant"] and "| status | interrupted | not run |" in md
+    assert not (tmp_path / "cmp" / "figures").exists()  # outputs.figures = false holds for the compare's too
+
+
+def test_the_comparison_header_says_the_window_its_metrics_cover(tmp_path: Path) -> None:
+    mjforce.compare(
+        ["paper-levant", "paper-gpi"], out=tmp_path / "c", set={"simulation.duration_s": 0.5}, recording=False
+    )
+    md = (tmp_path / "c" / "comparison.md").read_text()
+    assert (
+        md.startswith("Average performance over [0 s, 0.5 s]") and "| metrics window [s] | 0 to 0.5 | 0 to 0.5 |" in md
+    )
+    assert "| RMS force estimate error [N] | n/a (measured) |" in md  # paper-levant's force is the sensor's

@@ -290,3 +290,10 @@ def test_a_ray_without_token_authentication_is_refused(monkeypatch: pytest.Monke
     monkeypatch.setattr(ray, "__version__", "2.58.0")
     with pytest.raises(InputError, match=r"Ray 2\.58\.0 does not authenticate its callers by default"):
         sweeps.connect_ray("local")
+
+
+def test_a_misspelt_axis_is_named_before_what_the_theory_misses(tmp_path: Path) -> None:
+    p = tmp_path / "s.toml"
+    p.write_text('scenario = "paper-levant"\ntheory = "contact-lift"\n[axes]\n"surface.frictio" = [0.1]\n')
+    with pytest.raises(InputError, match=r"axes\.surface\.frictio: unknown key \(did you mean 'surface\.friction'\?\)"):
+        load(str(p))

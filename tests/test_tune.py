@@ -175,3 +175,14 @@ def test_the_example_spaces_load_and_the_api_tunes(tmp_path: Path) -> None:
     got = mjforce.tune(space, tmp_path / "api", workers=1, trials=2)
     assert set(got["best"]) == {"estimator.params.Lambda", "controller.params.kFi"} and got["objective"] > 0
     assert len(_trials(tmp_path / "api")) == 2 and "best objective" in got["summary"]
+
+
+def test_a_best_trial_that_was_penalised_is_said_to_be(tmp_path: Path) -> None:
+    """Targets no trial can meet: every trial penalised, and the summary says the best one is."""
+    space = tmp_path / "space.toml"
+    strict = SPACE.replace("trials = 3", "trials = 2\nrequire_targets = true").replace(
+        '"simulation.t_eval_s" = 0.1', '"simulation.t_eval_s" = 0.1\n"targets.rms_force_error_N" = 1e-6'
+    )
+    space.write_text(strict)
+    line = tune.finish(sp := tune.load(space), tune.tune(sp, tmp_path / "out", 1), tmp_path / "out")
+    assert "PENALISED: " in line and "no trial went without a penalty" in line, line

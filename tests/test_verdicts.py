@@ -49,7 +49,7 @@ def test_meets_targets_is_written_tabulated_and_configurable(tmp_path: Path, cap
     loose = ["targets.rms_force_error_N=1000", "targets.rms_position_error_m=1", "targets.contact_lost_s=5"]
     met = run_scenario(scenario.load("paper-gpi", [*sets, *loose]), tmp_path / "b", series=False).metrics
     assert met["meets_targets"] is True and met["targets"]["rms_force_error_N"] == 1000
-    md, rows = comparison_table({"a": miss, "b": met}, 1.0)
+    md, rows = comparison_table({"a": miss, "b": met})
     assert ["meets_targets", "no", "yes"] in rows and "| meets_targets | no | yes |" in md
     assert main(["run", "paper-gpi", "--set", "simulation.duration_s=1.5", "--out", str(tmp_path / "c"),
                  "--no-rrd", "--quiet"]) == 0  # fmt: skip
@@ -127,7 +127,7 @@ def test_an_interrupted_run_has_no_verdict_and_says_what_its_metrics_cover() -> 
     assert m["metrics_window_s"][0] == 1.0 and m["metrics_window_s"][1] == pytest.approx(2.0, abs=0.01)
     line = _summary(SimpleNamespace(metrics=m, scenario=r.scenario, folder=Path("x")))
     assert "MISSES" not in line and "no verdict" in line and "within the targets" in line and "of 3 s" in line
-    table, _ = comparison_table({"paper-levant": m}, 1.0)
+    table, _ = comparison_table({"paper-levant": m})
     assert "no verdict (interrupted; within them so far)" in table
     finished = api.run("paper-levant", set={"simulation.duration_s": 2.0}).metrics
     assert finished["meets_targets"] is True and finished["targets_so_far"] is None
@@ -140,7 +140,7 @@ def test_the_comparison_says_which_limit_contact_lost_means() -> None:
         "a": {"status": "ok", "contact_lost": False, "contact_lost_s": 0.162, "contact_loss_limit_s": 0.2},
         "b": {"status": "ok", "contact_lost": True, "contact_lost_s": 0.162, "contact_loss_limit_s": 0.1},
     }
-    md, rows = comparison_table(runs, 1.0)
+    md, rows = comparison_table(runs)
     assert "| contact lost | no | yes |" in md
     assert "| contact lost: more out of contact than [s] | 0.200 | 0.100 |" in md
     labels = [r[0] for r in rows]

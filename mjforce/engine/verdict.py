@@ -33,7 +33,7 @@ def divergence(code: int, bus: np.ndarray, sl: dict[int, slice], vmax_rad_s: flo
                 return f"{name} is not finite"
     if code == TOO_FAST:
         fastest = float(np.max(np.abs(bus[sl[S.QDOT]])))
-        return f"joint velocity {fastest:.3g} rad/s exceeds the bound {vmax_rad_s:g} rad/s"
+        return f"joint velocity {fastest:.6g} rad/s exceeds the bound {vmax_rad_s:g} rad/s"  # 50.0012 > 50, said
     # on a bad state MuJoCo warns and resets the data, which sets its clock back to 0
     if code == RESET or d.warning.number[_BAD_STATE].any():
         w = next((w for w in _BAD_STATE_NAMES if d.warning.number[int(w)] > 0), None)

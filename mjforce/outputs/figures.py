@@ -337,6 +337,8 @@ def study_figures(
         for key in metrics:
             by = {x: [value(r, key) for r in rows if r[a] == x] for x in xs}
             mean = np.array([np.nanmean(v) if np.isfinite(v).any() else np.nan for v in by.values()])
+            if not np.isfinite(mean).any():
+                continue  # no point has this metric (a known normal has no estimate error): no empty figure
             spread = np.array([np.nanstd(v) if np.isfinite(v).any() else np.nan for v in by.values()])
             marked = [x for x in xs if any(r[a] == x and failed_or_lost(r) for r in rows)]
             fig, ax = _subplots(figsize=(7, 4))
@@ -377,6 +379,8 @@ def study_figures(
                 if np.isfinite(vals).any():
                     grid[i, j] = np.nanmean(vals)
                 marks[i, j] = any(failed_or_lost(r) for r in cell)
+        if not np.isfinite(grid).any():
+            continue  # no point has this metric: no empty map
         fig, ax = _subplots(figsize=(7, 5))
         finite = grid[np.isfinite(grid)]
         norm = None

@@ -14,8 +14,9 @@ Layout of a run folder:
 
 Every file is written to a temporary name and renamed, so a file that exists
 is complete; a write that fails is an OutputError naming the file and the space.
-A folder written into again (``--force``) first loses what an earlier run wrote there
-(``EARLIER_OUTPUTS``), so nothing of it can be read beside the new run's files.
+A folder written into again (``--force``) first loses what an earlier mjforce command wrote
+there (its manifest, ``MANIFEST``, says what), so nothing of it can be read beside the new run's
+files; what else the folder holds stays.
 """
 
 from __future__ import annotations
@@ -51,40 +52,85 @@ if TYPE_CHECKING:
 # their workers start faster without them
 
 SERIES_FILE = "timeseries.parquet"
-#: what mjforce writes into a folder (a run's, a compare's, a study's, a tuning's; the
-#: timeseries.npz of earlier versions): removed before a run is written into it again
-EARLIER_OUTPUTS = (
-    "metrics.json", "scenario.json", SERIES_FILE, "timeseries.npz", "timeseries.csv", "recording.rrd",
-    "recording.rrd.incomplete", "figures", "comparison.md", "comparison.csv", "study.toml", "points",
-    "results.csv", "theory.csv", "seeds.csv", "study.db", "trials.csv", "best.toml", "validate", "validate.csv",
+#: each output folder's record of what mjforce found there and what it wrote (``note_written``)
+MANIFEST = ".mjforce-folder.json"
+#: what versions before the manifest wrote into a run's, compare's, study's or tuning's folder:
+#: removed from such a folder (one with a metrics.json, comparison.md or study.toml) on --force
+LEGACY_OUTPUTS = (
+    "metrics.json", "scenario.json", "timeseries.npz", "timeseries.csv", "recording.rrd", "recording.rrd.incomplete",
+    "comparison.md", "comparison.csv", "study.toml", "results.csv", "theory.csv", "seeds.csv", "study.db",
+    "trials.csv", "best.toml", "validate.csv",
 )  # fmt: skip
 
 
+def _entries(out: Path) -> set[str]:
+    """Every file and folder below ``out``, as relative POSIX paths (the manifest aside)."""
+    found: set[str] = set()
+    for root, dirs, files in os.walk(out):
+        rel = Path(root).relative_to(out)
+        for name in [*dirs, *files]:
+            found.add((rel / name).as_posix())
+    found.discard(MANIFEST)
+    return found
+
+
+def _manifest(out: Path) -> dict[str, Any] | None:
+    try:
+        m = json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return None
+    return m if isinstance(m, dict) and isinstance(m.get("kept"), list) else None
+
+
+def _write_manifest(out: Path, m: dict[str, Any]) -> None:
+    (out / MANIFEST).write_text(json.dumps(m, indent=0) + "\n")
+
+
+def note_written(out: Path) -> None:
+    """At the end of a command that wrote into ``out`` (made ready by ``prepare_folder``): record
+    what it wrote there, the folder's entries but those it found, so that a later --force
+    removes exactly these."""
+    m = _manifest(out) or {"kept": []}
+    try:
+        _write_manifest(out, {"kept": m["kept"], "written": sorted(_entries(out) - set(m["kept"]))})
+    except OSError:
+        pass  # a folder that cannot take the note: its outputs are written; a --force would keep them
+
+
 def _remove_earlier_outputs(out: Path, keep: Path | None = None) -> None:
-    """What an earlier run wrote into ``out``: ``EARLIER_OUTPUTS``, the temporary files of an
-    interrupted write, and the folders of a compare's runs (a folder holding a metrics.json);
-    not ``keep`` (a recording being written). Anything else in the folder (a user's own file)
-    stays."""
-    for entry in out.iterdir():
-        if keep is not None and entry.absolute() == keep.absolute():
+    """What an earlier mjforce command wrote into ``out``, as its manifest says (what it wrote,
+    or, if it never finished, all it did not find there), deepest first: files, then the
+    folders it made once they are empty; ``keep`` (a recording being written) and whatever else
+    the folder holds (a user's own files, earlier runs kept in subfolders) stay. A folder from a
+    version before the manifest loses the files those versions wrote at its top and their
+    figures."""
+    m = _manifest(out)
+    if m is None:
+        if not any((out / name).is_file() for name in ("metrics.json", "comparison.md", "study.toml")):
+            return  # no mjforce output folder: nothing of ours to remove
+        ours = [name for name in LEGACY_OUTPUTS if (out / name).is_file()]
+        ours += [f"figures/{p.name}" for p in (out / "figures").glob("*.png")] + ["figures"]
+    else:
+        written = m.get("written")
+        ours = written if isinstance(written, list) else sorted(_entries(out) - set(m["kept"]))
+    ours += [p.name for p in out.glob(".*.tmp")]  # an interrupted write's
+    for rel in sorted(set(ours), key=lambda r: -r.count("/")):
+        path = out / rel
+        if keep is not None and path.absolute() == keep.absolute():
             continue
-        ours = (
-            entry.name in EARLIER_OUTPUTS
-            or (entry.name.startswith(".") and entry.name.endswith(".tmp"))
-            or (entry.is_dir() and not entry.is_symlink() and (entry / "metrics.json").is_file())
-        )
-        if not ours:
-            continue
-        if entry.is_dir() and not entry.is_symlink():
-            shutil.rmtree(entry)
-        else:
-            entry.unlink()
+        if path.is_file() or path.is_symlink():
+            path.unlink()
+        elif path.is_dir() and not any(path.iterdir()):
+            path.rmdir()
+    (out / MANIFEST).unlink(missing_ok=True)
 
 
 def prepare_folder(out: Path, force: bool, resume: bool = False, keep: Path | None = None) -> None:
     """Make the output folder ready before a run: an existing, non-empty one is refused unless
-    ``force`` (what an earlier run wrote there is removed first, but ``keep``) or ``resume`` (a
-    study's or a tuning's: kept, to be finished); then check it can be written."""
+    ``force`` (what an earlier mjforce command wrote there is removed first, but ``keep``) or
+    ``resume`` (a study's or a tuning's: kept, to be finished); then note what it holds (its
+    manifest: ``note_written`` tells a later --force what this command added) and check it can
+    be written."""
     if out.exists() and not (force or resume) and not (out.is_dir() and not any(out.iterdir())):
         raise InputError(
             f"{out}: output folder already exists (--force on the command line, force=True from Python, writes into it)"
@@ -93,6 +139,10 @@ def prepare_folder(out: Path, force: bool, resume: bool = False, keep: Path | No
         out.mkdir(parents=True, exist_ok=True)
         if force and not resume:
             _remove_earlier_outputs(out, keep)
+        if not (resume and _manifest(out) is not None):
+            kept = _entries(out) - ({keep.absolute().relative_to(out.absolute()).as_posix()} if keep and
+                                    keep.absolute().is_relative_to(out.absolute()) else set())  # fmt: skip
+            _write_manifest(out, {"kept": sorted(kept), "written": None})
         probe = out / ".mjforce-write-test"
         probe.write_text("")
         probe.unlink()
@@ -170,6 +220,8 @@ def read_series(path: str | Path) -> dict[str, np.ndarray]:
     import pyarrow.parquet as pq
 
     p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such file or folder")
     try:
         table = pq.read_table(p / SERIES_FILE if p.is_dir() else p)
     except (OSError, pa.ArrowInvalid) as e:
@@ -336,6 +388,8 @@ def run_scenario(
         raise
     metrics["outputs"] = "complete"
     write_json(metrics, out / "metrics.json")
+    if not prepared:  # the caller notes what it wrote when it has written the rest (a recording)
+        note_written(out)
     return RunOutcome(sc, result, metrics, out, sim.surface)
 
 
@@ -346,6 +400,7 @@ TIMINGS = ("wall_time_s", "compile_s", "logging_s", "realtime_factor")
 #: the rows of the comparison table: (metrics key, label, scale, format)
 TABLE_ROWS = [
     ("status", "status", None, "{}"),
+    ("metrics_window_s", "metrics window [s]", None, "{}"),
     ("meets_targets", "meets_targets", None, "{}"),  # the name scripts read, as in metrics.json
     ("contact_lost", "contact lost", None, "{}"),
     ("contact_loss_limit_s", "contact lost: more out of contact than [s]", 1.0, "{:.3f}"),
@@ -367,6 +422,9 @@ TABLE_ROWS = [
 ]
 
 
+#: a compare's row for a scheme it did not run (stopped before it began)
+NOT_RUN = {"status": "not run"}
+
 #: rows shown only when a run has an observer
 OBSERVER_ROWS = ("rms_observer_force_error_N", "rms_observer_normal_error_deg")
 
@@ -375,6 +433,10 @@ def _cell(metrics: dict[str, Any], key: str, scale: float | None, fmt: str) -> s
     v = metrics.get(key)
     if key == "meets_targets" and metrics.get("targets_so_far") is not None:  # stopped before its end
         return f"no verdict (interrupted; {'within' if metrics['targets_so_far'] else 'outside'} them so far)"
+    if key == "metrics_window_s" and isinstance(v, list):
+        return f"{v[0]:g} to {v[1]:g}"
+    if key == "rms_force_estimate_error_N" and v is None and metrics.get("force_measured"):
+        return "n/a (measured)"
     if v is None:
         return "n/a"
     if isinstance(v, bool):
@@ -382,24 +444,28 @@ def _cell(metrics: dict[str, Any], key: str, scale: float | None, fmt: str) -> s
     return fmt.format(v * scale if scale is not None else v)
 
 
-def comparison_table(outcomes: dict[str, dict[str, Any]], t_eval_s: float) -> tuple[str, list[list[str]]]:
-    """(markdown, csv rows) of the metrics side by side."""
+def comparison_table(outcomes: dict[str, dict[str, Any]]) -> tuple[str, list[list[str]]]:
+    """(markdown, csv rows) of the metrics side by side, each over its run's metrics window."""
     names = list(outcomes)
     rows = [["metric", *names]]
     for key, label, scale, fmt in TABLE_ROWS:
         if key in OBSERVER_ROWS and all(outcomes[n].get(key) is None for n in names):
             continue  # no run had an observer: no rows for it
         rows.append([label, *(_cell(outcomes[n], key, scale, fmt) for n in names)])
-    md = [f"Average performance over [{t_eval_s:g} s, end] (MuJoCo ground truth)", ""]
+    windows = {tuple(m["metrics_window_s"]) for m in outcomes.values() if isinstance(m.get("metrics_window_s"), list)}
+    over = f"[{min(windows)[0]:g} s, {min(windows)[1]:g} s]" if len(windows) == 1 else "each run's metrics window"
+    md = [f"Average performance over {over} (MuJoCo ground truth)", ""]
     md.append("| " + " | ".join(rows[0]) + " |")
     md.append("|" + "---|" * len(rows[0]))
     md.extend("| " + " | ".join(r) + " |" for r in rows[1:])
     return "\n".join(md) + "\n", rows
 
 
-def write_comparison(outcomes: dict[str, RunOutcome | dict[str, Any]], out: Path, t_eval_s: float) -> str:
+def write_comparison(outcomes: dict[str, RunOutcome | dict[str, Any]], out: Path) -> str:
+    """comparison.md and .csv of the runs (a dict of metrics for a run that failed or did not
+    run), and the comparison figures unless a run's scenario turned figures off."""
     metrics = {n: (o.metrics if isinstance(o, RunOutcome) else o) for n, o in outcomes.items()}
-    md, rows = comparison_table(metrics, t_eval_s)
+    md, rows = comparison_table(metrics)
     _atomic(out / "comparison.md", lambda p: p.write_text(md))
 
     def write_csv(p: Path) -> None:
@@ -408,7 +474,7 @@ def write_comparison(outcomes: dict[str, RunOutcome | dict[str, Any]], out: Path
 
     _atomic(out / "comparison.csv", write_csv)
     runs = {n: o.result.series for n, o in outcomes.items() if isinstance(o, RunOutcome)}
-    if runs:
+    if runs and all(o.scenario["outputs.figures"] for o in outcomes.values() if isinstance(o, RunOutcome)):
         first = next(o for o in outcomes.values() if isinstance(o, RunOutcome))
         from mjforce.outputs.figures import comparison_figures
 

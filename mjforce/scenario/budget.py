@@ -141,6 +141,10 @@ def check(runs: Sequence[tuple[Scenario, Simulation]], out: Path, rrd: Path | No
         rrd_free, rrd_dev = free_disk(rrd)
         free[rrd_dev] = rrd_free
         by_device[rrd_dev].append(("recording.rrd", sum(n.rrd for n in all_needs)))
+    # what would make the files smaller, of what these runs write
+    smaller = ["outputs.csv = false"] if any(n.csv for n in all_needs) else []
+    smaller += ["outputs.figures = false"] if any(n.figures for n in all_needs) else []
+    smaller += ["a larger simulation.record_every", *(["--no-rrd"] if rrd is not None else []), "or another --out"]
     for dev, parts in by_device.items():
         total = sum(b for _, b in parts)
         if total > free[dev]:
@@ -148,7 +152,7 @@ def check(runs: Sequence[tuple[Scenario, Simulation]], out: Path, rrd: Path | No
             detail = ", ".join(f"{name} {size(b)}" for name, b in sorted(parts, key=lambda p: -p[1])[:4])
             raise InputError(
                 f"{where}: the run's files need about {size(total)} ({detail}) and {size(free[dev])} is free there; "
-                "set outputs.csv = false, a larger simulation.record_every, --no-rrd, or another --out"
+                "set " + ", ".join(smaller)
             )
 
 

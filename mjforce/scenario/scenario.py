@@ -355,7 +355,7 @@ def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]
         held = "no control step" if window_steps <= 0 else f"{window_steps} control step" + "s" * (window_steps > 1)
         notes.append(
             f"{k.lead}: the metrics' window from {k('simulation.t_eval_s', 's')} to the end of the run "
-            f"({k('simulation.duration_s', 's')}) holds {held}, fewer than {MIN_WINDOW_STEPS}: "
+            f"({k('simulation.duration_s', 's')}) holds {held} (fewer than {MIN_WINDOW_STEPS}): "
             "the metrics cover the whole run"
         )
     if v["force.profile"] == "table":

@@ -31,8 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from mjforce.errors import InputError
-from mjforce.scenario.scenario import Scenario, built_in_names, built_ins, read_toml, resolve_file
+from mjforce.errors import InputError, did_you_mean
+from mjforce.scenario.scenario import PLUGIN_TABLES, Scenario, built_in_names, built_ins, read_toml, resolve_file
+from mjforce.scenario.schema import SCHEMA
 
 _BUILT_IN = "mjforce.study.built_in"
 _TOP = {"description", "scenario", "set", "axes", "combine", "theory", "points"}
@@ -261,6 +262,10 @@ def load(name_or_path: str) -> Study:
     if theory is not None and theory not in THEORIES:
         raise InputError(f"{path}: theory: must be one of {', '.join(map(repr, THEORIES))}, got {theory!r}")
     needs = THEORY_AXES.get(theory) if theory is not None else None
+    for key in axes_raw:  # a misspelt axis first, before what the theory misses for want of it
+        if key not in SCHEMA and not any(key.startswith(t + ".") for t in PLUGIN_TABLES):
+            hint = did_you_mean(key, list(SCHEMA))
+            raise InputError(f"{path}: axes.{key}: unknown key{hint}")
     if needs is not None and needs not in axes_raw:
         raise InputError(f"{path}: theory: {theory!r} draws its prediction along {needs}: needs that axis")
     if comb["mode"] == "zip" and len({len(a.values) for a in axes}) > 1:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
 import multiprocessing as mp
 import os
@@ -356,9 +357,9 @@ def connect_ray(address: str) -> None:
     try:
         if address == "local":
             os.environ["RAY_AUTH_MODE"] = "token"  # the instance and its processes: callers need the token
-            ray.init(address=None, log_to_driver=False, include_dashboard=False)
+            ray.init(address=None, log_to_driver=False, include_dashboard=False, logging_level=logging.WARNING)
         else:
-            ray.init(address=address, log_to_driver=False)
+            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
     except (ConnectionError, RuntimeError, ValueError) as e:
         raise InputError(f"--ray: {address}: no Ray cluster to join ({str(e).splitlines()[0]})") from None
 
@@ -416,6 +417,7 @@ def finish(study: Study, out: Path) -> tuple[list[dict[str, Any]], Any]:
     """After the points: results.csv, the theory (theory.csv and its figures), seeds.csv, and
     the study's figures; (the rows, the theory or None). The CLI and ``mjforce.sweep`` both end here."""
     from mjforce.outputs.figures import study_figures
+    from mjforce.outputs.files import note_written
     from mjforce.study.study import SCENARIO_AXIS
 
     rows = results(study, out)
@@ -441,4 +443,5 @@ def finish(study: Study, out: Path) -> tuple[list[dict[str, Any]], Any]:
             study_figures(mine, others, metrics, out / "figures" / Path(name).stem, own, name)
     else:
         study_figures(rows, axes, metrics, out / "figures", overlay)
+    note_written(out)  # what a later --force removes (the study's points, its tables and figures)
     return rows, theory

@@ -328,8 +328,7 @@ def finish(space: Space, study: Any, out: Path) -> str:
     """trials.csv, best.toml, validate.csv, Optuna's plots; the summary line (the trials' rate,
     and a warning where the best lies at the edge of a range)."""
 
-    from mjforce.outputs.files import run_scenario
-    from mjforce.scenario.show import scenario_toml
+    from mjforce.outputs.files import note_written
     from mjforce.study.sweeps import write_results
 
     rows = []
@@ -338,6 +337,18 @@ def finish(space: Space, study: Any, out: Path) -> str:
         row.update(t.user_attrs.get("run", {}))
         rows.append(row)
     write_results(rows, out / "trials.csv")
+    try:
+        return _finish_best(space, study, out)
+    finally:
+        note_written(out)  # what a later --force removes
+
+
+def _finish_best(space: Space, study: Any, out: Path) -> str:
+    """best.toml, validate.csv and the plots of a tuning with trials.csv written; its summary line."""
+    from mjforce.outputs.files import run_scenario
+    from mjforce.scenario.show import scenario_toml
+    from mjforce.study.sweeps import write_results
+
     if not _complete(study):
         return f"{len(study.trials)} trials, none complete -> {out}"
     best = study.best_trial
@@ -366,7 +377,9 @@ def finish(space: Space, study: Any, out: Path) -> str:
     seconds, ran = getattr(study, "timing", (0.0, 0))
     rate = f"; {ran} trials in {seconds:.1f} s ({ran / seconds:.2f} per s)" if ran and seconds > 0 else ""
     edges = _at_edges(space, best.params)
-    return (f"best objective {best.value:.4g} (trial {best.number} of {len(study.trials)}): {tuned}"
+    why = best.user_attrs.get("run", {}).get("penalised")  # the best can be a penalised trial: said
+    return (f"best objective {best.value:.4g} (trial {best.number} of {len(study.trials)}"
+            + (f", PENALISED: {why}: no trial went without a penalty" if why else "") + f"): {tuned}"
             + (f"; held out: {held}" if held else "") + rate
             + (f"; AT THE EDGE of its range: {', '.join(edges)} (widen it)" if edges else "")
             + f" -> {out / 'best.toml'}")  # fmt: skip
