@@ -71,7 +71,8 @@ class Dynamics:
         return pin.aba(self.model, self.data, q, qdot, tau).copy()
 
     def friction(self, qdot: np.ndarray) -> np.ndarray:
-        """tau_F = Fc sign(qdot) + D qdot of eq. (1), N m (for sliding joints)."""
+        """The joint friction of eq. (1), N m (for sliding joints): its viscous term D qdot and
+        its Coulomb term tau_F = Fc sign(qdot) together."""
         return self.coulomb * np.sign(qdot) + self.D @ qdot
 
     # -- tip kinematics ----------------------------------------------------
