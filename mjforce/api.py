@@ -50,11 +50,11 @@ def _overrides(set_: Overrides) -> list[str]:
 
 
 def load(name_or_path: str | Path, set: Overrides = None) -> Scenario:
-    """A checked scenario: a built-in name or a .toml file, with overrides. Messages about an
-    override name it as given: "set" for a dict, "--set" for the CLI's "key=value" strings."""
+    """A checked scenario: a built-in name or a .toml file, with overrides (named "--set" in
+    messages, as the CLI's are: the same one line)."""
     from mjforce.scenario import scenario
 
-    return scenario.load(str(name_or_path), _overrides(set), "set" if isinstance(set, Mapping) else "--set")
+    return scenario.load(str(name_or_path), _overrides(set))
 
 
 @dataclass

@@ -22,9 +22,9 @@ SHORT = ["--set", "simulation.duration_s=0.2", "--set", "simulation.t_eval_s=0.1
     [
         (
             {"estimator.params.Lamda": 50.0},
-            r"^set: estimator\.params\.Lamda: unknown parameter 'Lamda' \(did you mean",
+            r"^--set: estimator\.params\.Lamda: unknown parameter 'Lamda' \(did you mean",
         ),
-        ({"estimator.params.Lambda": -1.0}, r"^set: estimator\.params\.Lambda: Lambda must be positive"),
+        ({"estimator.params.Lambda": -1.0}, r"^--set: estimator\.params\.Lambda: Lambda must be positive"),
         (["controller.params.kfi=1.0"], r"^--set: controller\.params\.kfi: unknown parameter"),  # the CLI's strings
     ],
 )
