@@ -168,6 +168,11 @@ def _atomic(path: Path, write: Callable[[Path], None], size_hint: int | None = N
         raise OutputError(f"{path}: could not be written ({e.strerror or e}; {need}{free})") from None
 
 
+def _column(name: str, index: tuple[int, ...]) -> str:
+    """A component's column name: name[i], or name[i][j] for a series of matrices."""
+    return name + "".join(f"[{i}]" for i in index)
+
+
 def columns(series: dict[str, np.ndarray]) -> list[tuple[str, np.ndarray]]:
     """The series as columns, one per component: name, name[i], or name[i][j] for a series of
     matrices (the joints' anchors); the layout of timeseries.parquet, timeseries.csv and
@@ -178,7 +183,7 @@ def columns(series: dict[str, np.ndarray]) -> list[tuple[str, np.ndarray]]:
             out.append((name, a))
             continue
         for index in np.ndindex(*a.shape[1:]):
-            out.append((name + "".join(f"[{i}]" for i in index), a[(slice(None), *index)]))
+            out.append((_column(name, index), a[(slice(None), *index)]))
     return out
 
 
@@ -234,7 +239,7 @@ def read_series(path: str | Path) -> dict[str, np.ndarray]:
         if not shape:
             out[name] = table.column(name).to_numpy()
             continue
-        parts = [table.column(name + "".join(f"[{i}]" for i in index)).to_numpy() for index in np.ndindex(*shape)]
+        parts = [table.column(_column(name, index)).to_numpy() for index in np.ndindex(*shape)]
         out[name] = np.stack(parts, axis=1).reshape(table.num_rows, *shape)
     return out
 
@@ -453,7 +458,11 @@ def comparison_table(outcomes: dict[str, dict[str, Any]]) -> tuple[str, list[lis
             continue  # no run had an observer: no rows for it
         rows.append([label, *(_cell(outcomes[n], key, scale, fmt) for n in names)])
     windows = {tuple(m["metrics_window_s"]) for m in outcomes.values() if isinstance(m.get("metrics_window_s"), list)}
-    over = f"[{min(windows)[0]:g} s, {min(windows)[1]:g} s]" if len(windows) == 1 else "each run's metrics window"
+    if len(windows) == 1:
+        ((a, b),) = windows
+        over = f"[{a:g} s, {b:g} s]"
+    else:
+        over = "each run's metrics window"
     md = [f"Average performance over {over} (MuJoCo ground truth)", ""]
     md.append("| " + " | ".join(rows[0]) + " |")
     md.append("|" + "---|" * len(rows[0]))
