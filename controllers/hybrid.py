@@ -26,6 +26,13 @@ v_d = J(q) qd_dot with mu_hat lambda_d,
 
 (v_eps = friction_speed_m_s makes it fade smoothly to zero where the plan
 stops, instead of switching sign).
+
+Gravity feed-forward (an option, not the paper's; off by default): tau += g^(q), the
+model's gravity at the measured q. The law's integrals absorb gravity along the surface, and
+the force integral its normal part, but only at the force integral's slow pole: a task that
+makes contact from free space (``task.approach_m``) holds the arm's weight by a position
+error until contact and hands it to the force loop at the switch, a force error that takes
+that pole's time to go. With the feed-forward no weight is handed over.
 """
 
 from __future__ import annotations
@@ -65,6 +72,7 @@ class HybridConfig:
             depends on the posture (the paper's 0.5 on its path gives 1.9 to 7.1 1/s).
         mu_hat: the surface friction coefficient the feed-forward assumes (0 = none; module docstring).
         friction_speed_m_s: v_eps, the tip speed below which the feed-forward fades out, m/s.
+        gravity_feedforward: add the model's gravity torque g^(q) (module docstring).
     """
 
     Kp: float | tuple[float, ...] = 1000.0
@@ -73,6 +81,7 @@ class HybridConfig:
     kFi: float = 0.5
     mu_hat: float = 0.0
     friction_speed_m_s: float = 1e-3
+    gravity_feedforward: bool = False
 
     def __post_init__(self) -> None:
         for name in ("Kp", "Kv", "Ki"):
@@ -81,6 +90,8 @@ class HybridConfig:
         if isinstance(self.mu_hat, bool) or not isinstance(self.mu_hat, int | float) or not 0 <= self.mu_hat < 10:
             raise ValueError(f"mu_hat must be >= 0 and < 10, got {self.mu_hat!r}")
         positive_number("friction_speed_m_s", self.friction_speed_m_s)
+        if not isinstance(self.gravity_feedforward, bool):
+            raise ValueError(f"gravity_feedforward must be true or false, got {self.gravity_feedforward!r}")
 
 
 class HybridController(Controller):
@@ -137,14 +148,18 @@ class HybridController(Controller):
                 self.config.mu_hat * ref.force_N / max(float(np.sqrt(dot(v_d, v_d))), self.config.friction_speed_m_s)
             )
             tau = tau + matvec(np.ascontiguousarray(J.T), v_d) * scale
+        if self.config.gravity_feedforward:
+            tau = tau + self.context.dynamics.gravity(u.q)
         return tau
 
     def kernel(self) -> Kernel:
-        """params: [dt, kFi, mu_hat, v_eps, Kp (n), Kv (n), Ki (n)]; state: [delta_F, int_e1 (n),
-        scratch for v_d (d)]."""
+        """params: [dt, kFi, mu_hat, v_eps, Kp (n), Kv (n), Ki (n), gravity feed-forward]; state:
+        [delta_F, int_e1 (n), scratch for v_d (d)]."""
         c = self.config
-        params = np.concatenate([[self.context.dt, c.kFi, c.mu_hat, c.friction_speed_m_s], self.Kp, self.Kv, self.Ki])
-        return Kernel(_hybrid_step, params, np.zeros(1 + self.context.n + self.context.task_dim), frozenset({"J"}))
+        params = np.concatenate([[self.context.dt, c.kFi, c.mu_hat, c.friction_speed_m_s], self.Kp, self.Kv, self.Ki,
+                                 [float(c.gravity_feedforward)]])  # fmt: skip
+        terms = frozenset({"J", "g"}) if c.gravity_feedforward else frozenset({"J"})
+        return Kernel(_hybrid_step, params, np.zeros(1 + self.context.n + self.context.task_dim), terms)
 
 
 @jit
@@ -193,3 +208,7 @@ def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
             for a in range(d):
                 acc += Jx[a, j] * v_d[a]
             tau[j] = tau[j] + acc * scale
+    if params[4 + 3 * n] != 0.0:  # the gravity feed-forward: tau += g^(q)
+        g = part(bus, L, S.G, n)
+        for j in range(n):
+            tau[j] = tau[j] + g[j]

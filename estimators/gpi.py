@@ -33,6 +33,12 @@ the measured q and x_f its first-order low-pass with time constant
 When |x - x_f| / T_w exceeds ``sliding_speed_m_s``, the force's part along t^
 is removed before eqs. (19)-(20); below it (the tip sticks) the force is its
 part along the current gradient estimate and eq. (20) holds still.
+Joints' Coulomb friction (an option, not the paper's): N^ holds the model's viscous D q^_2;
+with ``model_coulomb`` it also holds the model's Coulomb term Fc tanh(q^_2 / v_c) (v_c =
+``coulomb_velocity_rad_s``, a smooth sign, for the velocity estimate crosses zero with noise),
+which the paper leaves in the disturbance z_1 and so in the estimated contact force: its part
+along the surface tilts eq. (20)'s gradient by about atan(t . J^-T tau_F / lambda) (2 degrees on
+the paper arm, 8 on the UR5: docs/surfaces.md).
 Clutch (eqs. 21-22): the outputs q^_2 and z^_i are multiplied by
 sin^8(pi t / (2 t_c)) for t <= t_c (the internal states are not).
 
@@ -146,6 +152,8 @@ class GPIConfig:
             friction) before eqs. (19)-(20), and hold eq. (20) while the tip sticks (module docstring).
         sliding_speed_m_s: the tip speed, m/s, from which the tip counts as sliding.
         sliding_window_s: time constant, s, of the low-pass whose lag gives the sliding direction.
+        model_coulomb: eq. (13)'s model term with the model's Coulomb friction (module docstring).
+        coulomb_velocity_rad_s: v_c of its smooth sign tanh(q^_2 / v_c), rad/s.
     """
 
     p: int = 2
@@ -159,6 +167,8 @@ class GPIConfig:
     friction_aware: bool = False
     sliding_speed_m_s: float = 1e-3
     sliding_window_s: float = 0.02
+    model_coulomb: bool = False
+    coulomb_velocity_rad_s: float = 0.01
 
     def __post_init__(self) -> None:
         if isinstance(self.p, bool) or not isinstance(self.p, int) or not 1 <= self.p <= MAX_P:
@@ -181,6 +191,8 @@ class GPIConfig:
         flag("friction_aware", self.friction_aware)
         positive_number("sliding_speed_m_s", self.sliding_speed_m_s)
         positive_number("sliding_window_s", self.sliding_window_s)
+        flag("model_coulomb", self.model_coulomb)
+        positive_number("coulomb_velocity_rad_s", self.coulomb_velocity_rad_s)
         v = floats("initial_normal", self.initial_normal)
         if v.ndim != 1 or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
             raise ValueError(f"initial_normal must be a non-zero vector, got {self.initial_normal!r}")
@@ -226,9 +238,14 @@ class GPIObserver(Estimator):
         self._x_slow: np.ndarray | None = None  # the tip position's low-pass (friction_aware)
 
     def _model_term(self, q: np.ndarray, qdot_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13)."""
+        """u = H^-1(q) (tau - C(q, q^2) q^2 - D q^2 - g(q)) of eq. (13) (and - Fc tanh(q^2 / v_c)
+        with ``model_coulomb``)."""
         dyn = self.context.dynamics
-        return solve(dyn.mass_matrix(q), (tau - dyn.bias(q, qdot_hat)) - matvec(dyn.D, qdot_hat))
+        rhs = (tau - dyn.bias(q, qdot_hat)) - matvec(dyn.D, qdot_hat)
+        if self.config.model_coulomb:  # math.tanh, as the kernel: the same bits on both paths
+            vc = self.config.coulomb_velocity_rad_s
+            rhs = rhs - dyn.coulomb * np.array([math.tanh(v / vc) for v in qdot_hat])
+        return solve(dyn.mass_matrix(q), rhs)
 
     def update(self, m: Measurement) -> Estimate:
         q = np.asarray(m.q, dtype=float)
@@ -280,7 +297,8 @@ class GPIObserver(Estimator):
     def kernel(self) -> Kernel:
         """The same update, compiled. params: [p, dt, gamma, epsilon, estimate_normal, clutch time,
         friction_aware, the low-pass factor, its reach^2, D (n x n), then per joint its block of Phi
-        (m x m) and the input columns of u, q_prev and q (m each)]; state: [started, x (n m),
+        (m x m) and the input columns of u, q_prev and q (m each), then model_coulomb, v_c and Fc
+        (n)]; state: [started, x (n m),
         q_prev (n), normal (d), H at q_prev (n n), the tip's low-pass (d), scratch]."""
         n, m, d = self.context.n, self._m, self.context.task_dim
         c = self.config
@@ -290,7 +308,8 @@ class GPIObserver(Estimator):
             blocks += [self._Phi[rows, rows].ravel(), self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j]]
         head = [c.p, self.context.dt, c.gamma, c.epsilon_N, float(c.estimate_normal), c.clutch_time_s,
                 float(c.friction_aware), self._decay, self._reach2]  # fmt: skip
-        params = np.concatenate([head, self.context.dynamics.D.ravel(), *blocks])
+        coulomb = [float(c.model_coulomb), c.coulomb_velocity_rad_s, *self.context.dynamics.coulomb]
+        params = np.concatenate([head, self.context.dynamics.D.ravel(), *blocks, coulomb])
         state = np.zeros(1 + n * m + n + d + n * n + d + _scratch(n, d))
         state[1 + n * m + n : 1 + n * m + n + d] = self._normal
         terms = {"H", "J", "bias"} | ({"tip"} if c.friction_aware else set())
@@ -336,13 +355,16 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     else:
         # eq. (13)'s model term over the period, at its start: u = H^-1 (tau - C q^2 - D q^2 - g)
         tau, bias = part(bus, L, S.TAU_PREV, n), part(bus, L, S.BIAS, n)
+        size = m * m + 3 * m
+        coulomb = blocks[n * size :]  # [model_coulomb, v_c, Fc (n)]
         for i in range(n):
             dx = 0.0
             for j in range(n):
                 dx += D[i, j] * x[j, 1]
             rhs[i] = (tau[i] - bias[i]) - dx
+            if coulomb[0] != 0.0:
+                rhs[i] = rhs[i] - coulomb[2 + i] * math.tanh(x[i, 1] / coulomb[1])
         solve_into(H_prev, rhs[:n], u, work)
-        size = m * m + 3 * m
         for j in range(n):
             b = blocks[j * size : (j + 1) * size]
             Phi, gu, gp, gq = (

@@ -15,7 +15,7 @@ import signal
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -223,6 +223,14 @@ def _verdict(m: dict) -> str:
     return {True: ", meets the targets", False: ", MISSES THE TARGETS", None: ""}[m.get("meets_targets")]
 
 
+def _transition(m: dict, f: Callable[[str, float, str, str], str]) -> str:
+    """A whole task's transition in words (mjforce.engine.phases)."""
+    return (f"; contact at {f('contact_made_s', 1, '{:.3f}', 's')}, impact peak "
+            f"{f('impact_peak_force_N', 1, '{:.1f}', 'N')}, settled in {f('settle_time_s', 1, '{:.3f}', 's')}, "
+            f"{m.get('contact_losses')} contact losses, normal used RMS "
+            f"{f('rms_normal_used_error_deg', 1, '{:.2f}', 'deg')}")  # fmt: skip
+
+
 def _summary(o) -> str:
     m = o.metrics
     compiled = m.get("compile_s") or 0.0  # worth a word only the first time
@@ -240,6 +248,7 @@ def _summary(o) -> str:
         + f", force RMS {f('rms_force_error_N', 1, '{:.3f}', 'N')}"
         + f", velocity estimate RMS {f('rms_velocity_error_rad_s', 1, '{:.2e}', 'rad/s')}"
         + f", out of contact {f('contact_lost_s', 1, '{:.3f}', 's')}"
+        + (_transition(m, f) if "settle_time_s" in m.get("targets", {}) else "")
         + "".join(
             f"; {what}: " + ", ".join(f"{k} = {v}" for k, v in m[key].items())
             for key, what in (("model_error", "model error"), ("surface_error", "surface error"))

@@ -395,6 +395,10 @@ cases = [(name, []) for name in built_in_names()] + [
                           'observer.name="momentum"', 'controller.force_source="observer"']),
 ] + [(name, [f'model.joint_friction_law="{law}"']) for name in ("paper-levant", "ur5-sphere-gpi")
      for law in ("stribeck", "lugre", "sigmoid")]  # the joint friction laws' applied force, every physics step
+# whole tasks through every phase (a 2 mm approach, contact, a short slide, the retract)
+whole = ["task.approach_m=0.002", "task.tf_s=0.1", "simulation.duration_s=0.6"]
+cases += [("wave-levant", [*whole, 'controller.normal_source="fused"']),  # the wave's proxy, the force normal's code
+          ("ur5-freeform-gpi-friction", whole)]  # the height field's proxy, GPI's Coulomb model, friction
 for name, extra in cases:
     for loop in ("fast", "python"):
         r = build(load(name, ["simulation.duration_s=0.02", f'simulation.loop="{loop}"', *extra])).run()
@@ -406,9 +410,9 @@ print("ok")
 @pytest.mark.slow
 def test_no_compiled_stage_reads_or_writes_out_of_bounds() -> None:
     """The kernels and the loop's compiled stages index the arena, MuJoCo's view and the step
-    vector by offsets, which numba does not check by default: every built-in, on both paths, and
-    the joint friction laws on two of them, compiled with numba's bounds checks on (its own
-    cache, for the checks change the code: kept
+    vector by offsets, which numba does not check by default: every built-in, on both paths, the
+    joint friction laws on two of them, and whole tasks through every phase, compiled with numba's
+    bounds checks on (its own cache, for the checks change the code: kept
     between runs under the user's cache folder, in a folder named for the sources' hash as the
     normal cache is, so that only changed code is compiled again)."""
     import os

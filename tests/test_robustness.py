@@ -420,6 +420,12 @@ def test_an_unstable_scenario_diverges_and_keeps_its_outputs(tmp_path: Path) -> 
 
 
 def test_ctrl_c_stops_the_run_and_keeps_its_outputs(tmp_path: Path) -> None:
+    from mjforce.scenario.build import build
+    from mjforce.scenario.scenario import load
+
+    # the run's kernels into numba's cache first: on a cold cache the signal would land while they
+    # compile, which stops before the run ("nothing written": the CLI's own test of that case)
+    build(load("paper-levant", ["simulation.duration_s=0.01", "outputs.figures=false"])).run()
     out = tmp_path / "stopped"
     proc = subprocess.Popen(
         [sys.executable, "-m", "mjforce", "run", "paper-levant", "--out", str(out), "--quiet",
@@ -429,7 +435,7 @@ def test_ctrl_c_stops_the_run_and_keeps_its_outputs(tmp_path: Path) -> None:
     deadline = time.time() + 60
     while not out.exists() and time.time() < deadline:  # the folder appears when the run starts
         time.sleep(0.1)
-    time.sleep(1.5)
+    time.sleep(5.0)  # the kernels loaded from the cache and the loop under way (a 300 s run: ~30 s)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

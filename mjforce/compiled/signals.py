@@ -23,10 +23,13 @@ serves any number of joints n and task dimension d.
 | F_USED, NORMAL_USED | force_used_N, normal_used | 1, d | what the controller was given |
 | TAU | tau_Nm | n | N m, the torque the controller commands for the next period |
 | TAU_APPLIED | tau_applied_Nm | n | N m, what MuJoCo got at the period's first physics step |
+| X_TARGET | x_target_m | d | m, the plan's point carried onto the true surface along its normal (XD if on it) |
+| PHASE | task_phase | 1 | a whole task's phase: 0 approach, 1 in contact, 2 retract (NaN: none) |
 | TAU_PREV | - | n | the torque commanded for the last period |
 | H, J, TIP, G | - | n n, d n, d, n | model terms at Q_MEAS (Pinocchio; row-major) |
 | Q_MODEL, V_MODEL, BIAS | - | n | (q, v) an estimator asks C(q, v) v + g(q) at; the loop's answer (next step) |
 | QDOT_GIVEN, QDOT_OBS | - | n | the velocity given to the estimator (NaN: none); the observer's own (unused) |
+| F_MEAS_VEC | - | d | N, the measured force on the tip as a vector (NaN: no sensor, or no contact frame) |
 
 The observer (an optional second estimator, given the estimator's velocity) runs the same
 kernels with the offsets ``observer_offsets`` makes: what a kernel reads as QDOT_GIVEN is the
@@ -42,8 +45,9 @@ import numpy as np
 # recorded ones first)
 (T, Q, QDOT, X, JOINTS, F, PENETRATION, IN_CONTACT, NORMAL, Q_MEAS, F_MEAS, QD, QD_DOT, QD_DDOT, XD, F_D,
  QDOT_HAT, F_HAT, NORMAL_HAT, F_OBS, NORMAL_OBS, F_USED, NORMAL_USED, TAU, TAU_APPLIED,
- TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS, QDOT_GIVEN, QDOT_OBS, F_HAT_VEC, F_OBS_VEC) = range(37)  # fmt: skip
-N_SIGNALS = 37
+ TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS, QDOT_GIVEN, QDOT_OBS, F_HAT_VEC, F_OBS_VEC, X_TARGET, PHASE,
+ F_MEAS_VEC) = range(40)  # fmt: skip
+N_SIGNALS = 40
 #: Layout.offsets[N_JOINTS] is n, [DIM] is d, [RECORDED] the length of a recorded row
 N_JOINTS, DIM, RECORDED = N_SIGNALS, N_SIGNALS + 1, N_SIGNALS + 2
 
@@ -76,6 +80,8 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (NORMAL_USED, "normal_used", lambda n, d: d),
     (TAU, "tau_Nm", lambda n, d: n),
     (TAU_APPLIED, "tau_applied_Nm", lambda n, d: n),
+    (X_TARGET, "x_target_m", lambda n, d: d),
+    (PHASE, "task_phase", lambda n, d: 1),
     (TAU_PREV, "", lambda n, d: n),
     (H, "", lambda n, d: n * n),
     (J, "", lambda n, d: d * n),
@@ -86,11 +92,12 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (BIAS, "", lambda n, d: n),
     (QDOT_GIVEN, "", lambda n, d: n),
     (QDOT_OBS, "", lambda n, d: n),
+    (F_MEAS_VEC, "", lambda n, d: d),
 )
 
 #: series whose rows have a shape other than (size,) or ()
 _SHAPES = {JOINTS: lambda n, d: (n, 3)}
-_SCALARS = {T, F, PENETRATION, IN_CONTACT, F_MEAS, F_D, F_HAT, F_OBS, F_USED}
+_SCALARS = {T, F, PENETRATION, IN_CONTACT, F_MEAS, F_D, F_HAT, F_OBS, F_USED, PHASE}
 
 
 def observer_offsets(offsets: np.ndarray) -> np.ndarray:

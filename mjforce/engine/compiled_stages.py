@@ -25,30 +25,35 @@ from mjforce.compiled import signals as S
 from mjforce.compiled.arena import Arena, pack, piece
 from mjforce.compiled.kernel import Kernel, inlined, jit, part
 from mjforce.compiled.mujoco_c import call2
-from mjforce.engine import dispatch
+from mjforce.engine import dispatch, normals, phases
 from mjforce.engine.config import FORCE_SOURCES, NORMAL_SOURCES, SimConfig
 from mjforce.engine.metrics import CONTACT_GRACE_S, accumulate, accumulator
 from mjforce.instruments.actuators import apply, command
 from mjforce.instruments.sensors import measure
 from mjforce.world import joint_friction
+from mjforce.world.height import place_proxy
 from mjforce.world.surface import Surface, unit_normal
 
 # the arena's parts (``mjforce.compiled.arena``), in this order
 # (SURFACE is MuJoCo's, for the truth; ASSUMED the one the known-surface normal assumes)
 (BUS, SURFACE, SENSORS, SENSOR_STATE, ACTUATORS, ACTUATOR_STATE, ACC, LOSS, COUNTS, CONTACT, SETTINGS,
  EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE, ASSUMED, OBS_PARAMS, OBS_STATE, JOINT_FRICTION,
- JOINT_FRICTION_STATE) = range(20)  # fmt: skip
-N_PARTS = 20
+ JOINT_FRICTION_STATE, PROXY, TASK, TASK_STATE, NORMAL_EST, NORMAL_EST_STATE) = range(25)  # fmt: skip
+N_PARTS = 25
 #: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
-#: (MJ_SENSOR -1: the contact is read from the contact list)
-MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_QFRC, MJ_SENSOR = range(N_PARTS + 1, N_PARTS + 8)
+#: (MJ_SENSOR -1: the contact is read from the contact list; MJ_MOCAP -1: no proxy surface)
+MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_QFRC, MJ_SENSOR, MJ_MOCAP_POS, MJ_MOCAP_QUAT = range(
+    N_PARTS + 1, N_PARTS + 10
+)
 #: then MuJoCo's C API (``mjforce.compiled.mujoco_c``; 0: not bound) and what the physics stage
 #: needs: the functions' and the model's and data's addresses, the physics steps after the
 #: first, whether a lagging motor changes its torque at every physics step
-C_FORWARD, C_STEP, C_STEP2, C_MODEL, C_DATA, C_MORE, C_LAG = range(N_PARTS + 8, N_PARTS + 15)
-N_TABLE = N_PARTS + 15
+C_FORWARD, C_STEP, C_STEP2, C_MODEL, C_DATA, C_MORE, C_LAG = range(N_PARTS + 10, N_PARTS + 17)
+N_TABLE = N_PARTS + 17
 #: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
-DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT = range(9)
+DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT, T_END = range(10)
+#: the contact sensor's width in MuJoCo's data (``mjforce.world.model.CONTACT_SENSOR_DATA``)
+SENSOR_WIDTH = 11
 
 
 @jit
@@ -77,6 +82,22 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
     surface = piece(arena, A, SURFACE)
     unit_normal(surface, x, part(bus, L, S.NORMAL, d))
     measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
+    # the measured force as a vector: the measured normal force's share of the true vector, whose
+    # direction the contact frame gives (f_n n + f_t1 t1 + f_t2 n x t1, on the tip)
+    vec = part(bus, L, S.F_MEAS_VEC, d)
+    vec[:] = np.nan
+    if s[FROM_SENSOR] != 0.0:
+        if active and contact[1] > 0.0:
+            c = mj[A[MJ_SENSOR] : A[MJ_SENSOR] + SENSOR_WIDTH]
+            nx, ny, nz, tx, ty, tz = c[5], c[6], c[7], c[8], c[9], c[10]
+            bx, by, bz = ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
+            f = (c[1] * nx + c[2] * tx + c[3] * bx, c[1] * ny + c[2] * ty + c[3] * by,
+                 c[1] * nz + c[2] * tz + c[3] * bz)  # fmt: skip
+            scale = bus[L[S.F_MEAS]] / c[1]
+            for a in range(d):
+                vec[a] = f[a] * scale
+        elif math.isfinite(bus[L[S.F_MEAS]]):
+            vec[:] = 0.0
 
 
 @inlined  # into ``advance``
@@ -92,9 +113,19 @@ def sense_c(forward: int, m: int, d: int, arena: np.ndarray, A: np.ndarray, L: n
 
 @jit
 def friction(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray) -> None:
-    """The truth's joint friction law (``mjforce.world.joint_friction.step``) into MuJoCo's
-    qfrc_applied, from its joint velocities now: before every physics step (nothing for
-    Coulomb's law, MuJoCo's own frictionloss)."""
+    """What the truth does before every physics step: a whole task's impact peak
+    (``mjforce.engine.phases.impact``), the joint friction law
+    (``mjforce.world.joint_friction.step``) into MuJoCo's qfrc_applied, from its joint velocities
+    now (nothing for Coulomb's law, MuJoCo's own frictionloss), and a freeform surface's proxy
+    placed under the tip (``mjforce.world.height.place_proxy``)."""
+    if A[MJ_SENSOR] >= 0:  # a whole task's impact, at every physics step
+        found = mj[A[MJ_SENSOR]] > 0.0
+        phases.impact(piece(arena, A, TASK), piece(arena, A, TASK_STATE), piece(arena, A, BUS)[L[S.T]],
+                      mj[A[MJ_SENSOR] + 1] if found else 0.0)  # fmt: skip
+    proxy = piece(arena, A, PROXY)
+    if proxy[0] != 0.0:
+        place_proxy(piece(arena, A, SURFACE), proxy[1], proxy[2], mj[A[MJ_TIP] : A[MJ_TIP] + 3],
+                    mj[A[MJ_MOCAP_POS] : A[MJ_MOCAP_POS] + 3], mj[A[MJ_MOCAP_QUAT] : A[MJ_MOCAP_QUAT] + 4])  # fmt: skip
     params = piece(arena, A, JOINT_FRICTION)
     if params[0] == 0.0:
         return
@@ -173,8 +204,10 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
     """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
     force and normal the controller uses, from the source the scenario names: force 0 sensor,
     1 estimator, 2 none, 3 observer; normal 0 surface (at the model's tip), 1 estimator, 2 none,
-    3 observer (``mjforce.engine.config``'s FORCE_SOURCES and NORMAL_SOURCES). An estimated
-    force is its norm (eq. 19), or with PROJECT its vector's part along the normal used."""
+    3 observer, 4-6 a normal estimator (``mjforce.engine.normals``) (``mjforce.engine.config``'s
+    FORCE_SOURCES and NORMAL_SOURCES). An estimated force is its norm (eq. 19), or with PROJECT
+    its vector's part along the normal used. Then a whole task's phase (``mjforce.engine.phases``),
+    which may change the references and the normal."""
     bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
     d = L[S.DIM]
     a = L[S.QD]
@@ -182,12 +215,17 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
         bus[a + c] = refs[i, c]
     fm, nm = s[FORCE_MODE], s[NORMAL_MODE]
     out = part(bus, L, S.NORMAL_USED, d)
+    task, task_state = piece(arena, A, TASK), piece(arena, A, TASK_STATE)
+    phased = task.size > 0 and task[0] != 0.0
     if nm == 0.0:
         unit_normal(piece(arena, A, ASSUMED), part(bus, L, S.TIP, d), out)
     elif nm == 1.0:
         out[:] = part(bus, L, S.NORMAL_HAT, d)
     elif nm == 3.0:
         out[:] = part(bus, L, S.NORMAL_OBS, d)
+    elif nm >= 4.0:  # in contact: always for a task that starts in it, else phase 1
+        update = not phased or task_state[phases.PHASE] == 1.0
+        normals.estimate(bus, L, piece(arena, A, NORMAL_EST), piece(arena, A, NORMAL_EST_STATE), update, out)
     else:
         out[:] = np.nan
     source = S.F_MEAS if fm == 0.0 else S.F_HAT if fm == 1.0 else S.F_OBS if fm == 3.0 else -1
@@ -199,6 +237,11 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
         bus[L[S.F_USED]] = along
     else:
         bus[L[S.F_USED]] = bus[L[source]] if source >= 0 else np.nan
+    if phased:
+        phases.step(bus, L, task, task_state, piece(arena, A, ASSUMED), piece(arena, A, SURFACE),
+                    refs[i, refs.shape[1] - 1])  # fmt: skip
+    else:
+        part(bus, L, S.X_TARGET, d)[:] = part(bus, L, S.XD, d)
 
 
 #: what post returns: nothing to say, a state or estimate not finite, a joint too fast, the
@@ -221,10 +264,12 @@ def post(
     rows: np.ndarray,
     mujoco_time: float,
     physics_dt: float,
+    t_end_s: float,
 ) -> int:
     """After the controller: the divergence checks, the time out of contact, the torque to
     MuJoCo (with ideal actuators) and as the estimator's "last torque", the metrics' sums.
-    loss = [seconds out of contact, limit s, contact task, dt s, already said]."""
+    loss = [seconds out of contact, limit s, contact task, dt s, already said, from s, to s]
+    (a whole task: its slide)."""
     n = L[S.N_JOINTS]
     q, qdot, tau, qhat = (
         part(bus, L, S.Q, n),
@@ -240,7 +285,8 @@ def post(
             code = TOO_FAST
     if code == OK and abs(mujoco_time - bus[L[S.T]]) > 0.5 * physics_dt:
         code = RESET
-    if loss[2] != 0.0 and bus[L[S.T]] >= CONTACT_GRACE_S and bus[L[S.IN_CONTACT]] == 0.0:
+    t = bus[L[S.T]]
+    if loss[2] != 0.0 and max(CONTACT_GRACE_S, loss[5]) <= t < loss[6] and bus[L[S.IN_CONTACT]] == 0.0:
         loss[0] += loss[3]  # counted like the metric contact_lost_s
         if loss[0] >= loss[1] - 1e-12 and loss[4] == 0.0 and code == OK:
             loss[4] = 1.0
@@ -251,7 +297,7 @@ def post(
             prev[j] = tau[j]  # what the estimator will know was commanded
             ctrl[j] = tau[j]
             applied[j] = tau[j]
-    accumulate(bus, L, acc, t_eval_s)
+    accumulate(bus, L, acc, t_eval_s, t_end_s)
     # one step in rows[1] into the record (rows[0]: rows so far; rows[2]: the step's index);
     # the step that ends a run is recorded by the loop, which knows it ends
     if int(rows[2]) % int(rows[1]) == 0:
@@ -273,7 +319,7 @@ def record(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, rec:
         command(bus, L, act, act_state)
         apply(bus, L, act, act_state, ctrl, True)
     return post(bus, L, piece(arena, A, ACC), s[T_EVAL], s[VMAX], piece(arena, A, LOSS), ctrl, ideal, rec,
-                 piece(arena, A, COUNTS), mujoco_time, s[PHYSICS_DT])  # fmt: skip
+                 piece(arena, A, COUNTS), mujoco_time, s[PHYSICS_DT], s[T_END])  # fmt: skip
 
 
 @inlined  # into ``advance``
@@ -391,11 +437,11 @@ def run_arena(
     read from the contact list, the settings, the kernels' parameters and states (empty on
     the Python path), the assumed surface, the observer's parameters and state (empty
     without one), and the joint friction law's parameters and state."""
-    settings = np.zeros(9)
-    settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT]] = (
+    settings = np.zeros(10)
+    settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT, T_END]] = (
         cfg.control_dt_s, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(cfg.actuators.ideal), cfg.physics_dt_s,
         float(from_sensor), FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source),
-        float(cfg.force_projection == "normal"),
+        float(cfg.force_projection == "normal"), cfg.t_end_s,
     )  # fmt: skip
     none = np.zeros(0)
     return pack(
@@ -407,7 +453,15 @@ def run_arena(
             cfg.actuators.params(n, cfg.physics_dt_s),
             cfg.actuators.state(n),
             accumulator(n),
-            [0.0, cfg.contact_loss_limit_s, float(contact_task), cfg.control_dt_s, 0.0],
+            [
+                0.0,
+                cfg.contact_loss_limit_s,
+                float(contact_task),
+                cfg.control_dt_s,
+                0.0,
+                cfg.t_eval_s if cfg.t_end_s != math.inf else 0.0,
+                cfg.t_end_s,
+            ],
             [0.0, cfg.record_every, 0.0],  # rows recorded, record_every, steps
             np.zeros(5),
             settings,
@@ -420,5 +474,15 @@ def run_arena(
             observer.state if observer is not None else none,
             cfg.joint_friction.params(cfg.physics_dt_s),
             cfg.joint_friction.state(),
+            np.asarray(cfg.proxy, dtype=float) if cfg.proxy else np.zeros(3),  # [0] = 0: no proxy
+            np.asarray(cfg.phases, dtype=float),
+            phases.state(cfg.phases),
+            normals.params(
+                float(NORMAL_SOURCES.index(cfg.normal_source)),
+                cfg.normal_bandwidth_hz,
+                cfg.normal_speed_m_s,
+                cfg.control_dt_s,
+            ),
+            np.concatenate([cfg.normal_start, [0.0]]),
         ]
     )

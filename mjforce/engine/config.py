@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from mjforce.instruments.actuators import Actuators
@@ -12,8 +13,10 @@ from mjforce.world.joint_friction import JointFriction
 LOOPS = ("auto", "fast", "python")
 #: where the controller's force comes from (the observer: the scenario's second estimator)
 FORCE_SOURCES = ("sensor", "estimator", "none", "observer")
-#: where its surface normal comes from: the (assumed) surface, the estimator, none, the observer
-NORMAL_SOURCES = ("surface", "estimator", "none", "observer")
+#: where its surface normal comes from: the (assumed) surface, the estimator, none, the observer;
+#: or a normal estimator of the sources stage: from the measured force with the friction taken
+#: out, from the tip's motion, both (``mjforce.engine.normals``)
+NORMAL_SOURCES = ("surface", "estimator", "none", "observer", "force", "motion", "fused")
 #: what an estimated force is to the controller: its norm (eq. 19), or its part along the normal used
 FORCE_PROJECTIONS = ("norm", "normal")
 
@@ -43,6 +46,13 @@ class SimConfig:
         t_eval_s: the metrics' window starts here, s.
         loop: "auto" (the fast path when both plugins have a kernel), "fast" or "python".
         joint_friction: the truth's joint friction law (``mjforce.world.joint_friction``).
+        t_end_s: the metrics' window ends here, s (a whole task: its slide's end).
+        proxy: a freeform surface's proxy in MuJoCo (``mjforce.world.freeform.proxy_params``;
+            empty: none).
+        phases: a whole task's phase parameters (``mjforce.engine.phases.params``; empty: none).
+        normal_bandwidth_hz, normal_speed_m_s: the normal estimators' low-pass and the speed
+            above which they trust the tip's direction of motion (``mjforce.engine.normals``).
+        normal_start: the normal estimators' start, the plan's normal at its start (task space).
     """
 
     physics_dt_s: float = 1e-4
@@ -61,6 +71,12 @@ class SimConfig:
     t_eval_s: float = 1.0
     loop: str = "auto"
     joint_friction: JointFriction = field(default_factory=JointFriction)
+    t_end_s: float = math.inf
+    proxy: tuple[float, ...] = ()
+    phases: tuple[float, ...] = ()
+    normal_bandwidth_hz: float = 10.0
+    normal_speed_m_s: float = 2e-3
+    normal_start: tuple[float, ...] = ()
 
     @property
     def substeps(self) -> int:

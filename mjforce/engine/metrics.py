@@ -44,15 +44,21 @@ def failed_or_lost(m: dict) -> bool:
     return m.get("status") != "ok" or flagged or (isinstance(lost, int | float) and lost > STUDY_CONTACT_LOSS_S)
 
 
+#: the targets of a whole task besides the others (its metrics.json's ``targets`` hold them)
+WHOLE_TASK_TARGETS = ("impact_peak_force_N", "settle_time_s", "rms_normal_used_error_deg", "contact_losses")
+
+
 def targets_of(m: dict) -> dict[str, float]:
     """The targets a run was judged against: its metrics.json's ``targets`` (the scenario's
     ``targets.*`` keys), or the paper's task's defaults."""
     t = m.get("targets") if isinstance(m.get("targets"), dict) else {}
-    return {
+    out = {
         "rms_force_error_N": float(t.get("rms_force_error_N", TARGET_RMS_FORCE_ERROR_N)),
         "rms_position_error_m": float(t.get("rms_position_error_m", TARGET_RMS_POSITION_ERROR_M)),
         "contact_lost_s": float(t.get("contact_lost_s", 0.0)),
     }
+    # a whole task's (approach, contact, slide, retract): its transition too
+    return out | {k: float(t[k]) for k in WHOLE_TASK_TARGETS if k in t}
 
 
 def missed_targets(m: dict) -> list[str]:
@@ -102,7 +108,11 @@ def _angles_deg(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
 
 
 def compute(
-    series: dict[str, np.ndarray], t_eval_s: float, control_dt_s: float, contact_task: bool = True
+    series: dict[str, np.ndarray],
+    t_eval_s: float,
+    control_dt_s: float,
+    contact_task: bool = True,
+    t_end_s: float = math.inf,
 ) -> dict[str, Any]:
     """The metrics; force and contact ones are None for a free-motion task (no contact asked).
 
@@ -110,12 +120,12 @@ def compute(
     ``simulation.record_every``).
     """
     t = series["t_s"]
-    w = t >= t_eval_s
+    w = (t >= t_eval_s) & (t < t_end_s)
     # (the rule of ``finish``, counted in recorded rows: the same with every step recorded)
     whole = np.count_nonzero(w) < MIN_WINDOW_STEPS and np.count_nonzero(w) < len(t)
     if whole:  # too short a window (or a run that stopped before it): the whole run
         w = np.ones_like(t, dtype=bool)
-    err = series["x_m"] - series["xd_m"]
+    err = series["x_m"] - series.get("x_target_m", series["xd_m"])
     pos = np.linalg.norm(err, axis=1)
     along_n = np.sum(err * series["normal"], axis=1)
     tangential = np.sqrt(np.maximum(pos * pos - along_n * along_n, 0.0))
@@ -126,7 +136,8 @@ def compute(
     normal_deg = _angles_deg(series["normal_hat"], series["normal"])
     f_obs = series["force_obs_N"] - series["force_N"]
     obs_deg = _angles_deg(series["normal_obs"], series["normal"])
-    out_of_contact = (~series["in_contact"]) & (t >= CONTACT_GRACE_S)
+    counted = t >= CONTACT_GRACE_S if t_end_s == math.inf else (t >= t_eval_s) & (t < t_end_s)
+    out_of_contact = (~series["in_contact"]) & counted
     m = {
         "t_eval_s": t_eval_s,
         "metrics_window": "whole run" if whole else "from t_eval_s",
@@ -179,11 +190,13 @@ def _angle_deg(estimate: np.ndarray, truth: np.ndarray) -> float:
 
 
 @jit
-def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float) -> None:
-    """Add one control step (every step, recorded or not) to the metrics' sums."""
+def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float, t_end_s: float) -> None:
+    """Add one control step (every step, recorded or not) to the metrics' sums (the window:
+    t_eval_s <= t <= t_end_s). The position error is from X_TARGET, the plan's point on the
+    true surface (XD where the plan is on it)."""
     n, d = L[S.N_JOINTS], L[S.DIM]
     t = bus[L[S.T]]
-    x, xd = part(bus, L, S.X, d), part(bus, L, S.XD, d)
+    x, xd = part(bus, L, S.X, d), part(bus, L, S.X_TARGET, d)
     qdot, qhat = part(bus, L, S.QDOT, n), part(bus, L, S.QDOT_HAT, n)
     nrm, nhat = part(bus, L, S.NORMAL, d), part(bus, L, S.NORMAL_HAT, d)
     pos2, along_n = 0.0, 0.0
@@ -206,7 +219,7 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
     fo_err = bus[L[S.F_OBS]] - bus[L[S.F]]
     deg_obs = _angle_deg(part(bus, L, S.NORMAL_OBS, d), nrm)
     for w in range(2):
-        if w == 0 and t < t_eval_s:
+        if w == 0 and (t < t_eval_s or t >= t_end_s):
             continue
         b = acc[w * (_BLOCK + n) : (w + 1) * (_BLOCK + n)]
         b[_N] += 1.0
@@ -249,7 +262,9 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float)
             b[_FM_N] += 1.0
             b[_FM2] += fm_err * fm_err
     tail = acc[2 * (_BLOCK + n) :]
-    if t >= CONTACT_GRACE_S and bus[L[S.IN_CONTACT]] == 0.0:
+    # out of contact: after the grace time, or, for a whole task (a window that ends), in its slide
+    counted = t >= CONTACT_GRACE_S if t_end_s == math.inf else t_eval_s <= t < t_end_s
+    if counted and bus[L[S.IN_CONTACT]] == 0.0:
         tail[_OUT] += 1.0
     tail[_PEN] = max(tail[_PEN], bus[L[S.PENETRATION]])
 

@@ -51,11 +51,14 @@ import mujoco
 import numpy as np
 
 from mjforce.compiled.signals import Layout
+from mjforce.engine import compiled_stages as cs
+from mjforce.engine import phases
 from mjforce.engine.config import SimConfig
 from mjforce.engine.metrics import finish
 from mjforce.engine.stages import FUSED, WHOLE, Stages
 from mjforce.plugins.controller import Controller
 from mjforce.plugins.estimator import Estimator
+from mjforce.world import freeform
 from mjforce.world.model import Robot
 from mjforce.world.surface import Surface
 from mjforce.world.task import Task
@@ -177,6 +180,8 @@ class Simulation:
         fast = kernels[0] is not None
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.q0
+        if cfg.proxy:  # a freeform surface's proxy under the tip from the start (the loop moves it after)
+            freeform.place(m, d, self.surface, self.robot.tip_site, self.robot.tip_radius)
         for plugin in (self.estimator, self.controller, self.observer):
             if plugin is not None:
                 plugin.reset()
@@ -249,6 +254,7 @@ class Simulation:
         if profile is not None:
             profile.update(spent)
         metrics = finish(st.acc, self.robot.n, cfg.t_eval_s, cfg.control_dt_s, self.task.in_contact)
+        metrics.update(phases.figures(np.asarray(cfg.phases), st.arena_views(cs.TASK_STATE), cfg.control_dt_s))
         return Result(
             series, st.status, st.reason, k_done * cfg.control_dt_s, wall, st.warnings, metrics, fast, compile_s, whole
         )

@@ -102,7 +102,9 @@ class Stages:
         self.rng_f = np.random.default_rng([cfg.seed, 2])
         self.gaussian = cfg.sensors.noise == "gaussian"
         self.lag = cfg.actuators.bandwidth_hz > 0
-        self.joint_friction = cfg.joint_friction.applied  # a law whose force is applied each physics step
+        # a joint friction law whose force is applied, a freeform surface's proxy placed, each physics step
+        # (and a whole task's impact peak taken)
+        self.joint_friction = cfg.joint_friction.applied or bool(cfg.proxy) or bool(cfg.phases)
         self.block_from = -BLOCK
         self.python = PythonPath(estimator, controller, self.bus, self.L, self.sl, cfg, observer)
         self._calls(cfg, kernels)
@@ -117,6 +119,8 @@ class Stages:
                 terms |= k.terms if k is not None else set()
         if cfg.normal_source == "surface":
             terms.add("tip")
+        if cfg.phases or cfg.normal_source in ("force", "motion", "fused"):  # the tip's depth, its velocity
+            terms |= {"J", "tip"}
         self.bias = "bias" in terms
         self.terms = terms
         self.want = tuple(name in terms for name in ("H", "J", "tip", "g"))
@@ -151,11 +155,19 @@ class Stages:
         self.from_sensor = sensor_reads_pair(self.m, robot.contact_sensor, robot.surface_geom, robot.tip_geom)
         mj_arrays = [data.qpos, data.qvel, data.site_xpos[robot.tip_site], data.xanchor[:n], data.ctrl,
                      data.qfrc_applied]  # fmt: skip
-        if self.from_sensor:
-            mj_arrays.append(data.sensordata[robot.contact_sensor : robot.contact_sensor + 5])
-        self.mj, mj_at = mujoco_view(data, mj_arrays)
-        if not self.from_sensor:
-            mj_at = np.append(mj_at, -1)
+        # then, where they are there: MuJoCo's contact sensor, a freeform surface's proxy (its mocap body)
+        optional = [
+            data.sensordata[robot.contact_sensor : robot.contact_sensor + cs.SENSOR_WIDTH]
+            if self.from_sensor
+            else None,
+            data.mocap_pos[int(cfg.proxy[0]) - 1] if cfg.proxy else None,
+            data.mocap_quat[int(cfg.proxy[0]) - 1] if cfg.proxy else None,
+        ]
+        self.mj, at_given = mujoco_view(data, mj_arrays + [a for a in optional if a is not None])
+        at_optional, given = [], iter(at_given[len(mj_arrays) :])
+        for a in optional:
+            at_optional.append(next(given) if a is not None else -1)
+        mj_at = np.concatenate([at_given[: len(mj_arrays)], np.array(at_optional, dtype=np.int64)])
         # the run's own arrays as parts of one vector (mjforce.compiled.arena); the names below are views
         est_k, ctrl_k, obs_k = kernels if kernels is not None else (None, None, None)
         arena = cs.run_arena(layout.new(), cfg, n, surface, assumed_surface, task.in_contact, self.from_sensor,

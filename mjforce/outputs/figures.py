@@ -49,9 +49,9 @@ def _time_plot(path: Path, title: str, ylabel: str, lines: list[tuple[np.ndarray
 def _surface(ax: Axes, surface: Surface | None) -> None:
     if surface is None:
         return
-    if not isinstance(surface, Circle):  # a 3-D axes
+    if not isinstance(surface, Circle):  # a 3-D axes, or a profile in the arm's plane (a wave)
         for strip in surface.wireframe():
-            ax.plot(strip[:, 0], strip[:, 1], strip[:, 2], color="0.75", lw=0.6)
+            ax.plot(*strip[:, : surface.dim].T, color="0.6", lw=0.8)
         return
     th = np.linspace(0, 2 * np.pi, 400)
     cx, cy = surface.centre
@@ -99,11 +99,14 @@ def run_figures(s: dict[str, np.ndarray], title: str, surface: Surface | None, o
             out / "velocity_error.png", f"Velocity estimation error (estimate - true), {title}", "[rad/s]", lines
         )
     )
-    e = 1e3 * (s["x_m"] - s["xd_m"])
+    # from the planned point carried onto the true surface (the desired one where the plan is on it)
+    e = 1e3 * (s["x_m"] - s.get("x_target_m", s["xd_m"]))
     lines = [(t, e[:, i], {"label": f"e_{c}"}) for i, c in enumerate("xyz"[:d])]
     paths.append(
         _time_plot(out / "position_error.png", f"Position tracking error (actual - desired), {title}", "[mm]", lines)
     )
+    if "task_phase" in s and np.isfinite(s["task_phase"]).any():
+        paths.append(_phases_figure(s, t, title, out))
 
     if d == 3:
         three = {"desired": s["xd_m"], "actual (MuJoCo)": s["x_m"]}
@@ -136,6 +139,30 @@ def _force_figure(s: dict[str, np.ndarray], t: np.ndarray, title: str, out: Path
     if np.isfinite(s["force_obs_N"]).any():
         lines.append((t, s["force_obs_N"], {"ls": "-.", "color": ESTIMATE, "label": "observer's estimate"}))
     return _time_plot(out / "force.png", f"Force tracking, {title}", "normal force [N]", lines)
+
+
+def _phases_figure(s: dict[str, np.ndarray], t: np.ndarray, title: str, out: Path) -> Path:
+    """A whole task (approach, contact, slide, retract): the force, the angle between the normal
+    the controller used and the true one, and the phase, over the run (the first touch marked)."""
+    fig, axes = _subplots(3, 1, sharex=True, figsize=(8, 7.5), height_ratios=(3, 2, 1))
+    axes[0].plot(t, s["force_d_N"], "--", color=REFERENCE, label="desired (after the switch)")
+    axes[0].plot(t, s["force_N"], color=TRUTH, label="true (MuJoCo)")
+    axes[0].plot(t, s["force_used_N"], ":", color=ESTIMATE, label="used by the controller")
+    axes[0].set_ylabel("normal force [N]")
+    cos = np.clip(np.sum(s["normal_used"] * s["normal"], axis=1), -1.0, 1.0)
+    axes[1].plot(t, np.degrees(np.arccos(cos)), color=ESTIMATE, label="normal used vs true")
+    axes[1].set_ylabel("angle [deg]")
+    axes[2].plot(t, s["task_phase"], color="0.3", drawstyle="steps-post")
+    axes[2].set_yticks([0, 1, 2], ["approach", "contact", "retract"])
+    touch = np.flatnonzero(s["in_contact"])
+    for ax in axes:
+        if touch.size:
+            ax.axvline(t[touch[0]], color="0.6", lw=0.8, ls="--")
+    for ax in axes[:2]:
+        ax.legend(loc="best")
+    axes[0].set_title(f"Contact phases, {title} (dashed: first touch)")
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, out / "task_phases.png")
 
 
 def _path_3d(

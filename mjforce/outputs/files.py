@@ -44,6 +44,7 @@ from mjforce.scenario.build import build, model_error_of, surface_error_of
 from mjforce.scenario.scenario import Scenario
 from mjforce.world import model_error
 from mjforce.world.surface import Surface
+from mjforce.world.task import ContactTask
 
 if TYPE_CHECKING:
     from mjforce.outputs.recording import Recorder
@@ -305,8 +306,19 @@ def run_metrics(sc: Scenario, sim: Simulation, result: Result, logging_s: float 
     metrics["targets"] = {
         k: sc[f"targets.{k}"] for k in ("rms_force_error_N", "rms_position_error_m", "contact_lost_s")
     }
-    # the window the metrics cover: [t_eval_s, end] or, too short a window, the whole run
-    metrics["metrics_window_s"] = [cfg.t_eval_s if metrics["metrics_window"] == "from t_eval_s" else 0.0, sim_time]
+    whole = isinstance(sim.task, ContactTask)  # approach, contact, slide, retract
+    if whole:  # its transition's targets too (mjforce.engine.phases)
+        peak = sc["targets.impact_peak_force_N"]
+        f_max = float(np.max(sim.task.table(np.linspace(0.0, sim.task.t_retract, 1001)).force_N))
+        metrics["targets"].update({
+            "impact_peak_force_N": 1.5 * f_max if peak is None else peak,
+            **{k: sc[f"targets.{k}"] for k in ("settle_time_s", "rms_normal_used_error_deg", "contact_losses")},
+        })  # fmt: skip
+        metrics["metrics_window"] = "the slide"
+    # the window the metrics cover: [t_eval_s, end] or, too short a window, the whole run; a whole
+    # task's slide
+    start = cfg.t_eval_s if metrics["metrics_window"] in ("from t_eval_s", "the slide") else 0.0
+    metrics["metrics_window_s"] = [start, min(sim_time, cfg.t_end_s)]
     # the verdict beside the numbers (None for a free-motion task: nothing to meet); a run stopped
     # before its end gets none (None), and what its metrics say so far under targets_so_far
     metrics["meets_targets"], metrics["targets_so_far"] = None, None

@@ -17,6 +17,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from mjforce.engine import phases
 from mjforce.engine.config import SimConfig
 from mjforce.engine.simulation import Simulation
 from mjforce.errors import InputError
@@ -25,12 +26,12 @@ from mjforce.instruments.sensors import Sensors
 from mjforce.plugins.controller import ControllerContext
 from mjforce.plugins.estimator import EstimatorContext
 from mjforce.scenario.scenario import Scenario, plugin_config, plugin_error
-from mjforce.world import contact, joint_friction, model_error, surface_error
+from mjforce.world import contact, freeform, joint_friction, model_error, surface_error
 from mjforce.world.contact import ContactModel
 from mjforce.world.ik import PathIK
 from mjforce.world.model import MODELS_DIR, Robot, load_mjcf, set_joint
-from mjforce.world.surface import Circle, Cylinder, Plane, Sphere, Surface, Surface3
-from mjforce.world.task import ForceProfile, FreeTask, SurfaceTask, Task, TwoLinkIK
+from mjforce.world.surface import Arc, Circle, Curve, Cylinder, Plane, Sphere, Surface, Surface3
+from mjforce.world.task import ContactTask, ForceProfile, FreeTask, SurfaceTask, Task, TwoLinkIK
 
 
 def _surface3(sc: Scenario) -> Surface3:
@@ -52,6 +53,57 @@ def _surface3(sc: Scenario) -> Surface3:
         raise InputError(f"{sc.where(key)}: {key}: {e}") from None
 
 
+#: each freeform surface's keys (mjforce.world.freeform)
+FREEFORM_KEYS = {"wave": ("surface.level_m", "surface.amplitude_m", "surface.wavelength_m", "surface.phase_rad"),
+                 "heightfield": ("surface.file", "surface.extent_m", "surface.base_m")}  # fmt: skip
+
+
+def _heights(sc: Scenario) -> np.ndarray:
+    """The height field's grid from surface.file (a .npy array, read with pickling off: a
+    scenario never runs code)."""
+    name = sc["surface.file"]
+    path = Path(name)
+    if not path.is_absolute() and sc.source is not None:
+        path = sc.source.parent / path
+    if path.suffix.lower() != ".npy":
+        raise InputError(f"{sc.where('surface.file')}: surface.file: {name!r} is not a .npy file")
+    try:
+        return np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise InputError(f"{sc.where('surface.file')}: surface.file: {str(path)!r} not found") from None
+    except (ValueError, OSError) as e:
+        raise InputError(f"{sc.where('surface.file')}: surface.file: not a numpy array of heights "
+                         f"({str(e).splitlines()[0]})") from None  # fmt: skip
+
+
+def freeform_of(sc: Scenario, dim: int) -> freeform.HeightSurface:
+    """The scenario's freeform surface (surface.kind wave or heightfield), checked, for a task
+    space of dim coordinates."""
+    kind = sc["surface.kind"]
+    for key in FREEFORM_KEYS[kind]:
+        if sc[key] is None:
+            raise InputError(f"{sc.where(key)}: {key}: a {kind} needs it")
+    for other, keys in FREEFORM_KEYS.items():
+        for key in keys:
+            if other != kind and key in sc.origins:
+                raise InputError(f"{sc.where(key)}: {key}: only for surface.kind {other!r}, not {kind!r}")
+    try:
+        if kind == "wave":
+            return freeform.Wave(sc["surface.level_m"], sc["surface.amplitude_m"], sc["surface.wavelength_m"],
+                                 sc["surface.phase_rad"], dim)  # fmt: skip
+        if dim != 3:
+            raise InputError(f"{sc.where('surface.kind')}: surface.kind: a heightfield is 3-D (a URDF robot); "
+                             "the planar arm takes a wave")  # fmt: skip
+        extent = sc["surface.extent_m"]
+        if len(extent) != 4:
+            raise InputError(f"{sc.where('surface.extent_m')}: surface.extent_m: give [x_min, x_max, y_min, y_max], "
+                             f"got {len(extent)} numbers")  # fmt: skip
+        return freeform.HeightField(_heights(sc), tuple(extent), sc["surface.base_m"])
+    except ValueError as e:
+        key = "surface." + str(e).split(":", 1)[0]
+        raise InputError(f"{sc.where(key)}: {key}: {str(e).split(':', 1)[1].strip()}") from None
+
+
 def _urdf_scene(sc: Scenario) -> Robot:
     """A URDF robot (robot.name) with its tool and the 3-D surface (mjforce.world.scene)."""
     from mjforce.world.scene import Tool, compose
@@ -61,16 +113,24 @@ def _urdf_scene(sc: Scenario) -> Robot:
     if sc["robot.tool_link"] is None:
         raise InputError(f"{sc.where('robot.tool_link')}: robot.tool_link: missing (the link that carries the tip)")
     tool = Tool(sc["robot.tool_link"], sc["robot.tool_offset"], sc["robot.tip_radius"])
+    surface = freeform_of(sc, 3) if sc["surface.kind"] in FREEFORM_KEYS else _surface3(sc)
     name = sc["robot.name"]
     beside = sc.source.parent / name if sc.source is not None else None
     if beside is not None and not Path(name).is_absolute() and beside.is_file():
         name = str(beside)  # a robot file beside the scenario
     try:
-        return compose(name, tool, _surface3(sc), sc["model.joint_damping"], sc["model.joint_coulomb"],
+        return compose(name, tool, surface, sc["model.joint_damping"], sc["model.joint_coulomb"],
                        sc["surface.friction"])  # fmt: skip
     except InputError as e:  # "<key>: <problem>" for the scenario's keys, else the robot file's problem
         msg = str(e)
-        keys = ("model.joint_damping", "model.joint_coulomb", "surface.radius", "robot.tool_link", "robot.tip_radius")
+        keys = (
+            "model.joint_damping",
+            "model.joint_coulomb",
+            "surface.radius",
+            "robot.tool_link",
+            "robot.tip_radius",
+            "surface.kind",
+        )
         key = next((k for k in keys if msg.startswith(k)), None)
         said = msg if key is not None else f"robot.name: {msg}"
         raise InputError(f"{sc.where(key or 'robot.name')}: {said}") from None
@@ -96,10 +156,11 @@ def load_model(sc: Scenario) -> Robot:
             raise InputError(f"{sc.where(key)}: {key}: only for {what}")
     if urdf:
         return _urdf_scene(sc)
-    if sc["surface.kind"] != "circle":
+    wave = freeform_of(sc, 2) if sc["surface.kind"] == "wave" else None
+    if sc["surface.kind"] not in ("circle", "wave"):
         raise InputError(
-            f"{sc.where('surface.kind')}: surface.kind: the MJCF model carries its circle; "
-            "3-D surfaces go with a URDF robot (robot.name)"
+            f"{sc.where('surface.kind')}: surface.kind: the MJCF model carries its circle, or a wave in its "
+            "plane; 3-D surfaces go with a URDF robot (robot.name)"
         )
     path = sc.model_path()
     if not path.is_file():
@@ -124,6 +185,14 @@ def load_model(sc: Scenario) -> Robot:
         geom = spec.geom("surface")
         tip = spec.geom("tip")
         tip_r = float(tip.size[0]) if tip is not None else 0.0
+        if wave is not None and geom is not None:  # the circle makes way for the wave's proxy
+            try:
+                wave.check_tip(tip_r)
+            except ValueError as e:
+                raise _Said(f"{sc.where('surface.amplitude_m')}: surface.amplitude_m: {e}") from None
+            spec.delete(geom)
+            freeform.add_proxy(spec)
+            geom = None
         if geom is not None:
             if sc["surface.centre"] is not None:
                 geom.pos = [*sc["surface.centre"], geom.pos[2]]
@@ -137,7 +206,7 @@ def load_model(sc: Scenario) -> Robot:
             pair.condim = 3 if mu > 0 else 1
 
     try:
-        return load_mjcf(path, edit=edit)
+        return load_mjcf(path, edit=edit, surface=wave)
     except _Said:
         raise
     except InputError as e:
@@ -145,12 +214,18 @@ def load_model(sc: Scenario) -> Robot:
 
 
 def build_task(
-    sc: Scenario, robot: Robot, surface: Surface, start: np.ndarray | None = None, end: np.ndarray | None = None
+    sc: Scenario,
+    robot: Robot,
+    surface: Surface,
+    start: np.ndarray | None = None,
+    end: np.ndarray | None = None,
+    phased: bool = False,
 ) -> Task:
     """The task on ``surface`` from task.start to task.end, or between the points given (a
     surface error's plan): the path on the surface (``Surface.path``), the force profile, and
     the joints by inverse kinematics, in closed form for the planar arm (which may also move
-    freely, task.kind = "free"), or computed ahead along the path for a URDF robot."""
+    freely, task.kind = "free"), or computed ahead along the path for a URDF robot. ``phased``:
+    the whole task, approach to retract (``ContactTask``)."""
     planar = not isinstance(surface, Surface3)
     if not planar:
         if sc["task.kind"] != "surface":
@@ -175,18 +250,37 @@ def build_task(
         path = surface.path(start, end)
     except ValueError as e:
         key = "task.start" if "start" in str(e) else "task.end"
-        raise InputError(f"{sc.where(key)}: {key}: {e}") from None
+        on = " (the plan's: a freeform surface's nominal)" if "from the surface" in str(e) and phased else ""
+        raise InputError(f"{sc.where(key)}: {key}: {e}{on}") from None
+    force = ForceProfile(sc["force.profile"], sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
     if not planar:
         guess = sc["task.q_guess"]
         if guess is None or len(guess) != robot.n:
             got = "missing" if guess is None else f"{len(guess)} values"
             raise InputError(f"{sc.where('task.q_guess')}: task.q_guess: {got}; give {robot.n} joint positions, rad")
+
+        def path_ik(curve: Curve, q: np.ndarray | None, heading: np.ndarray | None = None) -> PathIK:
+            first = np.asarray(guess) if q is None else q
+            return PathIK(robot.dynamics, surface, curve, first, sc["task.orientation"], heading=heading)
+
         try:
-            ik = PathIK(robot.dynamics, surface, path, np.asarray(guess), sc["task.orientation"])
+            ik = path_ik(path, None) if not phased else path_ik
+            if phased:
+                return _contact_task(sc, path, surface, force, ik)
         except ValueError as e:
             raise InputError(f"{sc.where('task.start')}: task.start/task.end: {e} (see also task.q_guess)") from None
-    force = ForceProfile(sc["force.profile"], sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
+    if phased:
+        return _contact_task(sc, path, surface, force, ik)
     return SurfaceTask(path, sc["task.tf_s"], force, ik)
+
+
+def _contact_task(sc: Scenario, path: Curve | Arc, surface: Surface, force: ForceProfile, ik: Any) -> ContactTask:
+    """The whole task: approach, contact, slide, retract (``ContactTask``), from the task.* keys."""
+    a = sc["task.approach_m"] or 0.0
+    retract = sc["task.retract_m"] if sc["task.retract_m"] is not None else a
+    if retract == 0.0 and a == 0.0:
+        retract = 0.0
+    return ContactTask(path, surface, sc["task.tf_s"], force, ik, a, sc["task.approach_speed_m_s"], retract)
 
 
 def _plugin(sc: Scenario, kind: str, context: Any) -> Any:
@@ -254,14 +348,34 @@ def _planned(sc: Scenario, robot: Robot, surface: Surface) -> tuple[Surface, Tas
     With a surface error the plan runs on the assumed surface between the points nearest the
     task's ends, and the tip starts on the true surface (mjforce.world.surface_error)."""
     err = surface_error_of(sc)
+    if isinstance(surface, freeform.HeightSurface):  # the plan runs on the nominal; the tip starts off it
+        if sc["task.kind"] != "surface":
+            raise InputError(f"{sc.where('task.kind')}: task.kind: a freeform surface's task is on it")
+        if not err.exact:
+            key = next(k for k in ("surface_error.offset_m", "surface_error.radius_scale", "surface_error.tilt_deg")
+                       if k in sc.origins)  # fmt: skip
+            raise InputError(f"{sc.where(key)}: {key}: a freeform surface is unknown to the plan already")
+        nominal = surface.nominal()
+        task = build_task(sc, robot, nominal, phased=True)
+        if sc["task.approach_m"] is not None:
+            return nominal, task, None
+        start = np.asarray(sc["task.start"], dtype=float)  # no approach: the tip starts on the true surface
+        return nominal, task, surface_error.start_posture(robot.dynamics, task.reference(0.0).qd,
+                                                          surface.closest_point(start))  # fmt: skip
+    phased = sc["task.approach_m"] is not None
+    if phased and sc["task.kind"] != "surface":
+        raise InputError(f"{sc.where('task.approach_m')}: task.approach_m: only for a task on the surface")
     if err.exact or sc["task.kind"] != "surface":
-        return surface, build_task(sc, robot, surface), None
+        return surface, build_task(sc, robot, surface, phased=phased), None
     start, end = np.asarray(sc["task.start"], dtype=float), np.asarray(sc["task.end"], dtype=float)
     try:
         plan_surface = surface_error.assumed(surface, start, end, err)
     except ValueError as e:
         raise _keyed(sc, "surface_error", e) from None
-    task = build_task(sc, robot, plan_surface, plan_surface.closest_point(start), plan_surface.closest_point(end))
+    task = build_task(sc, robot, plan_surface, plan_surface.closest_point(start), plan_surface.closest_point(end),
+                      phased)  # fmt: skip
+    if phased:
+        return plan_surface, task, None
     q0 = surface_error.start_posture(robot.dynamics, task.reference(0.0).qd, surface.closest_point(start))
     return plan_surface, task, q0
 
@@ -416,8 +530,15 @@ def build(sc: Scenario) -> Simulation:
         where = sc.where("controller.normal_source")
         raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
     _contact(sc, robot, surface, task)
+    whole = isinstance(task, ContactTask)
+    freeform_truth = isinstance(surface, freeform.HeightSurface)
     friction = joint_friction_of(sc, robot, task.reference(0.0).qd if q0 is None else q0)
     joint_friction.apply(robot.mj, friction)
+    phase_params: tuple[float, ...] = ()
+    if whole:  # the plan's joints and tip where the slide begins, held from contact until then
+        at_slide = task.reference(task.t_slide)
+        phase_params = tuple(phases.params(sc["task.contact_threshold_N"], sc["task.force_ramp_s"], task.t_slide,
+                                           task.t_retract, at_slide.qd, at_slide.xd))  # fmt: skip
     cfg = SimConfig(
         physics_dt_s=sc["simulation.physics_dt_s"],
         control_dt_s=dt,
@@ -432,9 +553,15 @@ def build(sc: Scenario) -> Simulation:
         record_every=sc["simulation.record_every"],
         contact_loss_limit_s=sc["simulation.contact_loss_limit_s"],
         contact_loss_fails=sc["simulation.contact_loss_fails"],
-        t_eval_s=sc["simulation.t_eval_s"],
+        t_eval_s=task.t_slide if whole else sc["simulation.t_eval_s"],
         loop=sc["simulation.loop"],
         joint_friction=friction,
+        t_end_s=task.t_retract if whole else math.inf,
+        proxy=tuple(freeform.proxy_params(robot.mj, robot.tip_radius)) if freeform_truth else (),
+        phases=phase_params,
+        normal_bandwidth_hz=sc["controller.normal_bandwidth_hz"],
+        normal_speed_m_s=sc["controller.normal_speed_m_s"],
+        normal_start=tuple(plan_surface.normal(task.reference(0.0).xd if not whole else task.arc.point(0.0))),
     )
     return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface, observer)
 

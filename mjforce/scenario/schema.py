@@ -92,7 +92,7 @@ def _name(v: str) -> str:
 MAX_MAGNITUDE = 1e12
 
 
-SURFACES = ("circle", "plane", "sphere", "cylinder")
+SURFACES = ("circle", "plane", "sphere", "cylinder", "wave", "heightfield")
 
 SCHEMA: dict[str, Field] = {
     "name": Field("str", None, _name, help="scenario name (default: the file name)"),
@@ -138,6 +138,17 @@ SCHEMA: dict[str, Field] = {
     "targets.rms_force_error_N": Field("float", 2.0, _positive, help="RMS force error bound, N"),
     "targets.rms_position_error_m": Field("float", 1e-3, _positive, help="RMS position error bound, m"),
     "targets.contact_lost_s": Field("float", 0.0, _nonneg, help="time out of contact allowed after 0.1 s, s"),
+    "targets.impact_peak_force_N": Field(
+        "float", None, _positive, help="a whole task's impact peak bound, N (default: 1.5 x the largest desired force)"
+    ),
+    "targets.settle_time_s": Field("float", 0.2, _positive, help="a whole task's settling bound after first touch, s"),
+    "targets.rms_normal_used_error_deg": Field(
+        "float",
+        2.0,
+        _positive,
+        help="a whole task's RMS bound on the angle between the normal used and the true one, deg",
+    ),
+    "targets.contact_losses": Field("int", 0, _nonneg, help="a whole task's contact losses allowed after first touch"),
     # the surface the plan, the IK and the known normal assume (mjforce.world.surface_error)
     "surface_error.offset_m": Field("float", 0.0, help="the assumed surface moved along its normal, m (> 0: outside)"),
     "surface_error.radius_scale": Field("float", 1.0, _positive, help="the assumed surface's radius factor"),
@@ -160,8 +171,20 @@ SCHEMA: dict[str, Field] = {
         "str",
         "circle",
         _one_of(*SURFACES),
-        help="circle (the MJCF model's, in its plane); plane, sphere or cylinder (3-D, URDF robots)",
+        help="circle (the MJCF model's, in its plane); plane, sphere or cylinder (3-D, URDF robots); wave (the "
+        "planar arm's plane, or 3-D) or heightfield (3-D): freeform, unknown to the plan (docs/surfaces.md)",
     ),
+    "surface.level_m": Field("float", None, help="wave: its mean height (y in the arm's plane, z in 3-D), m"),
+    "surface.amplitude_m": Field("float", None, _nonneg, help="wave: its amplitude, m"),
+    "surface.wavelength_m": Field("float", None, _positive, help="wave: its wavelength along x, m"),
+    "surface.phase_rad": Field("float", 0.0, help="wave: h = level + A sin(2 pi x / wavelength + phase)"),
+    "surface.file": Field(
+        "str",
+        None,
+        help="heightfield: a .npy 2-D array of heights, m (rows along y, columns along x), relative to the scenario",
+    ),
+    "surface.extent_m": Field("floats", None, help="heightfield: [x_min, x_max, y_min, y_max] the grid spans, m"),
+    "surface.base_m": Field("float", 0.0, help="heightfield: the height (z) of zero, m"),
     "surface.centre": Field("vec2", None, help="circle centre (h, k), m (default: the model's)"),
     "surface.position": Field(
         "vec3", None, help="a point of the plane, the sphere's centre, or a point of the cylinder's axis, m"
@@ -212,6 +235,21 @@ SCHEMA: dict[str, Field] = {
         "along the inward normal, its x along the path (normal), or position only (free)",
     ),
     "task.q_guess": Field("floats", None, help="3-D: the inverse kinematics' first guess, rad (one per joint)"),
+    "task.approach_m": Field(
+        "float",
+        None,
+        _positive,
+        help="start this far off the nominal surface along its "
+        "normal, approach, make contact, slide, retract (docs/surfaces.md); unset: start in contact",
+    ),
+    "task.approach_speed_m_s": Field("float", 0.02, _positive, help="the approach's and the retract's speed, m/s"),
+    "task.retract_m": Field(
+        "float", None, _positive, help="how far the tool leaves the surface at the end, m (default: task.approach_m)"
+    ),
+    "task.contact_threshold_N": Field(
+        "float", 2.0, _positive, help="contact is detected when the force the controller uses exceeds this, N"
+    ),
+    "task.force_ramp_s": Field("float", 0.1, _positive, help="the desired force ramps up over this after contact, s"),
     "force.profile": Field("str", "paper", _one_of("paper", "constant", "table")),
     "force.value_N": Field("float", 20.0, _nonneg, help="the constant profile's force, N"),
     "force.table": Field("points", (), help="[[t_s, force_N], ...] for the table profile"),
@@ -240,7 +278,17 @@ SCHEMA: dict[str, Field] = {
     "controller.name": Field("str", None, required=True, help="an installed controller"),
     "controller.params": Field("table", {}, help="the controller's Config fields"),
     "controller.force_source": Field("str", "sensor", _one_of(*FORCE_SOURCES)),
-    "controller.normal_source": Field("str", "surface", _one_of(*NORMAL_SOURCES)),
+    "controller.normal_source": Field(
+        "str",
+        "surface",
+        _one_of(*NORMAL_SOURCES),
+        help="surface (the plan's), estimator, observer, none; force, motion or "
+        "fused: a normal estimator (docs/surfaces.md)",
+    ),
+    "controller.normal_bandwidth_hz": Field("float", 10.0, _positive, help="the normal estimators' low-pass, Hz"),
+    "controller.normal_speed_m_s": Field(
+        "float", 2e-3, _positive, help="the normal estimators trust the tip's direction of motion above this speed, m/s"
+    ),
     "controller.force_projection": Field(
         "str",
         "norm",

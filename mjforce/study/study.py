@@ -51,6 +51,7 @@ THEORY_AXES = {
     "model-error": None,
     "surface-error": None,
     "stiffness": "surface.stiffness_N_per_m",
+    "normal-lag": "surface.amplitude_m",
 }
 THEORIES = tuple(THEORY_AXES)
 _COMBINE = {"mode": "grid", "seeds": 1, "samples": 0, "sample_seed": 0}

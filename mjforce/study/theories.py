@@ -17,6 +17,17 @@ extra metrics to plot, and predicted-against-measured pairs for a scatter figure
   along the normal that the hybrid law's unprojected -Kp e1 makes from a plan off the surface.
 - ``stiffness`` (mjforce.world.contact): the stiffest surface the physics step integrates, and the
   static penetration max(lambda_d) / K against the measured largest penetration.
+- ``normal-lag`` (mjforce.engine.normals): on a freeform surface the true normal turns at the rate
+  kappa v (the profile's curvature times the tip's speed along the plan); a normal estimate that
+  follows it through a first-order filter of bandwidth w_c lags it by kappa v / w_c rad. Its RMS
+  over the slide is the predicted normal error; for each wavelength, the amplitude where it
+  reaches 2 degrees is drawn. w_c: the loop's normal estimator's 2 pi normal_bandwidth_hz; GPI's
+  eq. (20) gain gamma lambda / (lambda + epsilon) at the desired force; none for a known normal.
+  A normal from a model-based force estimate (GPI) has a floor besides: the joints' Coulomb
+  friction, which the model leaves out, is in the estimated force, J^-T tau_F with tau_F =
+  Fc sign(qdot) along the plan (GPI with ``model_coulomb``: none, the model holds it); its part along
+  the surface over lambda_d tilts the normal by atan(t . J^-T tau_F / lambda_d) (RMS over the
+  slide); lag and tilt are added as squares.
 """
 
 from __future__ import annotations
@@ -61,6 +72,20 @@ def _window(sim: Simulation, step_s: float = 0.01) -> np.ndarray:
 def _row(rows: list[dict], index: int) -> dict | None:
     """The results row of point ``index``, or None if it has none (not finished)."""
     return next((r for r in rows if r.get("index") == index), None)
+
+
+def _measured(got: dict | None, key: str, row: dict, pairs: list, predicted: float, label: str) -> None:
+    """A point's measured ``key`` (its results row ``got``; None: not finished) into its theory row
+    as simulated_<key>, and (predicted, measured) into the scatter's pairs where the run ended ok
+    in contact."""
+    from mjforce.engine.metrics import failed_or_lost
+
+    if got is None:
+        return
+    measured = got.get(key)
+    row[f"simulated_{key}"] = measured
+    if isinstance(measured, float) and not failed_or_lost(got):
+        pairs.append((predicted, measured, label))
 
 
 def _label(p: Any) -> str:
@@ -148,7 +173,6 @@ def contact_lift(study: Study, rows: list[dict]) -> Theory:
 
 
 def model_error_bias(study: Study, rows: list[dict]) -> Theory:
-    from mjforce.engine.metrics import failed_or_lost
     from mjforce.scenario.build import build, load_model, model_error_of
     from mjforce.study import stability
     from mjforce.world import model_error
@@ -177,11 +201,7 @@ def model_error_bias(study: Study, rows: list[dict]) -> Theory:
             row["predicted_least_damping"] = min(min(m.damping for m in pr.modes) for pr in preds)
         except ValueError:  # not the GPI scheme: no loop theory
             pass
-        if got is not None:
-            measured = got.get("mean_force_estimate_error_N")
-            row["simulated_mean_force_estimate_error_N"] = measured
-            if isinstance(measured, float) and not failed_or_lost(got):
-                pairs.append((predicted, measured, _label(p)))
+        _measured(got, "mean_force_estimate_error_N", row, pairs, predicted, _label(p))
         table.append(row)
     scatter = (
         "GPI force estimate bias from a model error",
@@ -253,6 +273,108 @@ def stiffness(study: Study, rows: list[dict]) -> Theory:
     return Theory(table, overlay, ("max_penetration_m",))
 
 
+#: the normal error the surface-waviness study's line marks, degrees
+NORMAL_LAG_LINE_DEG = 2.0
+
+
+def normal_bandwidth_rad_s(sim: Simulation) -> float | None:
+    """w_c, the rate at which the scheme's normal follows a turning one, rad/s (``normal-lag``)."""
+    source = sim.config.normal_source
+    if source in ("force", "motion", "fused"):
+        return 2.0 * math.pi * sim.config.normal_bandwidth_hz
+    plugin = {"estimator": sim.estimator, "observer": sim.observer}.get(source)
+    c = getattr(plugin, "config", None)
+    if c is not None and hasattr(c, "gamma") and getattr(c, "estimate_normal", True):
+        f = float(np.max(sim.task.table(_window(sim)).force_N))
+        return float(c.gamma) * f / (f + float(c.epsilon_N))
+    return None
+
+
+def _turn_rate_rms(sim: Simulation, amplitude_m: float | None = None) -> float:
+    """The RMS over the slide of kappa v, the rate the true normal turns at under the plan, rad/s
+    (the wave's curvature h'' / (1 + h'^2)^1.5 at the plan's x; ``amplitude_m``: of another
+    amplitude, the rest the same)."""
+    from mjforce.world.freeform import Wave
+
+    task, surface = sim.task, sim.surface
+    t = np.arange(task.t_slide, task.t_retract, 0.005)
+    ref = task.table(t)
+    x = ref.xd[:, 0]
+    v = np.array([np.linalg.norm(sim.robot.dynamics.tip_jacobian(q)[: sim.dim] @ qd) for q, qd in
+                  zip(ref.qd, ref.qd_dot, strict=True)])  # fmt: skip
+    A = surface.amplitude_m if amplitude_m is None else amplitude_m
+    assert isinstance(surface, Wave)
+    k = 2 * math.pi / surface.wavelength_m
+    arg = k * x + surface.phase_rad
+    h1, h2 = A * k * np.cos(arg), -A * k * k * np.sin(arg)
+    kappa = np.abs(h2) / (1 + h1 * h1) ** 1.5
+    return float(np.sqrt(np.mean((kappa * v) ** 2)))
+
+
+def _friction_tilt_deg(sim: Simulation) -> float:
+    """RMS over the slide of atan(t . J^-T tau_F / lambda_d): the tilt the joints' Coulomb friction
+    (the truth's, MuJoCo's frictionloss, which GPI's model leaves out; its viscous part is in the
+    model) gives a force estimated from the model (``normal-lag``), degrees."""
+    task, m = sim.task, sim.robot.mj
+    ref = task.table(np.arange(task.t_slide, task.t_retract, 0.005))
+    out = []
+    for q, qd, x, f in zip(ref.qd, ref.qd_dot, ref.xd, ref.force_N, strict=True):
+        tau = np.asarray(m.dof_frictionloss) * np.sign(qd)  # the viscous part is in the model (D)
+        J = sim.robot.dynamics.tip_jacobian(q)[: sim.dim]
+        force = np.linalg.lstsq(J.T, tau, rcond=None)[0]
+        n = sim.surface.normal(sim.surface.closest_point(x))
+        t = np.array([n[1], -n[0]]) if sim.dim == 2 else force - (force @ n) * n
+        t = t / max(float(np.linalg.norm(t)), 1e-300)
+        out.append(math.atan2(abs(float(force @ t)), float(f)))
+    return math.degrees(float(np.sqrt(np.mean(np.square(out)))))
+
+
+def normal_lag(study: Study, rows: list[dict]) -> Theory:
+    """The predicted normal error kappa v / w_c per point, and per scenario the line along the
+    amplitude (for each wavelength) where it reaches NORMAL_LAG_LINE_DEG."""
+    from mjforce.scenario.build import build
+    from mjforce.study.study import SCENARIO_AXIS
+    from mjforce.world.freeform import Wave
+    from mjforce.world.task import ContactTask
+
+    table, pairs, lines = [], [], {}
+    label = f"predicted: the normal error reaches {NORMAL_LAG_LINE_DEG:g} deg"
+    for p in study.points:
+        sim = build(p.scenario)
+        row: dict[str, Any] = {"point": p.index, "case": _label(p)}
+        wc = normal_bandwidth_rad_s(sim)
+        if isinstance(sim.surface, Wave) and wc is not None and isinstance(sim.task, ContactTask):
+            rate = _turn_rate_rms(sim)
+            lag = math.degrees(rate / wc)
+            plugin = {"estimator": sim.estimator, "observer": sim.observer}.get(sim.config.normal_source)
+            modelled = getattr(getattr(plugin, "config", None), "model_coulomb", False)  # GPI's option
+            tilt = _friction_tilt_deg(sim) if plugin is not None and not modelled else 0.0
+            predicted = math.hypot(lag, tilt)
+            row.update({"normal_bandwidth_rad_s": wc, "turn_rate_rms_rad_s": rate, "predicted_normal_lag_deg": lag,
+                        "predicted_friction_tilt_deg": tilt, "predicted_normal_error_deg": predicted})  # fmt: skip
+            # the amplitude at which the error reaches the line (kappa v grows about as A: bisect)
+            lo, hi = 0.0, 0.05
+            target = math.radians(math.sqrt(max(NORMAL_LAG_LINE_DEG**2 - tilt**2, 0.0))) * wc
+            for _ in range(40):
+                mid = (lo + hi) / 2
+                lo, hi = (mid, hi) if _turn_rate_rms(sim, mid) < target else (lo, mid)
+            row["predicted_line_amplitude_m"] = (lo + hi) / 2
+            per = lines.setdefault(p.values.get(SCENARIO_AXIS), {})
+            per.setdefault(p.values.get("surface.wavelength_m"), (lo + hi) / 2)
+            _measured(_row(rows, p.index), "rms_normal_used_error_deg", row, pairs, predicted, _label(p))
+        table.append(row)
+
+    def overlay(where: dict | None) -> dict[str, Any]:
+        return {"axis": "surface.amplitude_m", "lines": {label: where} if where else {}}
+
+    per = {name: overlay(w) for name, w in lines.items() if name is not None}
+    scatter = ("normal error against the predicted lag (and friction tilt)",
+               "predicted RMS: kappa v / w_c (and the joints' friction tilt) [deg]",
+               "measured RMS normal-used error [deg]", pairs)  # fmt: skip
+    return Theory(table, overlay(lines.get(None)) if not per else None, ("rms_normal_used_error_deg",),
+                  [scatter] if pairs else [], overlays=per)  # fmt: skip
+
+
 def gpi_stability(study: Study, rows: list[dict]) -> Theory:
     from mjforce.study.stability import study_theory
 
@@ -266,6 +388,7 @@ THEORIES = {
     "model-error": model_error_bias,
     "surface-error": surface_error_floor,
     "stiffness": stiffness,
+    "normal-lag": normal_lag,
 }
 
 

@@ -230,8 +230,11 @@ def stiffness_limit_N_per_m(
 
 def tip_inv_weight(mj: mujoco.MjModel, pair: int) -> float:
     """A^, 1/kg: MuJoCo's diagonal estimate of the tip's inverse mass, from which it makes the pair's
-    regulariser (``body_invweight0`` of the tip's body, taken at qpos0 whatever the posture)."""
-    return float(mj.body_invweight0[int(mj.geom_bodyid[mj.pair_geom2[pair]]), 0])
+    regulariser (``body_invweight0`` of the tip's body, taken at qpos0 whatever the posture). The
+    tip's is the pair's moving geom: MuJoCo may order a pair's geoms either way (the other is the
+    world's, or a freeform surface's proxy on a mocap body: no inverse weight)."""
+    bodies = (int(mj.geom_bodyid[mj.pair_geom1[pair]]), int(mj.geom_bodyid[mj.pair_geom2[pair]]))
+    return float(max(mj.body_invweight0[b, 0] for b in bodies))
 
 
 def rigid_regulariser(mj: mujoco.MjModel, pair: int, impedance: float) -> float:

@@ -77,6 +77,8 @@ class PathIK:
         orientation: "normal" or "free".
         dim: the task coordinates solved for (3; 2 for a planar arm, position only).
         samples: points along the path.
+        heading: the tool's x axis for the orientation, if not the path's tangent (a path along
+            the normal: an approach or a retract), a task-space vector.
 
     Raises:
         ValueError: a sample has no solution within TOLERANCE (out of reach, or a singular pose).
@@ -91,6 +93,7 @@ class PathIK:
         orientation: str = "normal",
         dim: int = 3,
         samples: int = 401,
+        heading: np.ndarray | None = None,
     ) -> None:
         if orientation not in ("normal", "free"):
             raise ValueError(f"orientation must be 'normal' or 'free', got {orientation!r}")
@@ -103,7 +106,8 @@ class PathIK:
         qs = []
         self.residual = 0.0
         for k in range(samples):
-            R = frame_along(surface.normal(x[k]), xd[k]) if orientation == "normal" else None
+            along = xd[k] if heading is None else heading
+            R = frame_along(surface.normal(x[k]), along) if orientation == "normal" else None
             q, err = solve_pose(dyn, x[k], R, q, dim)
             if not err < TOLERANCE:
                 where = "its start" if k == 0 else f"{s[k]:.3g} m along it"

@@ -54,9 +54,22 @@ def example_robot_data_dir() -> Path:
 
 
 #: the contact sensor added between the surface and the tip: its name, and what it writes into
-#: sensordata (MuJoCo's order): found (contacts), force (3, contact frame, normal first), dist (m)
+#: sensordata (MuJoCo's order): found (contacts), force (3, contact frame, normal first), dist (m),
+#: the contact frame's normal (from the surface to the tip) and first tangent (world)
 CONTACT_SENSOR = "mjforce_tip_surface"
-CONTACT_SENSOR_DATA = ("found", "force", "force_t1", "force_t2", "dist")
+CONTACT_SENSOR_DATA = (
+    "found",
+    "force",
+    "force_t1",
+    "force_t2",
+    "dist",
+    "normal_x",
+    "normal_y",
+    "normal_z",
+    "tangent_x",
+    "tangent_y",
+    "tangent_z",
+)
 
 
 def _add_contact_sensor(spec: mujoco.MjSpec, surface_geom: str, tip_geom: str) -> None:
@@ -72,8 +85,10 @@ def _add_contact_sensor(spec: mujoco.MjSpec, surface_geom: str, tip_geom: str) -
         objname=surface_geom,
         reftype=mujoco.mjtObj.mjOBJ_GEOM,
         refname=tip_geom,
-        # data = found | force | dist (MuJoCo's bit flags), reduce = 1 (mindist), num = 1
-        intprm=[1 | 2 | 8, 1, 1],
+        # data = found | force | dist | normal | tangent (MuJoCo's bit flags: the contact frame
+        # turns the force into a vector, for a force sensor's normal estimate), reduce = 1
+        # (mindist), num = 1
+        intprm=[1 | 2 | 8 | 32 | 64, 1, 1],
     )
 
 
@@ -149,6 +164,7 @@ def load_mjcf(
     surface_geom: str | None = "surface",
     tip_geom: str = "tip",
     edit: Callable[[mujoco.MjSpec], None] | None = None,
+    surface: Surface | None = None,
 ) -> Robot:
     """Load an MJCF robot (and surface) into MuJoCo and Pinocchio.
 
@@ -159,6 +175,8 @@ def load_mjcf(
             plus the tip sphere's radius is the circle's r); None if the model has none.
         tip_geom: name of the tip's sphere geom.
         edit: called on the MjSpec before it is compiled (scenario overrides).
+        surface: the surface, if not the model's circle: a freeform one whose geom ``edit``
+            made its proxy (``mjforce.world.freeform``).
 
     Raises:
         InputError: the file is missing or unreadable, or lacks the tip site or the surface.
@@ -198,16 +216,19 @@ def load_mjcf(
         robot.tip_radius = float(mj.geom_size[robot.tip_geom, 0])
     if surface_geom is not None:
         g = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_GEOM, surface_geom)
-        if int(mj.geom_type[g]) not in (
+        if surface is not None:  # a freeform surface's proxy: placed by the loop
+            robot.surface_geom, robot.surface = g, surface
+        elif int(mj.geom_type[g]) not in (
             int(mujoco.mjtGeom.mjGEOM_CAPSULE),
             int(mujoco.mjtGeom.mjGEOM_CYLINDER),
         ):
             raise InputError(f"{path}: geom {surface_geom!r} must be a capsule or cylinder along z")
-        if mj.geom_bodyid[g] != 0:
+        elif mj.geom_bodyid[g] != 0:
             raise InputError(f"{path}: geom {surface_geom!r} must belong to the worldbody")
-        robot.surface_geom = g
-        centre = tuple(float(c) for c in mj.geom_pos[g, :2])
-        robot.surface = Circle(centre, float(mj.geom_size[g, 0]) + robot.tip_radius)
+        else:
+            robot.surface_geom = g
+            centre = tuple(float(c) for c in mj.geom_pos[g, :2])
+            robot.surface = Circle(centre, float(mj.geom_size[g, 0]) + robot.tip_radius)
         sensor = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SENSOR, CONTACT_SENSOR)
         robot.contact_sensor = int(mj.sensor_adr[sensor]) if sensor >= 0 else -1
     return robot

@@ -35,6 +35,7 @@ import pinocchio as pin
 from mjforce.errors import InputError
 from mjforce.plugins.params import per_joint
 from mjforce.world.dynamics import Dynamics
+from mjforce.world.freeform import HeightSurface, add_proxy
 from mjforce.world.model import (
     EXAMPLE_ROBOTS,
     Robot,
@@ -45,7 +46,7 @@ from mjforce.world.model import (
     set_joint,
 )
 from mjforce.world.model import example_robot_data_dir as _erd
-from mjforce.world.surface import Surface3
+from mjforce.world.surface import Surface
 
 #: the paper model's contact and joint-friction tuning (models/two_link_surface.xml)
 SOLREF = (2e-4, 1.0)
@@ -106,7 +107,7 @@ def _per_joint(key: str, values: Sequence[float] | None, n: int) -> np.ndarray:
 def compose(
     robot: str,
     tool: Tool,
-    surface: Surface3,
+    surface: Surface,
     joint_damping: Sequence[float] | None = None,
     joint_coulomb: Sequence[float] | None = None,
     friction: float = 0.0,
@@ -123,12 +124,19 @@ def compose(
     link.add_site(name="tip", pos=offset, size=[0.004, 0, 0])
     link.add_geom(name="tip", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[tool.radius_m, 0, 0], pos=offset,
                   contype=0, conaffinity=0, density=0.0, rgba=[0.2, 0.2, 0.2, 1])  # fmt: skip
-    g = surface.geom(tool.radius_m)
-    if g.type != "plane" and g.size[0] <= 0:
-        raise InputError(f"surface.radius: must exceed the tip radius {tool.radius_m:g} m")
-    spec.worldbody.add_geom(name="surface", type=_GEOM[g.type], size=[*g.size, 0, 0][:3], pos=list(g.pos),
-                            quat=list(g.quat), contype=0, conaffinity=0, density=0.0,
-                            rgba=[0.8, 0.5, 0.3, 0.6])  # fmt: skip
+    if isinstance(surface, HeightSurface):  # a freeform surface: its proxy, placed by the loop
+        try:
+            surface.check_tip(tool.radius_m)
+        except ValueError as e:
+            raise InputError(f"surface.kind: {e}") from None
+        add_proxy(spec)
+    else:
+        g = surface.geom(tool.radius_m)
+        if g.type != "plane" and g.size[0] <= 0:
+            raise InputError(f"surface.radius: must exceed the tip radius {tool.radius_m:g} m")
+        spec.worldbody.add_geom(name="surface", type=_GEOM[g.type], size=[*g.size, 0, 0][:3], pos=list(g.pos),
+                                quat=list(g.quat), contype=0, conaffinity=0, density=0.0,
+                                rgba=[0.8, 0.5, 0.3, 0.6])  # fmt: skip
     spec.add_pair(name="tip_surface", geomname1="surface", geomname2="tip", condim=3 if friction > 0 else 1,
                   friction=[friction, friction, 0.005, 0.0001, 0.0001], solref=list(SOLREF),
                   solimp=list(SOLIMP))  # fmt: skip

@@ -20,8 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjforce.compiled.kernel import jit
+from mjforce.world import height
 
-#: the kinds of surface the compiled loop knows (``Surface.kernel_params()[0]``)
+#: the kinds of surface the compiled loop knows (``Surface.kernel_params()[0]``; the freeform
+#: ones, a height over a base, are ``mjforce.world.height``'s WAVE and HEIGHTFIELD)
 CIRCLE, PLANE, SPHERE, CYLINDER = 0, 1, 2, 3
 
 
@@ -171,8 +173,32 @@ def unit_normal(surface: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         d0, d1, d2 = d0 - along * surface[4], d1 - along * surface[5], d2 - along * surface[6]
         r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         out[0], out[1], out[2] = d0 / r, d1 / r, d2 / r
+    elif kind == height.WAVE or kind == height.HEIGHTFIELD:  # at the surface's point nearest x
+        height.closest(surface, x, np.empty(out.shape[0]), out)
     else:
         out[:] = np.nan
+
+
+@jit
+def signed_distance(surface: np.ndarray, x: np.ndarray) -> float:
+    """The signed distance of x from a surface given by its ``kernel_params()``, m (> 0 outside;
+    for the circle, |x - c| - r; compiled loop)."""
+    kind = surface[0]
+    if kind == CIRCLE:
+        return math.sqrt((x[0] - surface[1]) ** 2 + (x[1] - surface[2]) ** 2) - surface[3]
+    if kind == PLANE:
+        return (x[0] - surface[1]) * surface[4] + (x[1] - surface[2]) * surface[5] + (x[2] - surface[3]) * surface[6]
+    if kind == SPHERE:
+        return math.sqrt((x[0] - surface[1]) ** 2 + (x[1] - surface[2]) ** 2 + (x[2] - surface[3]) ** 2) - surface[4]
+    if kind == CYLINDER:
+        d0, d1, d2 = x[0] - surface[1], x[1] - surface[2], x[2] - surface[3]
+        along = d0 * surface[4] + d1 * surface[5] + d2 * surface[6]
+        d0, d1, d2 = d0 - along * surface[4], d1 - along * surface[5], d2 - along * surface[6]
+        return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - surface[7]
+    if kind == height.WAVE or kind == height.HEIGHTFIELD:
+        d = x.shape[0]
+        return height.closest(surface, x, np.empty(d), np.empty(d))
+    return np.nan
 
 
 @dataclass(frozen=True)
@@ -293,9 +319,7 @@ class Plane(Surface3):
         return np.array([PLANE, *self._p, *self._n])
 
     def path(self, start: np.ndarray, end: np.ndarray, tol: float = 1e-6) -> Curve:
-        for name, p in (("start", start), ("end", end)):
-            self.check_on(name, p, tol)
-        return Line(np.asarray(start, dtype=float), np.asarray(end, dtype=float))
+        return straight_path(self, start, end, tol)
 
     def curvature_term(self, x: np.ndarray, v: np.ndarray) -> float:
         return 0.0
@@ -465,6 +489,13 @@ class Curve(ABC):
         return p, dp * ud, ddp * ud * ud + dp * udd
 
 
+def straight_path(surface: Surface, start: np.ndarray, end: np.ndarray, tol: float = 1e-6) -> Line:
+    """The straight path on a flat surface from start to end, both on it within tol metres."""
+    for name, p in (("start", start), ("end", end)):
+        surface.check_on(name, p, tol)
+    return Line(np.asarray(start, dtype=float), np.asarray(end, dtype=float))
+
+
 class Line(Curve):
     def __init__(self, a: np.ndarray, b: np.ndarray) -> None:
         self.a, self.b = a, b
@@ -473,7 +504,7 @@ class Line(Curve):
     def _at(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         u = np.asarray(u)[..., None]
         d = self.b - self.a
-        shape = (*u.shape[:-1], 3)
+        shape = (*u.shape[:-1], len(d))  # 3-D, or the planar arm's 2-D (a wave's nominal line)
         return self.a + u * d, np.broadcast_to(d, shape), np.zeros(shape)
 
 

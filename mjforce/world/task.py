@@ -21,13 +21,14 @@ qd_ddot = J^-1 (xd_ddot - Jdot qd_dot).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from mjforce.world.dynamics import Dynamics
 from mjforce.world.ik import PathIK
-from mjforce.world.surface import Arc, Curve
+from mjforce.world.surface import Arc, Curve, Line, Surface
 
 
 @dataclass(frozen=True)
@@ -196,6 +197,121 @@ class SurfaceTask(Task):
 
     def path(self, points: int = 200) -> np.ndarray:
         return self.arc.point(np.linspace(0.0, self.arc.length, points))
+
+
+def at_speed(t: np.ndarray, distance_m: float, speed_m_s: float, blend_s: float) -> tuple[np.ndarray, ...]:
+    """(s, sdot, sddot): 0 -> distance at a constant speed, reached and left by half-cosine blends
+    of blend_s seconds (so the acceleration is continuous); it takes distance / speed + blend_s
+    seconds, held outside."""
+    t = np.asarray(t, dtype=float)
+    v, tb = speed_m_s, blend_s
+    T = distance_m / v + tb
+    w = np.pi / tb
+
+    def up(u: np.ndarray) -> tuple[np.ndarray, ...]:  # the first blend, from rest, u in [0, tb]
+        return v * (u / 2 - np.sin(w * u) / (2 * w)), v * (1 - np.cos(w * u)) / 2, v * w * np.sin(w * u) / 2
+
+    tc = np.clip(t, 0.0, T)
+    s0, v0, a0 = up(np.minimum(tc, tb))
+    s1, v1, a1 = up(np.clip(T - tc, 0.0, tb))
+    mid = (tc > tb) & (tc < T - tb)
+    s = np.where(tc <= tb, s0, np.where(mid, v * tb / 2 + v * (tc - tb), distance_m - s1))
+    sd = np.where(tc <= tb, v0, np.where(mid, v, v1))
+    sdd = np.where(tc <= tb, a0, np.where(mid, 0.0, -a1))
+    outside = (t <= 0) | (t >= T)
+    return s, np.where(outside, 0.0, sd), np.where(outside, 0.0, sdd)
+
+
+class ContactTask(Task):
+    """A whole task on a surface the plan may not know: approach, contact, slide, retract.
+
+    The plan runs on the plan's surface (a freeform surface's nominal, or the known one). Its
+    time law, fixed ahead (the loop's sources stage switches on what it finds,
+    ``mjforce.engine.phases``):
+
+    1. approach, [0, t_slide]: from ``approach_m`` outside the plan's surface along its normal at
+       the start point, towards it and on to ``approach_m`` inside, at ``speed_m_s`` (half-cosine
+       blends of BLEND_S at both ends): the guarded move, which meets the true surface anywhere
+       within +-approach_m of the plan's;
+    2. slide, [t_slide, t_retract]: the path on the plan's surface with the quintic law over
+       tf_s, pressing with ``force`` (its time from t_slide). Once in contact, the sources stage
+       moves the joint reference along the plan's normal to the tip's depth every step, so the
+       plan's own depth does not matter; on the plan's surface, that move stays small (the
+       surface's deviation from the plan), as a first-order move must;
+    3. retract, from t_retract: out along the normal at the end point by ``retract_m`` at the
+       same speed (from where the tip was: the sources stage keeps the last move); held after.
+
+    lambda_d is the force profile until t_retract, 0 after; the sources stage holds it at 0
+    until contact is detected, then ramps it up. The joints come from the closed form (the
+    planar arm) or from the inverse kinematics computed ahead along each of the three parts.
+    """
+
+    in_contact = True
+    BLEND_S = 0.1  #: s, the approach's and retract's speed-up and slow-down
+
+    def __init__(self, arc: Arc | Curve, surface: Surface, tf_s: float, force: ForceProfile,
+                 ik: TwoLinkIK | Callable[[Curve, np.ndarray | None, np.ndarray | None], PathIK], approach_m: float,
+                 speed_m_s: float,
+                 retract_m: float) -> None:  # fmt: skip
+        self.arc, self.tf, self.force, self.a = arc, tf_s, force, approach_m
+        self.speed, self.retract = speed_m_s, retract_m
+        d = surface.dim
+        p0, p1 = arc.point(0.0)[:d], arc.point(arc.length)[:d]
+        self.n0, self.n1 = surface.normal(p0), surface.normal(p1)
+        self.surface = surface
+        self.t_slide = 2 * approach_m / speed_m_s + self.BLEND_S if approach_m > 0 else 0.0
+        self.t_retract = self.t_slide + tf_s
+        self.t_end = self.t_retract + retract_m / speed_m_s + self.BLEND_S
+        self.start = p0 + approach_m * self.n0
+        self.closed_form = isinstance(ik, TwoLinkIK)
+        if self.closed_form:
+            self.ik = ik
+        else:  # the three parts' inverse kinematics, each from where the last left off (the tool's
+            # heading along the path where the part runs along the normal)
+            t0 = arc.kinematics(np.array([0.0]), np.ones(1), np.zeros(1))[1][0]
+            t1 = arc.kinematics(np.array([arc.length]), np.ones(1), np.zeros(1))[1][0]
+            self.ik_down = ik(Line(self.start, p0 - approach_m * self.n0), None, t0)
+            self.ik_slide = ik(arc, self.ik_down.q_samples[len(self.ik_down.q_samples) // 2], None)
+            self.ik_up = ik(Line(p1, p1 + retract_m * self.n1), self.ik_slide.q_samples[-1], t1)
+
+    def table(self, t: np.ndarray) -> ReferenceTable:
+        t = np.asarray(t, dtype=float)
+        a, n = len(t), self.surface.dim
+        x, xd, xdd = (np.zeros((a, n)) for _ in range(3))
+        parts = (t < self.t_slide, (t >= self.t_slide) & (t < self.t_retract), t >= self.t_retract)
+        s0, v0, a0 = at_speed(t, 2 * self.a, self.speed, self.BLEND_S)
+        S = self.arc.length
+        u, ud, udd = quintic(t - self.t_slide, self.tf)
+        s2, v2, a2 = at_speed(t - self.t_retract, self.retract, self.speed, self.BLEND_S)
+        laws = ((s0, v0, a0), (u * S, ud * S, udd * S), (s2, v2, a2))
+        q = np.zeros((a, self.n_joints)) if not self.closed_form else None
+        qd = np.zeros_like(q) if q is not None else None
+        qdd = np.zeros_like(q) if q is not None else None
+        for i, (mask, (s, sd, sdd)) in enumerate(zip(parts, laws, strict=True)):
+            if not mask.any():
+                continue
+            s, sd, sdd = s[mask], sd[mask], sdd[mask]
+            if i == 0:
+                p, v, acc = self.start - s[:, None] * self.n0, -sd[:, None] * self.n0, -sdd[:, None] * self.n0
+            elif i == 1:
+                p, v, acc = (z[..., :n] for z in self.arc.kinematics(s, sd, sdd))
+            else:
+                base = self.arc.point(S)[:n]
+                p, v, acc = base + s[:, None] * self.n1, sd[:, None] * self.n1, sdd[:, None] * self.n1
+            x[mask], xd[mask], xdd[mask] = p, v, acc
+            if q is not None:
+                q[mask], qd[mask], qdd[mask] = (self.ik_down, self.ik_slide, self.ik_up)[i].along(s, sd, sdd)
+        if self.closed_form:
+            q, qd, qdd = self.ik.solve(x, xd, xdd)
+        force = np.where(t < self.t_retract, self.force(t - self.t_slide), 0.0)
+        return ReferenceTable(q, qd, qdd, x, force)
+
+    @property
+    def n_joints(self) -> int:
+        return self.ik_down.dyn.n
+
+    def path(self, points: int = 200) -> np.ndarray:
+        return self.table(np.linspace(0.0, self.t_end, points)).xd
 
 
 class FreeTask(Task):
