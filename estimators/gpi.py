@@ -356,13 +356,14 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
         # eq. (13)'s model term over the period, at its start: u = H^-1 (tau - C q^2 - D q^2 - g)
         tau, bias = part(bus, L, S.TAU_PREV, n), part(bus, L, S.BIAS, n)
         size = m * m + 3 * m
-        coulomb = blocks[n * size :]  # [model_coulomb, v_c, Fc (n)]
         for i in range(n):
             dx = 0.0
             for j in range(n):
                 dx += D[i, j] * x[j, 1]
             rhs[i] = (tau[i] - bias[i]) - dx
-            if coulomb[0] != 0.0:
+        if blocks[n * size] != 0.0:  # model_coulomb: [flag, v_c, Fc (n)] after the blocks
+            coulomb = blocks[n * size :]
+            for i in range(n):
                 rhs[i] = rhs[i] - coulomb[2 + i] * math.tanh(x[i, 1] / coulomb[1])
         solve_into(H_prev, rhs[:n], u, work)
         for j in range(n):

@@ -51,7 +51,23 @@ MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_QFRC, MJ_SENSOR, MJ_MOCAP_POS,
 C_FORWARD, C_STEP, C_STEP2, C_MODEL, C_DATA, C_MORE, C_LAG = range(N_PARTS + 10, N_PARTS + 17)
 N_TABLE = N_PARTS + 17
 #: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
-DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT, T_END = range(10)
+(
+    DT,
+    T_EVAL,
+    VMAX,
+    IDEAL,
+    PHYSICS_DT,
+    FROM_SENSOR,
+    FORCE_MODE,
+    NORMAL_MODE,
+    PROJECT,
+    T_END,
+    WHOLE_TASK,
+    HOOKS,
+    FORCE_VECTOR,
+) = range(13)
+#: SETTINGS[HOOKS]'s bits: what ``friction`` has to do before each physics step (0: nothing)
+HOOK_FRICTION, HOOK_PROXY, HOOK_IMPACT = 1, 2, 4
 #: the contact sensor's width in MuJoCo's data (``mjforce.world.model.CONTACT_SENSOR_DATA``)
 SENSOR_WIDTH = 11
 
@@ -84,6 +100,8 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
     measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
     # the measured force as a vector: the measured normal force's share of the true vector, whose
     # direction the contact frame gives (f_n n + f_t1 t1 + f_t2 n x t1, on the tip)
+    if s[FORCE_VECTOR] == 0.0:  # no normal estimator reads it
+        return
     vec = part(bus, L, S.F_MEAS_VEC, d)
     vec[:] = np.nan
     if s[FROM_SENSOR] != 0.0:
@@ -118,17 +136,20 @@ def friction(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray) ->
     (``mjforce.world.joint_friction.step``) into MuJoCo's qfrc_applied, from its joint velocities
     now (nothing for Coulomb's law, MuJoCo's own frictionloss), and a freeform surface's proxy
     placed under the tip (``mjforce.world.height.place_proxy``)."""
-    if A[MJ_SENSOR] >= 0:  # a whole task's impact, at every physics step
+    hooks = int(piece(arena, A, SETTINGS)[HOOKS])
+    if hooks == 0:
+        return
+    if hooks & HOOK_IMPACT and A[MJ_SENSOR] >= 0:  # a whole task's impact, at every physics step
         found = mj[A[MJ_SENSOR]] > 0.0
         phases.impact(piece(arena, A, TASK), piece(arena, A, TASK_STATE), piece(arena, A, BUS)[L[S.T]],
                       mj[A[MJ_SENSOR] + 1] if found else 0.0)  # fmt: skip
-    proxy = piece(arena, A, PROXY)
-    if proxy[0] != 0.0:
+    if hooks & HOOK_PROXY:
+        proxy = piece(arena, A, PROXY)
         place_proxy(piece(arena, A, SURFACE), proxy[1], proxy[2], mj[A[MJ_TIP] : A[MJ_TIP] + 3],
                     mj[A[MJ_MOCAP_POS] : A[MJ_MOCAP_POS] + 3], mj[A[MJ_MOCAP_QUAT] : A[MJ_MOCAP_QUAT] + 4])  # fmt: skip
-    params = piece(arena, A, JOINT_FRICTION)
-    if params[0] == 0.0:
+    if not hooks & HOOK_FRICTION:
         return
+    params = piece(arena, A, JOINT_FRICTION)
     n = L[S.N_JOINTS]
     joint_friction.step(params, piece(arena, A, JOINT_FRICTION_STATE), mj[A[MJ_QVEL] : A[MJ_QVEL] + n],
                         mj[A[MJ_QFRC] : A[MJ_QFRC] + n])  # fmt: skip
@@ -215,8 +236,7 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
         bus[a + c] = refs[i, c]
     fm, nm = s[FORCE_MODE], s[NORMAL_MODE]
     out = part(bus, L, S.NORMAL_USED, d)
-    task, task_state = piece(arena, A, TASK), piece(arena, A, TASK_STATE)
-    phased = task.size > 0 and task[0] != 0.0
+    phased = s[WHOLE_TASK] != 0.0
     if nm == 0.0:
         unit_normal(piece(arena, A, ASSUMED), part(bus, L, S.TIP, d), out)
     elif nm == 1.0:
@@ -224,7 +244,7 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
     elif nm == 3.0:
         out[:] = part(bus, L, S.NORMAL_OBS, d)
     elif nm >= 4.0:  # in contact: always for a task that starts in it, else phase 1
-        update = not phased or task_state[phases.PHASE] == 1.0
+        update = not phased or piece(arena, A, TASK_STATE)[phases.PHASE] == 1.0
         normals.estimate(bus, L, piece(arena, A, NORMAL_EST), piece(arena, A, NORMAL_EST_STATE), update, out)
     else:
         out[:] = np.nan
@@ -238,8 +258,8 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
     else:
         bus[L[S.F_USED]] = bus[L[source]] if source >= 0 else np.nan
     if phased:
-        phases.step(bus, L, task, task_state, piece(arena, A, ASSUMED), piece(arena, A, SURFACE),
-                    refs[i, refs.shape[1] - 1])  # fmt: skip
+        phases.step(bus, L, piece(arena, A, TASK), piece(arena, A, TASK_STATE), piece(arena, A, ASSUMED),
+                    piece(arena, A, SURFACE), refs[i, refs.shape[1] - 1])  # fmt: skip
     else:
         part(bus, L, S.X_TARGET, d)[:] = part(bus, L, S.XD, d)
 
@@ -437,7 +457,11 @@ def run_arena(
     read from the contact list, the settings, the kernels' parameters and states (empty on
     the Python path), the assumed surface, the observer's parameters and state (empty
     without one), and the joint friction law's parameters and state."""
-    settings = np.zeros(10)
+    settings = np.zeros(13)
+    hooks = (HOOK_FRICTION * cfg.joint_friction.applied + HOOK_PROXY * bool(cfg.proxy)
+             + HOOK_IMPACT * bool(cfg.phases))  # fmt: skip
+    settings[[WHOLE_TASK, HOOKS, FORCE_VECTOR]] = (float(bool(cfg.phases)), float(hooks),
+                                                  float(cfg.normal_source in ("force", "fused")))  # fmt: skip
     settings[[DT, T_EVAL, VMAX, IDEAL, PHYSICS_DT, FROM_SENSOR, FORCE_MODE, NORMAL_MODE, PROJECT, T_END]] = (
         cfg.control_dt_s, cfg.t_eval_s, cfg.max_joint_velocity_rad_s, float(cfg.actuators.ideal), cfg.physics_dt_s,
         float(from_sensor), FORCE_SOURCES.index(cfg.force_source), NORMAL_SOURCES.index(cfg.normal_source),
