@@ -13,11 +13,10 @@ tangent plane (``ALONG``):
   m = f - (f . v^/|v^|) v^/|v^|: on an isotropic Coulomb surface the friction lies along
   the motion, so what is left is the normal force (Nasiri and Wang 2024 compensate the
   friction so, with the commanded velocity; the estimated one is tangent to the *true*
-  surface, which the commanded one on a nominal plan is not). While the tip is slower than
-  ``speed_m_s`` the friction may point anywhere within its cone: m is used then only until
-  the tip first slides (at first contact there is nothing better), and n^ held after. n^
-  follows m/|m| through a
-  first-order low-pass of ``bandwidth_hz``, so it lags a normal turning at the rate
+  surface, which the commanded one on a nominal plan is not). Where the tip does not move so,
+  the friction may point anywhere within its cone: m is used then only until the tip first
+  slides (at first contact there is nothing better), and n^ held after. n^ follows m/|m|
+  through a first-order low-pass of ``bandwidth_hz``, so it lags a normal turning at the rate
   kappa v (curvature times speed) by kappa v / (2 pi bandwidth) rad.
 - motion: the tip's velocity is tangent to the surface: n^ made normal to v^ (its part
   along v^ removed), through the same low-pass. In 3-D one direction of motion leaves the

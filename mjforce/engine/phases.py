@@ -10,13 +10,13 @@ reference is held where it begins (on the plan's surface: the approach's path be
 for a surface that is not found there), the desired force ramps from the force at detection
 to the plan's over ``task.force_ramp_s`` (a step would be an impact of its own; a ramp from
 the threshold instead lets the UR5 bounce off after its impact's spike), the normal is the
-scheme's, and every step the joint reference is moved along the
-plan's normal n_p to the tip's depth, qd <- qd + J^+ n_p delta with delta = n_p . (x(q) - x_d)
-and J^+ = J^T (J J^T)^-1 of the tip's Jacobian at the measured q (to first order the joint
-motion that moves the tip along n_p alone), so that across the surface only the force is controlled
-(the plan does not know where the surface is; its depth error would otherwise be a force
-error through Kp). At the plan's retract time, phase 2: the desired force 0, the plan's
-normal, the last move delta kept, so the tool leaves from where it is.
+scheme's, and every step the joint reference is moved along the plan's normal n_p to the
+tip's depth, qd <- qd + J^+ n_p delta with delta = n_p . (x(q) - x_d) and J^+ = J^T (J J^T)^-1
+of the tip's Jacobian at the measured q (to first order the joint motion that moves the tip
+along n_p alone), so that across the surface only the force is controlled (the plan does not
+know where the surface is; its depth error would otherwise be a force error through Kp). At
+the plan's retract time, phase 2: the desired force 0, the plan's normal, the last move delta
+kept, so the tool leaves from where it is.
 
 The figures, all from the truth (MuJoCo's contact and force, the true normal) at every
 control step: first touch (MuJoCo's contact found), the peak force from then until the slide
@@ -26,9 +26,9 @@ first touch until the retract), and the RMS angle between the normal the control
 the true one over the slide.
 
 params: [on, threshold N, ramp s, t_slide s, t_retract s, first phase, the plan's joints (n) and
-tip (d) where the slide begins]; state: [phase,
-t_detect, f_detect, delta m, t_touch, peak N, t_last_out, losses, was in contact, sum of
-squared normal errors deg^2, their count, the peak force over every physics step N].
+tip (d) where the slide begins]; state: [phase, t_detect, f_detect, delta m, t_touch, peak N,
+t_last_out, losses, was in contact, sum of squared normal errors deg^2, their count, the peak
+force over every physics step N].
 
 An impact on a stiff contact is over within a few physics steps (the rigid contact's time
 constant is 0.2 ms), so the peak is taken at every physics step too (``impact``, called
@@ -43,7 +43,7 @@ import numpy as np
 
 from mjforce.compiled import signals as S
 from mjforce.compiled.kernel import jit, part, solve_into
-from mjforce.world.surface import signed_distance, unit_normal
+from mjforce.world.surface import distance_normal, unit_normal
 
 (PHASE, T_DETECT, F_DETECT, DELTA, T_TOUCH, PEAK, T_LAST_OUT, LOSSES, WAS_IN, NERR2, NCOUNT,
  PEAK_PHYSICS) = range(12)  # fmt: skip
@@ -80,8 +80,7 @@ def _target(bus: np.ndarray, L: np.ndarray, truth: np.ndarray, n_p: np.ndarray) 
     for _ in range(TARGET_ITERATIONS):
         for a in range(d):
             out[a] = xd[a] + s * n_p[a]
-        dist = signed_distance(truth, out)
-        unit_normal(truth, out, nt)
+        dist = distance_normal(truth, out, nt)
         c = 0.0
         for a in range(d):
             c += nt[a] * n_p[a]

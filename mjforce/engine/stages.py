@@ -102,9 +102,9 @@ class Stages:
         self.rng_f = np.random.default_rng([cfg.seed, 2])
         self.gaussian = cfg.sensors.noise == "gaussian"
         self.lag = cfg.actuators.bandwidth_hz > 0
-        # a joint friction law whose force is applied, a freeform surface's proxy placed, each physics step
-        # (and a whole task's impact peak taken)
-        self.joint_friction = cfg.joint_friction.applied or bool(cfg.proxy) or bool(cfg.phases)
+        # before each physics step: a joint friction law's force applied, a freeform surface's proxy
+        # placed, a whole task's impact peak taken (``compiled_stages.friction``)
+        self.before_physics = cfg.joint_friction.applied or bool(cfg.proxy) or bool(cfg.phases)
         self.block_from = -BLOCK
         self.python = PythonPath(estimator, controller, self.bus, self.L, self.sl, cfg, observer)
         self._calls(cfg, kernels)
@@ -308,7 +308,7 @@ class Stages:
             self.sense_c_call(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, k,
                               k - self.block_from)  # fmt: skip
             return
-        if self.joint_friction:
+        if self.before_physics:
             cs.friction(*self.head, self.mj)
         mujoco.mj_forward(self.m, self.d)
         if not self.from_sensor:
@@ -489,14 +489,14 @@ class Stages:
             self.physics_c_call(*self.physics_args)
             return
         mujoco.mj_step2(*self.mjd)  # the torque is in MuJoCo's ctrl already (record)
-        if not (self.lag or self.joint_friction):  # the torque is held over the whole period
+        if not (self.lag or self.before_physics):  # the torque is held over the whole period
             if self.more:
                 mujoco.mj_step(*self.mjd, self.more)
             return
         for _ in range(self.more):  # a lagging motor, a joint friction law: their force at every physics step
             if self.lag:
                 apply(self.bus, self.L, self.actuators, self.actuator_state, self.ctrl, False)
-            if self.joint_friction:
+            if self.before_physics:
                 cs.friction(*self.head, self.mj)
             mujoco.mj_step(*self.mjd)
 

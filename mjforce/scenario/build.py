@@ -264,9 +264,9 @@ def build_task(
             return PathIK(robot.dynamics, surface, curve, first, sc["task.orientation"], heading=heading)
 
         try:
-            ik = path_ik(path, None) if not phased else path_ik
-            if phased:
-                return _contact_task(sc, path, surface, force, ik)
+            if phased:  # the three parts' inverse kinematics, each made by the task
+                return _contact_task(sc, path, surface, force, path_ik)
+            ik = path_ik(path, None)
         except ValueError as e:
             raise InputError(f"{sc.where('task.start')}: task.start/task.end: {e} (see also task.q_guess)") from None
     if phased:
@@ -278,8 +278,6 @@ def _contact_task(sc: Scenario, path: Curve | Arc, surface: Surface, force: Forc
     """The whole task: approach, contact, slide, retract (``ContactTask``), from the task.* keys."""
     a = sc["task.approach_m"] or 0.0
     retract = sc["task.retract_m"] if sc["task.retract_m"] is not None else a
-    if retract == 0.0 and a == 0.0:
-        retract = 0.0
     return ContactTask(path, surface, sc["task.tf_s"], force, ik, a, sc["task.approach_speed_m_s"], retract)
 
 

@@ -290,20 +290,29 @@ def normal_bandwidth_rad_s(sim: Simulation) -> float | None:
     return None
 
 
-def _turn_rate_rms(sim: Simulation, amplitude_m: float | None = None) -> float:
-    """The RMS over the slide of kappa v, the rate the true normal turns at under the plan, rad/s
-    (the wave's curvature h'' / (1 + h'^2)^1.5 at the plan's x; ``amplitude_m``: of another
-    amplitude, the rest the same)."""
-    from mjforce.world.freeform import Wave
-
-    task, surface = sim.task, sim.surface
-    t = np.arange(task.t_slide, task.t_retract, 0.005)
-    ref = task.table(t)
-    x = ref.xd[:, 0]
+def _plan_speed(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    """The plan's x (m) and tip speed (m/s) over the slide, every 5 ms: what the normal's turn rate
+    is taken along (``_turn_rate_rms``)."""
+    task = sim.task
+    ref = task.table(np.arange(task.t_slide, task.t_retract, 0.005))
     v = np.array([np.linalg.norm(sim.robot.dynamics.tip_jacobian(q)[: sim.dim] @ qd) for q, qd in
                   zip(ref.qd, ref.qd_dot, strict=True)])  # fmt: skip
+    return ref.xd[:, 0], v
+
+
+def _turn_rate_rms(
+    sim: Simulation, amplitude_m: float | None = None, plan: tuple[np.ndarray, np.ndarray] | None = None
+) -> float:
+    """The RMS over the slide of kappa v, the rate the true normal turns at under the plan, rad/s
+    (the wave's curvature h'' / (1 + h'^2)^1.5 at the plan's x; ``amplitude_m``: of another
+    amplitude, the rest the same; ``plan``: ``_plan_speed(sim)``, if computed already)."""
+    from mjforce.world.freeform import Wave
+
+    surface = sim.surface
+    if not isinstance(surface, Wave):
+        raise ValueError("the normal's turn rate is the wave's")
+    x, v = _plan_speed(sim) if plan is None else plan
     A = surface.amplitude_m if amplitude_m is None else amplitude_m
-    assert isinstance(surface, Wave)
     k = 2 * math.pi / surface.wavelength_m
     arg = k * x + surface.phase_rad
     h1, h2 = A * k * np.cos(arg), -A * k * k * np.sin(arg)
@@ -344,7 +353,8 @@ def normal_lag(study: Study, rows: list[dict]) -> Theory:
         row: dict[str, Any] = {"point": p.index, "case": _label(p)}
         wc = normal_bandwidth_rad_s(sim)
         if isinstance(sim.surface, Wave) and wc is not None and isinstance(sim.task, ContactTask):
-            rate = _turn_rate_rms(sim)
+            plan = _plan_speed(sim)  # the plan does not depend on the wave: once for the bisection
+            rate = _turn_rate_rms(sim, plan=plan)
             lag = math.degrees(rate / wc)
             plugin = {"estimator": sim.estimator, "observer": sim.observer}.get(sim.config.normal_source)
             modelled = getattr(getattr(plugin, "config", None), "model_coulomb", False)  # GPI's option
@@ -357,7 +367,7 @@ def normal_lag(study: Study, rows: list[dict]) -> Theory:
             target = math.radians(math.sqrt(max(NORMAL_LAG_LINE_DEG**2 - tilt**2, 0.0))) * wc
             for _ in range(40):
                 mid = (lo + hi) / 2
-                lo, hi = (mid, hi) if _turn_rate_rms(sim, mid) < target else (lo, mid)
+                lo, hi = (mid, hi) if _turn_rate_rms(sim, mid, plan) < target else (lo, mid)
             row["predicted_line_amplitude_m"] = (lo + hi) / 2
             per = lines.setdefault(p.values.get(SCENARIO_AXIS), {})
             per.setdefault(p.values.get("surface.wavelength_m"), (lo + hi) / 2)

@@ -201,6 +201,16 @@ def signed_distance(surface: np.ndarray, x: np.ndarray) -> float:
     return np.nan
 
 
+@jit
+def distance_normal(surface: np.ndarray, x: np.ndarray, normal: np.ndarray) -> float:
+    """``signed_distance`` of x, and J_phix at x into ``normal`` (``unit_normal``), in one: a
+    freeform surface's nearest point is found once for both (compiled loop)."""
+    if surface[0] == height.WAVE or surface[0] == height.HEIGHTFIELD:
+        return height.closest(surface, x, np.empty(normal.shape[0]), normal)
+    unit_normal(surface, x, normal)
+    return signed_distance(surface, x)
+
+
 @dataclass(frozen=True)
 class Arc:
     """A circular arc parametrised by arc length s in [0, length] (m)."""
