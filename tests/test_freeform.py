@@ -126,6 +126,11 @@ def test_a_bad_height_field_is_refused_in_one_line_naming_the_file_and_key(tmp_p
         ("wave-levant", ["surface_error.offset_m=0.001"], r"surface_error\.offset_m: a freeform surface"),
         ("wave-levant", ["surface.file=\"x.npy\""], r"surface\.file: only for surface\.kind 'heightfield'"),
         ("free-motion", ["task.approach_m=0.01"], r"task\.approach_m: only for a task on"),
+        # keys where they mean nothing (the robustness test's hypothesis found the first)
+        ("paper-levant", ["surface.extent_m=[-1.0, 0.0]"], r"surface\.extent_m: give \[x_min"),
+        ("paper-levant", ["surface.level_m=0.1"], r"surface\.level_m: only for surface\.kind 'wave'"),
+        ("paper-levant", ["task.force_ramp_s=0.2"], r"task\.force_ramp_s: only for a whole task"),
+        ("ur5-plane-levant", ["targets.settle_time_s=0.3"], r"targets\.settle_time_s: only for a whole task"),
     ],
 )  # fmt: skip
 def test_a_bad_freeform_key_is_refused_naming_it(name: str, sets: list[str], message: str) -> None:

@@ -76,6 +76,27 @@ def _heights(sc: Scenario) -> np.ndarray:
                          f"({str(e).splitlines()[0]})") from None  # fmt: skip
 
 
+#: keys that mean something only in a whole task (task.approach_m, or a freeform surface)
+_WHOLE_TASK_KEYS = ("task.approach_speed_m_s", "task.retract_m", "task.contact_threshold_N", "task.force_ramp_s",
+                    "targets.impact_peak_force_N", "targets.settle_time_s", "targets.rms_normal_used_error_deg",
+                    "targets.contact_losses")  # fmt: skip
+
+
+def _check_applicable(sc: Scenario) -> None:
+    """A key set where it means nothing is a mistake, said as one: a freeform surface's key on
+    another kind, a whole task's without one. (The normal estimators' keys are let be without
+    one: a study sets them for every scheme it compares, GPI's normal its own.)"""
+    kind = sc["surface.kind"]
+    for other, keys in FREEFORM_KEYS.items():
+        for key in keys:
+            if other != kind and key in sc.origins:
+                raise InputError(f"{sc.where(key)}: {key}: only for surface.kind {other!r}, not {kind!r}")
+    whole = sc["task.approach_m"] is not None or kind in FREEFORM_KEYS
+    for key in _WHOLE_TASK_KEYS if not whole else ():
+        if key in sc.origins:
+            raise InputError(f"{sc.where(key)}: {key}: only for a whole task (task.approach_m, or a freeform surface)")
+
+
 def freeform_of(sc: Scenario, dim: int) -> freeform.HeightSurface:
     """The scenario's freeform surface (surface.kind wave or heightfield), checked, for a task
     space of dim coordinates."""
@@ -83,10 +104,6 @@ def freeform_of(sc: Scenario, dim: int) -> freeform.HeightSurface:
     for key in FREEFORM_KEYS[kind]:
         if sc[key] is None:
             raise InputError(f"{sc.where(key)}: {key}: a {kind} needs it")
-    for other, keys in FREEFORM_KEYS.items():
-        for key in keys:
-            if other != kind and key in sc.origins:
-                raise InputError(f"{sc.where(key)}: {key}: only for surface.kind {other!r}, not {kind!r}")
     try:
         if kind == "wave":
             return freeform.Wave(sc["surface.level_m"], sc["surface.amplitude_m"], sc["surface.wavelength_m"],
@@ -94,11 +111,7 @@ def freeform_of(sc: Scenario, dim: int) -> freeform.HeightSurface:
         if dim != 3:
             raise InputError(f"{sc.where('surface.kind')}: surface.kind: a heightfield is 3-D (a URDF robot); "
                              "the planar arm takes a wave")  # fmt: skip
-        extent = sc["surface.extent_m"]
-        if len(extent) != 4:
-            raise InputError(f"{sc.where('surface.extent_m')}: surface.extent_m: give [x_min, x_max, y_min, y_max], "
-                             f"got {len(extent)} numbers")  # fmt: skip
-        return freeform.HeightField(_heights(sc), tuple(extent), sc["surface.base_m"])
+        return freeform.HeightField(_heights(sc), tuple(sc["surface.extent_m"]), sc["surface.base_m"])
     except ValueError as e:
         key = "surface." + str(e).split(":", 1)[0]
         raise InputError(f"{sc.where(key)}: {key}: {str(e).split(':', 1)[1].strip()}") from None
@@ -110,6 +123,7 @@ def _urdf_scene(sc: Scenario) -> Robot:
 
     if sc["surface.kind"] == "circle":
         raise InputError(f"{sc.where('surface.kind')}: surface.kind: a URDF robot needs a plane, sphere or cylinder")
+    _check_applicable(sc)
     if sc["robot.tool_link"] is None:
         raise InputError(f"{sc.where('robot.tool_link')}: robot.tool_link: missing (the link that carries the tip)")
     tool = Tool(sc["robot.tool_link"], sc["robot.tool_offset"], sc["robot.tip_radius"])
@@ -162,6 +176,7 @@ def load_model(sc: Scenario) -> Robot:
             f"{sc.where('surface.kind')}: surface.kind: the MJCF model carries its circle, or a wave in its "
             "plane; 3-D surfaces go with a URDF robot (robot.name)"
         )
+    _check_applicable(sc)
     path = sc.model_path()
     if not path.is_file():
         beside = f"beside {sc.source.parent} nor " if sc.source is not None else ""

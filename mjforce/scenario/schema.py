@@ -50,6 +50,12 @@ def _one_of(*options: str) -> Callable[[Any], str]:
     return check
 
 
+def _extent(v: list[float]) -> str:
+    if len(v) != 4 or not (v[0] < v[1] and v[2] < v[3]):
+        return f"give [x_min, x_max, y_min, y_max] with min < max, got {list(v)}"
+    return ""
+
+
 def _all_nonneg(v: list[float]) -> str:
     return "" if all(x >= 0 for x in v) else "every entry must be >= 0"
 
@@ -183,7 +189,9 @@ SCHEMA: dict[str, Field] = {
         None,
         help="heightfield: a .npy 2-D array of heights, m (rows along y, columns along x), relative to the scenario",
     ),
-    "surface.extent_m": Field("floats", None, help="heightfield: [x_min, x_max, y_min, y_max] the grid spans, m"),
+    "surface.extent_m": Field(
+        "floats", None, _extent, help="heightfield: [x_min, x_max, y_min, y_max] the grid spans, m"
+    ),
     "surface.base_m": Field("float", 0.0, help="heightfield: the height (z) of zero, m"),
     "surface.centre": Field("vec2", None, help="circle centre (h, k), m (default: the model's)"),
     "surface.position": Field(
