@@ -214,7 +214,12 @@ def test_list_shows_whole_first_paragraphs(capsys) -> None:
 
 @pytest.mark.parametrize(
     ("name", "sets"),
-    [("paper-levant", []), ("ur5-sphere-gpi-friction", []), ("paper-levant-1khz", ["observer.name=momentum"])],
+    [
+        ("paper-levant", []),
+        ("ur5-sphere-gpi-friction", []),
+        ("paper-levant-1khz", ["observer.name=momentum"]),
+        ("ur5-freeform-gpi", []),
+    ],  # a whole task: its height field's file found from the copy
 )
 def test_show_prints_a_file_that_runs_as_the_original(tmp_path: Path, capsys, name: str, sets: list[str]) -> None:
     assert main(["show", name, *(f"--set={s}" for s in sets)]) == 0

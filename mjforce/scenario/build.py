@@ -26,6 +26,7 @@ from mjforce.instruments.sensors import Sensors
 from mjforce.plugins.controller import ControllerContext
 from mjforce.plugins.estimator import EstimatorContext
 from mjforce.scenario.scenario import Scenario, plugin_config, plugin_error
+from mjforce.scenario.schema import SCHEMA
 from mjforce.world import contact, freeform, joint_friction, model_error, surface_error
 from mjforce.world.contact import ContactModel
 from mjforce.world.ik import PathIK
@@ -58,13 +59,17 @@ FREEFORM_KEYS = {"wave": ("surface.level_m", "surface.amplitude_m", "surface.wav
                  "heightfield": ("surface.file", "surface.extent_m", "surface.base_m")}  # fmt: skip
 
 
+def heights_path(sc: Scenario) -> Path:
+    """surface.file, a relative path taken beside the scenario file."""
+    path = Path(sc["surface.file"])
+    return sc.source.parent / path if not path.is_absolute() and sc.source is not None else path
+
+
 def _heights(sc: Scenario) -> np.ndarray:
     """The height field's grid from surface.file (a .npy array, read with pickling off: a
     scenario never runs code)."""
     name = sc["surface.file"]
-    path = Path(name)
-    if not path.is_absolute() and sc.source is not None:
-        path = sc.source.parent / path
+    path = heights_path(sc)
     if path.suffix.lower() != ".npy":
         raise InputError(f"{sc.where('surface.file')}: surface.file: {name!r} is not a .npy file")
     try:
@@ -83,17 +88,21 @@ _WHOLE_TASK_KEYS = ("task.approach_speed_m_s", "task.retract_m", "task.contact_t
 
 
 def _check_applicable(sc: Scenario) -> None:
-    """A key set where it means nothing is a mistake, said as one: a freeform surface's key on
-    another kind, a whole task's without one. (The normal estimators' keys are let be without
+    """A key set (to other than its default) where it means nothing is a mistake, said as one: a
+    freeform surface's key on another kind, a whole task's without one. (The normal estimators' keys are let be without
     one: a study sets them for every scheme it compares, GPI's normal its own.)"""
+
+    def set_(key: str) -> bool:  # set to other than its default (`mjforce show` writes the defaults out)
+        return key in sc.origins and sc[key] != SCHEMA[key].default
+
     kind = sc["surface.kind"]
     for other, keys in FREEFORM_KEYS.items():
         for key in keys:
-            if other != kind and key in sc.origins:
+            if other != kind and set_(key):
                 raise InputError(f"{sc.where(key)}: {key}: only for surface.kind {other!r}, not {kind!r}")
     whole = sc["task.approach_m"] is not None or kind in FREEFORM_KEYS
     for key in _WHOLE_TASK_KEYS if not whole else ():
-        if key in sc.origins:
+        if set_(key):
             raise InputError(f"{sc.where(key)}: {key}: only for a whole task (task.approach_m, or a freeform surface)")
 
 
@@ -112,6 +121,8 @@ def freeform_of(sc: Scenario, dim: int) -> freeform.HeightSurface:
             raise InputError(f"{sc.where('surface.kind')}: surface.kind: a heightfield is 3-D (a URDF robot); "
                              "the planar arm takes a wave")  # fmt: skip
         return freeform.HeightField(_heights(sc), tuple(sc["surface.extent_m"]), sc["surface.base_m"])
+    except InputError:  # already names its file and key
+        raise
     except ValueError as e:
         key = "surface." + str(e).split(":", 1)[0]
         raise InputError(f"{sc.where(key)}: {key}: {str(e).split(':', 1)[1].strip()}") from None

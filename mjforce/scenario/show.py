@@ -53,7 +53,7 @@ def _plugin_params(kind: str, sc: Scenario) -> list[str]:
 
 def scenario_toml(sc: Scenario) -> str:
     """The scenario as a TOML file (module docstring)."""
-    from mjforce.scenario.build import _MJCF_ONLY, _URDF_ONLY
+    from mjforce.scenario.build import _MJCF_ONLY, _URDF_ONLY, heights_path
 
     urdf = sc["robot.name"] is not None
     skip = set(_MJCF_ONLY if urdf else _URDF_ONLY) - set(sc.origins)
@@ -65,6 +65,8 @@ def scenario_toml(sc: Scenario) -> str:
         value, note = sc[key], field.help
         if key == "model.file" and value is not None:
             value, note = _model_file(sc)
+        if key == "surface.file" and value is not None:  # found from wherever the copy is saved
+            value, note = str(heights_path(sc).absolute()), "heightfield: the heights' .npy file, its absolute path"
         head, _, rest = key.partition(".")
         line = f"# {rest or head} = (unset)" if value is None else f"{rest or head} = {_literal(_plain(value))}"
         if note:
