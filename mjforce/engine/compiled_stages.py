@@ -72,8 +72,19 @@ HOOK_FRICTION, HOOK_PROXY, HOOK_IMPACT = 1, 2, 4
 SENSOR_WIDTH = 11
 
 
+def extras_of(cfg: SimConfig) -> np.ndarray | None:
+    """What the compiled stages take as ``extras``: None for a run that uses none of a whole
+    task's phases, a normal estimator (with the measured force's vector) and a freeform surface's
+    proxy, so that numba prunes their code (``if extras is not None``) when it compiles the
+    run's stages (about 6 s of a first run's 21 s of compiling); an empty array where one is used.
+    The settings still say, at run time, which of them the run does."""
+    used = bool(cfg.phases) or bool(cfg.proxy) or cfg.normal_source in normals.SOURCES
+    return np.zeros(0) if used else None
+
+
 @jit
-def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise: np.ndarray, k: int, i: int) -> None:
+def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise: np.ndarray, k: int, i: int,
+          extras: np.ndarray | None) -> None:  # fmt: skip
     """MuJoCo's truth into the step vector and the true normal at MuJoCo's tip point; then
     what the estimator sees, through the sensor models (``mjforce.instruments.sensors.measure``). The
     contact is MuJoCo's contact sensor's data (``mjforce.world.model.CONTACT_SENSOR_DATA``: found,
@@ -98,6 +109,16 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
     surface = piece(arena, A, SURFACE)
     unit_normal(surface, x, part(bus, L, S.NORMAL, d))
     measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
+    if extras is not None:
+        force_vector(arena, A, L, mj, contact)
+
+
+@jit
+def force_vector(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, contact: np.ndarray) -> None:
+    """F_MEAS_VEC, for a normal estimator (``sense``, after the sensor models)."""
+    bus, s = piece(arena, A, BUS), piece(arena, A, SETTINGS)
+    d = L[S.DIM]
+    active = contact[0] > 0.0
     # the measured force as a vector: the measured normal force's share of the true vector, whose
     # direction the contact frame gives (f_n n + f_t1 t1 + f_t2 n x t1, on the tip)
     if s[FORCE_VECTOR] == 0.0:  # no normal estimator reads it
@@ -120,17 +141,17 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
 
 @inlined  # into ``advance``
 def sense_c(forward: int, m: int, d: int, arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray,
-            noise: np.ndarray, k: int, i: int) -> None:  # fmt: skip
+            noise: np.ndarray, k: int, i: int, extras: np.ndarray | None) -> None:  # fmt: skip
     """The joint friction law's force for the physics step to come (``friction``), MuJoCo's
     ``mj_forward`` through its C API (``mjforce.compiled.mujoco_c``), then ``sense``: the sensors
     stage in one compiled call, where the contact is MuJoCo's sensor's."""
-    friction(arena, A, L, mj)
+    friction(arena, A, L, mj, extras)
     call2(forward, m, d)
-    sense(arena, A, L, mj, noise, k, i)
+    sense(arena, A, L, mj, noise, k, i, extras)
 
 
 @jit
-def friction(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray) -> None:
+def friction(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, extras: np.ndarray | None) -> None:
     """What the truth does before every physics step: a whole task's impact peak
     (``mjforce.engine.phases.impact``), the joint friction law
     (``mjforce.world.joint_friction.step``) into MuJoCo's qfrc_applied, from its joint velocities
@@ -139,14 +160,8 @@ def friction(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray) ->
     hooks = int(piece(arena, A, SETTINGS)[HOOKS])
     if hooks == 0:
         return
-    if hooks & HOOK_IMPACT and A[MJ_SENSOR] >= 0:  # a whole task's impact, at every physics step
-        found = mj[A[MJ_SENSOR]] > 0.0
-        phases.impact(piece(arena, A, TASK), piece(arena, A, TASK_STATE), piece(arena, A, BUS)[L[S.T]],
-                      mj[A[MJ_SENSOR] + 1] if found else 0.0)  # fmt: skip
-    if hooks & HOOK_PROXY:
-        proxy = piece(arena, A, PROXY)
-        place_proxy(piece(arena, A, SURFACE), proxy[1], proxy[2], mj[A[MJ_TIP] : A[MJ_TIP] + 3],
-                    mj[A[MJ_MOCAP_POS] : A[MJ_MOCAP_POS] + 3], mj[A[MJ_MOCAP_QUAT] : A[MJ_MOCAP_QUAT] + 4])  # fmt: skip
+    if extras is not None:
+        task_hooks(arena, A, L, mj, hooks)
     if not hooks & HOOK_FRICTION:
         return
     params = piece(arena, A, JOINT_FRICTION)
@@ -155,9 +170,22 @@ def friction(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray) ->
                         mj[A[MJ_QFRC] : A[MJ_QFRC] + n])  # fmt: skip
 
 
+@jit
+def task_hooks(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, hooks: int) -> None:
+    """``friction``'s part for a whole task and a freeform surface: the impact peak, the proxy."""
+    if hooks & HOOK_IMPACT and A[MJ_SENSOR] >= 0:  # a whole task's impact, at every physics step
+        found = mj[A[MJ_SENSOR]] > 0.0
+        phases.impact(piece(arena, A, TASK), piece(arena, A, TASK_STATE), piece(arena, A, BUS)[L[S.T]],
+                      mj[A[MJ_SENSOR] + 1] if found else 0.0)  # fmt: skip
+    if hooks & HOOK_PROXY:
+        proxy = piece(arena, A, PROXY)
+        place_proxy(piece(arena, A, SURFACE), proxy[1], proxy[2], mj[A[MJ_TIP] : A[MJ_TIP] + 3],
+                    mj[A[MJ_MOCAP_POS] : A[MJ_MOCAP_POS] + 3], mj[A[MJ_MOCAP_QUAT] : A[MJ_MOCAP_QUAT] + 4])  # fmt: skip
+
+
 @inlined  # into ``advance``
 def physics_c(step2: int, step: int, m: int, d: int, more: int, lag: bool, arena: np.ndarray, A: np.ndarray,
-              L: np.ndarray, mj: np.ndarray) -> None:  # fmt: skip
+              L: np.ndarray, mj: np.ndarray, extras: np.ndarray | None) -> None:  # fmt: skip
     """The physics stage through MuJoCo's C API: ``mj_step2`` (``mj_forward`` in the sensors stage
     did the step's first half), then ``more`` whole steps, a lagging motor's torque changed
     (``mjforce.instruments.actuators.apply``) and the joint friction law's force (``friction``)
@@ -170,7 +198,7 @@ def physics_c(step2: int, step: int, m: int, d: int, more: int, lag: bool, arena
     for _ in range(more):
         if lag:
             apply(bus, L, actuators, actuator_state, ctrl, False)
-        friction(arena, A, L, mj)
+        friction(arena, A, L, mj, extras)
         call2(step, m, d)
 
 
@@ -221,7 +249,8 @@ def terms_in(
 
 
 @jit
-def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i: int) -> None:
+def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i: int,
+            extras: np.ndarray | None) -> None:  # fmt: skip
     """The task's references (row i of the block: qd, qd_dot, qd_ddot, xd, lambda_d), and the
     force and normal the controller uses, from the source the scenario names: force 0 sensor,
     1 estimator, 2 none, 3 observer; normal 0 surface (at the model's tip), 1 estimator, 2 none,
@@ -244,8 +273,9 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
     elif nm == 3.0:
         out[:] = part(bus, L, S.NORMAL_OBS, d)
     elif nm >= 4.0:  # in contact: always for a task that starts in it, else phase 1
-        update = not phased or piece(arena, A, TASK_STATE)[phases.PHASE] == 1.0
-        normals.estimate(bus, L, piece(arena, A, NORMAL_EST), piece(arena, A, NORMAL_EST_STATE), update, out)
+        if extras is not None:
+            update = not phased or piece(arena, A, TASK_STATE)[phases.PHASE] == 1.0
+            normals.estimate(bus, L, piece(arena, A, NORMAL_EST), piece(arena, A, NORMAL_EST_STATE), update, out)
     else:
         out[:] = np.nan
     source = S.F_MEAS if fm == 0.0 else S.F_HAT if fm == 1.0 else S.F_OBS if fm == 3.0 else -1
@@ -257,11 +287,11 @@ def sources(arena: np.ndarray, A: np.ndarray, L: np.ndarray, refs: np.ndarray, i
         bus[L[S.F_USED]] = along
     else:
         bus[L[S.F_USED]] = bus[L[source]] if source >= 0 else np.nan
-    if phased:
-        phases.step(bus, L, piece(arena, A, TASK), piece(arena, A, TASK_STATE), piece(arena, A, ASSUMED),
-                    piece(arena, A, SURFACE), refs[i, refs.shape[1] - 1])  # fmt: skip
-    else:
-        part(bus, L, S.X_TARGET, d)[:] = part(bus, L, S.XD, d)
+    part(bus, L, S.X_TARGET, d)[:] = part(bus, L, S.XD, d)
+    if extras is not None:
+        if phased:
+            phases.step(bus, L, piece(arena, A, TASK), piece(arena, A, TASK_STATE), piece(arena, A, ASSUMED),
+                        piece(arena, A, SURFACE), refs[i, refs.shape[1] - 1])  # fmt: skip
 
 
 #: what post returns: nothing to say, a state or estimate not finite, a joint too fast, the
@@ -354,6 +384,7 @@ def fused(
     mj: np.ndarray,
     refs: np.ndarray,
     rec: np.ndarray,
+    extras: np.ndarray | None,
     H: np.ndarray,
     J: np.ndarray,
     tip: np.ndarray,
@@ -370,7 +401,7 @@ def fused(
     terms(bus, L, H, J, tip, g, bias)
     dispatch.run(est_kind, bus, L, piece(arena, A, EST_PARAMS), piece(arena, A, EST_STATE))
     dispatch.run(obs_kind, bus, L_obs, piece(arena, A, OBS_PARAMS), piece(arena, A, OBS_STATE))
-    sources(arena, A, L, refs, i)
+    sources(arena, A, L, refs, i, extras)
     dispatch.run(ctrl_kind, bus, L, piece(arena, A, CTRL_PARAMS), piece(arena, A, CTRL_STATE))
     return record(arena, A, L, mj, rec, mujoco_time)
 
@@ -385,6 +416,7 @@ def advance(
     ctrl_kind: int,
     obs_kind: int,
     T: np.ndarray,
+    extras: np.ndarray | None,
     H: np.ndarray | None,
     J: np.ndarray | None,
     g: np.ndarray | None,
@@ -406,15 +438,15 @@ def advance(
     mj, refs, noise, rec = ar.f64(T, ar.T_MJ), ar.f64_2d(T, ar.T_REFS), ar.f64_2d(T, ar.T_NOISE), ar.f64_2d(T, ar.T_REC)
     if mode != SENSE:
         if mode != PHYSICS:
-            code = fused(est_kind, ctrl_kind, obs_kind, arena, A, L, L_obs, mj, refs, rec, H, J, ar.f64(T, ar.T_TIP),
-                         g, bias, i, mujoco_time)  # fmt: skip
+            code = fused(est_kind, ctrl_kind, obs_kind, arena, A, L, L_obs, mj, refs, rec, extras, H, J,
+                         ar.f64(T, ar.T_TIP), g, bias, i, mujoco_time)  # fmt: skip
             if mode == FUSED_ONLY or code != OK:
                 return code
-        physics_c(A[C_STEP2], A[C_STEP], A[C_MODEL], A[C_DATA], A[C_MORE], A[C_LAG] != 0, arena, A, L, mj)
+        physics_c(A[C_STEP2], A[C_STEP], A[C_MODEL], A[C_DATA], A[C_MORE], A[C_LAG] != 0, arena, A, L, mj, extras)
         if mode == PHYSICS:
             return OK
         k, i = k + 1, i + 1  # the whole step: the next step's sensors
-    sense_c(A[C_FORWARD], A[C_MODEL], A[C_DATA], arena, A, L, mj, noise, k, i)  # one call site: compiled once
+    sense_c(A[C_FORWARD], A[C_MODEL], A[C_DATA], arena, A, L, mj, noise, k, i, extras)  # one call site: compiled once
     return OK
 
 

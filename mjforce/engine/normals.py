@@ -41,7 +41,8 @@ import numpy as np
 from mjforce.compiled import signals as S
 from mjforce.compiled.kernel import jit, part
 
-#: the estimators' modes (their NORMAL_SOURCES names: "force", "motion", "fused")
+#: the estimators' names (``normal_source``; their modes are their places in NORMAL_SOURCES)
+SOURCES = ("force", "motion", "fused")
 FORCE, MOTION, FUSED = 4.0, 5.0, 6.0
 #: below this measured force (N) its direction is not trusted
 FORCE_FLOOR_N = 0.5

@@ -38,7 +38,7 @@ from mjforce.compiled.arena import table as arena_table
 from mjforce.compiled.kernel import Kernel
 from mjforce.compiled.signals import Layout
 from mjforce.engine import compiled_stages as cs
-from mjforce.engine import dispatch, verdict
+from mjforce.engine import dispatch, normals, verdict
 from mjforce.engine.config import SimConfig
 from mjforce.engine.python_path import PythonPath
 from mjforce.engine.readout import contact_force, only_pair_collides, sensor_reads_pair
@@ -119,7 +119,7 @@ class Stages:
                 terms |= k.terms if k is not None else set()
         if cfg.normal_source == "surface":
             terms.add("tip")
-        if cfg.phases or cfg.normal_source in ("force", "motion", "fused"):  # the tip's depth, its velocity
+        if cfg.phases or cfg.normal_source in normals.SOURCES:  # the tip's depth, its velocity
             terms |= {"J", "tip"}
         self.bias = "bias" in terms
         self.terms = terms
@@ -192,6 +192,7 @@ class Stages:
         est_k, ctrl_k, obs_k = kernels if kernels is not None else (None, None, None)
         self.contact_args = (self.m, self.d, *self.geoms)
         self.head = (self.arena, self.A, self.L)
+        self.extras = cs.extras_of(cfg)  # None: the run compiles none of the whole tasks' code
         self.mjd, self.more = (self.m, self.d), cfg.substeps - 1
         est_kind = dispatch.number(est_k.step) if est_k is not None else dispatch.NOT_LISTED
         ctrl_kind = dispatch.number(ctrl_k.step) if ctrl_k is not None else dispatch.NOT_LISTED
@@ -227,7 +228,7 @@ class Stages:
         if self.capi is not None:
             c = self.capi
             self.physics_args = (c.step2, c.step, *self.addresses, self.more, self.lag, self.arena, self.A, self.L,
-                                 self.mj)  # fmt: skip
+                                 self.mj, self.extras)  # fmt: skip
             self.A[cs.C_FORWARD :] = [c.forward, c.step, c.step2, *self.addresses, self.more, int(self.lag)]
 
     def _bindings_from_now(self, k: int) -> None:
@@ -239,7 +240,8 @@ class Stages:
                              f"{mujoco_c.MEMORY_SHARE:.0%} used; the Python bindings from then on")  # fmt: skip
 
     def _compile_sense(self) -> None:
-        self.sense_call = cs.entry_point(cs.sense, cs.types_of(*self.head, self.mj, self.noise_block, 0, 0))
+        types = cs.types_of(*self.head, self.mj, self.noise_block, 0, 0, self.extras)
+        self.sense_call = cs.entry_point(cs.sense, types)
 
     def compile(self) -> float:
         """Compile (or load from numba's cache) every compiled stage this run will call, for its
@@ -252,7 +254,8 @@ class Stages:
             if self.capi is not None:
                 self.sense_c_call = cs.entry_point(
                     cs.sense_c,
-                    cs.types_of(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, 0, 0),
+                    cs.types_of(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, 0, 0,
+                                self.extras),
                 )
                 self.physics_c_call = cs.entry_point(cs.physics_c, cs.types_of(*self.physics_args))
         # Pinocchio's terms as they will come (C-ordered float64), or the empty "not asked for"
@@ -269,10 +272,11 @@ class Stages:
                                   self.noise_block, self.rec])  # fmt: skip
             self._tip_view = tip  # kept alive beside the table that points at it
             self.model_out = (terms[0], terms[1], *terms[3:])  # their types, until the first terms come
-            self.fused_call = cs.fused_step(*self.kinds, (self.T, *self.model_out, 0, 0, 0.0, cs.FUSED_ONLY))
+            args = (self.T, self.extras, *self.model_out, 0, 0, 0.0, cs.FUSED_ONLY)
+            self.fused_call = cs.fused_step(*self.kinds, args)
         else:
             cs.terms_in.compile(cs.types_of(*self.head, *terms))
-            cs.sources.compile(cs.types_of(*self.head, self.ref_block, 0))
+            cs.sources.compile(cs.types_of(*self.head, self.ref_block, 0, self.extras))
             cs.record.compile(cs.types_of(*self.head, self.mj, self.rec, 0.0))
             steps = [(self.est_step, self.est_args), (self.ctrl_step, self.ctrl_args)] if self.fast else []
             if self.fast and self.obs_step is not None:
@@ -306,15 +310,15 @@ class Stages:
             return
         if self.capi is not None and self.from_sensor:  # one compiled call: MuJoCo's C API, then sense
             self.sense_c_call(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, k,
-                              k - self.block_from)  # fmt: skip
+                              k - self.block_from, self.extras)  # fmt: skip
             return
         if self.before_physics:
-            cs.friction(*self.head, self.mj)
+            cs.friction(*self.head, self.mj, self.extras)
         mujoco.mj_forward(self.m, self.d)
         if not self.from_sensor:
             active, f, penetration = contact_force(*self.contact_args)
             self.contact[0], self.contact[1], self.contact[4] = float(active), f, -penetration
-        self.sense_call(*self.head, self.mj, self.noise_block, k, k - self.block_from)  # cs.sense
+        self.sense_call(*self.head, self.mj, self.noise_block, k, k - self.block_from, self.extras)  # cs.sense
 
     def _next_block(self, k: int) -> None:
         """References and noise for the next BLOCK steps, vectorised."""
@@ -382,7 +386,7 @@ class Stages:
     def _fused(self, k: int, mode: int) -> int:
         """``cs.advance`` for step k in this mode (the fused step, the whole step, the physics, the
         sensors); returns the checks' code."""
-        args = (self.T, *self.model_out, k, k - self.block_from, self.d.time, mode)
+        args = (self.T, self.extras, *self.model_out, k, k - self.block_from, self.d.time, mode)
         if k < 2:  # the arguments' types are settled once the bias is there (k = 1): check them then
             self.fused_call = cs.fused_step(*self.kinds, args)
         return self.fused_call(*self.kinds, *args)
@@ -407,11 +411,11 @@ class Stages:
         step reached: ``end`` (its sensors done), or a step whose checks found something, which
         ran to its record (its code in ``self.code``) and is the verdict's next."""
         self.sense(k)  # if the step before was one Python looked at
-        call, kinds, d, terms, T = self.fused_call, self.kinds, self.d, self._terms_at, self.T
+        call, kinds, d, terms, T, extras = self.fused_call, self.kinds, self.d, self._terms_at, self.T, self.extras
         i0, j, whole = self.block_from, k, cs.WHOLE
         try:
             for j in range(k, end):
-                code = call(*kinds, T, *terms(j), j, j - i0, d.time, whole)
+                code = call(*kinds, T, extras, *terms(j), j, j - i0, d.time, whole)
                 if code != cs.OK:
                     self.code, self.sensed = code, j
                     return j
@@ -432,7 +436,7 @@ class Stages:
 
     # -- 4. references and sources ---------------------------------------------------------------
     def sources(self, k: int) -> None:
-        cs.sources(*self.head, self.ref_block, k - self.block_from)
+        cs.sources(*self.head, self.ref_block, k - self.block_from, self.extras)
 
     # -- 5. controller ---------------------------------------------------------------------------
     def control(self, k: int) -> None:
@@ -497,7 +501,7 @@ class Stages:
             if self.lag:
                 apply(self.bus, self.L, self.actuators, self.actuator_state, self.ctrl, False)
             if self.before_physics:
-                cs.friction(*self.head, self.mj)
+                cs.friction(*self.head, self.mj, self.extras)
             mujoco.mj_step(*self.mjd)
 
     stop = None  # set by the loop: a callable that asks the run to stop

@@ -279,8 +279,10 @@ NORMAL_LAG_LINE_DEG = 2.0
 
 def normal_bandwidth_rad_s(sim: Simulation) -> float | None:
     """w_c, the rate at which the scheme's normal follows a turning one, rad/s (``normal-lag``)."""
+    from mjforce.engine import normals
+
     source = sim.config.normal_source
-    if source in ("force", "motion", "fused"):
+    if source in normals.SOURCES:
         return 2.0 * math.pi * sim.config.normal_bandwidth_hz
     plugin = {"estimator": sim.estimator, "observer": sim.observer}.get(source)
     c = getattr(plugin, "config", None)
