@@ -508,7 +508,7 @@ def run_arena(
             cfg.sensors.state(n),
             cfg.actuators.params(n, cfg.physics_dt_s),
             cfg.actuators.state(n),
-            accumulator(n),
+            accumulator(n, np.asarray(cfg.force_dynamics) if cfg.force_dynamics else None),
             [
                 0.0,
                 cfg.contact_loss_limit_s,

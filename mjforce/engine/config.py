@@ -53,6 +53,8 @@ class SimConfig:
         normal_bandwidth_hz, normal_speed_m_s: the normal estimators' low-pass and the speed
             above which they trust the tip's direction of motion (``mjforce.engine.normals``).
         normal_start: the normal estimators' start, the plan's normal at its start (task space).
+        force_dynamics: a step or chirp force profile's measurement (``mjforce.engine.force_dynamics.params``;
+            empty: none).
     """
 
     physics_dt_s: float = 1e-4
@@ -77,6 +79,7 @@ class SimConfig:
     normal_bandwidth_hz: float = 10.0
     normal_speed_m_s: float = 2e-3
     normal_start: tuple[float, ...] = ()
+    force_dynamics: tuple[float, ...] = ()
 
     @property
     def substeps(self) -> int:

@@ -18,6 +18,7 @@ import numpy as np
 
 from mjforce.compiled import signals as S
 from mjforce.compiled.kernel import jit, part
+from mjforce.engine import force_dynamics
 
 CONTACT_GRACE_S = 0.1  #: contact may be made during the first 0.1 s; contact_lost_s counts after it
 #: a metrics window [t_eval, end] of fewer control steps falls back to the whole run (an RMS of a
@@ -173,11 +174,14 @@ def compute(
  _F1, _FH1, _F_N, _F_HI, _F_LO, _FO_N, _FO1, _FO2, _FO_MAX, _NO_N, _NO2) = range(28)  # fmt: skip
 _BLOCK = 28  # then n per-joint sums of squared velocity errors
 _OUT, _PEN = 0, 1  # after both windows: steps out of contact after the grace time, max penetration
+_TAIL = 2  # then the force dynamics' block (``mjforce.engine.force_dynamics``)
 
 
-def accumulator(n: int) -> np.ndarray:
-    """The zeroed sums for ``accumulate``: two windows of (28 + n), then 2."""
-    return np.zeros(2 * (_BLOCK + n) + 2)
+def accumulator(n: int, dynamics: np.ndarray | None = None) -> np.ndarray:
+    """The zeroed sums for ``accumulate``: two windows of (28 + n), then 2, then the force
+    dynamics' block for the run's force profile (``force_dynamics.params``; None: none)."""
+    p = force_dynamics.params(None, 0.0) if dynamics is None else dynamics
+    return np.concatenate([np.zeros(2 * (_BLOCK + n) + _TAIL), force_dynamics.block(p)])
 
 
 @jit
@@ -267,6 +271,7 @@ def accumulate(bus: np.ndarray, L: np.ndarray, acc: np.ndarray, t_eval_s: float,
     if counted and bus[L[S.IN_CONTACT]] == 0.0:
         tail[_OUT] += 1.0
     tail[_PEN] = max(tail[_PEN], bus[L[S.PENETRATION]])
+    force_dynamics.accumulate(tail[_TAIL:], t, bus[L[S.F]], bus[L[S.F_D]])
 
 
 def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contact_task: bool = True) -> dict[str, Any]:
@@ -310,6 +315,7 @@ def finish(acc: np.ndarray, n: int, t_eval_s: float, control_dt_s: float, contac
         "contact_lost_s": float(tail[_OUT] * control_dt_s),
         "max_penetration_m": float(max(tail[_PEN], 0.0)),
         "metrics_steps": int(steps),
+        **force_dynamics.figures(tail[_TAIL:], control_dt_s),
     }
     if not contact_task:
         m.update(dict.fromkeys(CONTACT_METRICS))

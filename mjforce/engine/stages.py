@@ -254,8 +254,9 @@ class Stages:
             if self.capi is not None:
                 self.sense_c_call = cs.entry_point(
                     cs.sense_c,
-                    cs.types_of(self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, 0, 0,
-                                self.extras),
+                    cs.types_of(
+                        self.capi.forward, *self.addresses, *self.head, self.mj, self.noise_block, 0, 0, self.extras
+                    ),
                 )
                 self.physics_c_call = cs.entry_point(cs.physics_c, cs.types_of(*self.physics_args))
         # Pinocchio's terms as they will come (C-ordered float64), or the empty "not asked for"

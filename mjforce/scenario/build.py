@@ -17,7 +17,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from mjforce.engine import phases
+from mjforce.engine import force_dynamics, phases
 from mjforce.engine.config import SimConfig
 from mjforce.engine.simulation import Simulation
 from mjforce.errors import InputError
@@ -104,6 +104,15 @@ def _check_applicable(sc: Scenario) -> None:
     for key in _WHOLE_TASK_KEYS if not whole else ():
         if set_(key):
             raise InputError(f"{sc.where(key)}: {key}: only for a whole task (task.approach_m, or a freeform surface)")
+
+
+def force_profile(sc: Scenario) -> ForceProfile:
+    """lambda_d(t) from the scenario's force.* keys."""
+    return ForceProfile(
+        sc["force.profile"], sc["task.tf_s"], sc["force.value_N"], sc["force.table"], sc["force.step_N"],
+        sc["force.step_at_s"], sc["force.chirp_amplitude_N"], sc["force.chirp_f0_Hz"], sc["force.chirp_f1_Hz"],
+        sc["force.chirp_start_s"], sc["force.chirp_duration_s"],
+    )  # fmt: skip
 
 
 def freeform_of(sc: Scenario, dim: int) -> freeform.HeightSurface:
@@ -278,7 +287,7 @@ def build_task(
         key = "task.start" if "start" in str(e) else "task.end"
         on = " (the plan's: a freeform surface's nominal)" if "from the surface" in str(e) and phased else ""
         raise InputError(f"{sc.where(key)}: {key}: {e}{on}") from None
-    force = ForceProfile(sc["force.profile"], sc["task.tf_s"], sc["force.value_N"], sc["force.table"])
+    force = force_profile(sc)
     if not planar:
         guess = sc["task.q_guess"]
         if guess is None or len(guess) != robot.n:
@@ -586,6 +595,7 @@ def build(sc: Scenario) -> Simulation:
         normal_bandwidth_hz=sc["controller.normal_bandwidth_hz"],
         normal_speed_m_s=sc["controller.normal_speed_m_s"],
         normal_start=tuple(plan_surface.normal(task.reference(0.0).xd if not whole else task.arc.point(0.0))),
+        force_dynamics=tuple(force_dynamics.params(getattr(task, "force", None), task.t_slide if whole else 0.0)),
     )
     return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface, observer)
 

@@ -306,6 +306,50 @@ class _Said:
         return InputError(f"{self.lead}: {text}")
 
 
+#: the keys of the step and chirp force profiles, refused (set away from their defaults) with another
+FORCE_PROFILE_KEYS = {
+    "step": ("force.step_N", "force.step_at_s"),
+    "chirp": ("force.chirp_amplitude_N", "force.chirp_f0_Hz", "force.chirp_f1_Hz", "force.chirp_start_s",
+              "force.chirp_duration_s"),
+}  # fmt: skip
+
+
+def _check_force_profile(v: dict[str, Any], flat: dict[str, tuple[Any, str]], where: str) -> None:
+    """A step or chirp profile that a contact cannot follow (a pull, a sweep past the control
+    rate's Nyquist frequency or past the run's end), or their keys with another profile."""
+    profile = v["force.profile"]
+    for other, keys in FORCE_PROFILE_KEYS.items():
+        for key in keys:
+            if other != profile and key in flat and v[key] != SCHEMA[key].default:
+                raise InputError(f"{_where(flat, key, where)}: {key}: only for force.profile {other!r}, "
+                                 f"not {profile!r}")  # fmt: skip
+    if profile == "step" and v["force.value_N"] + v["force.step_N"] < 0:
+        k = _Said(v, flat, where, "force.step_N", "force.value_N")
+        raise k.error(f"{k('force.step_N', 'N')} after {k('force.value_N', 'N')} asks for a pull "
+                      "(a contact only pushes)")  # fmt: skip
+    if profile != "chirp":
+        return
+    if v["force.chirp_amplitude_N"] > v["force.value_N"]:
+        k = _Said(v, flat, where, "force.chirp_amplitude_N", "force.value_N")
+        raise k.error(f"{k('force.chirp_amplitude_N', 'N')} is more than {k('force.value_N', 'N')}: "
+                      "the sweep would ask for a pull (a contact only pushes)")  # fmt: skip
+    if v["force.chirp_f1_Hz"] <= v["force.chirp_f0_Hz"]:
+        k = _Said(v, flat, where, "force.chirp_f1_Hz", "force.chirp_f0_Hz")
+        raise k.error(f"{k('force.chirp_f1_Hz', 'Hz')} is not above {k('force.chirp_f0_Hz', 'Hz')}")
+    nyquist = 0.5 / v["simulation.control_dt_s"]
+    if v["force.chirp_f1_Hz"] > 0.5 * nyquist:  # a sweep sampled at fewer than 4 points a period
+        k = _Said(v, flat, where, "force.chirp_f1_Hz", "simulation.control_dt_s")
+        raise k.error(f"{k('force.chirp_f1_Hz', 'Hz')} is above half the Nyquist rate {nyquist:g} Hz of "
+                      f"{k('simulation.control_dt_s', 's')}")  # fmt: skip
+    end = v["force.chirp_start_s"] + v["force.chirp_duration_s"]
+    if end > v["simulation.duration_s"]:
+        k = _Said(v, flat, where, "force.chirp_duration_s", "force.chirp_start_s", "simulation.duration_s")
+        raise k.error(
+            f"the sweep ends at {end:g} s ({k('force.chirp_start_s', 's')}, "
+            f"{k('force.chirp_duration_s', 's')}), after the run ({k('simulation.duration_s', 's')})"
+        )
+
+
 def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]]) -> list[str]:
     """Raise InputError on keys that contradict each other; return the warnings. Each message
     starts with the override that made keys disagree, where one did, and names every key's value."""
@@ -367,6 +411,7 @@ def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]
             raise InputError(f"{w}: times must increase")
         if any(p[1] < 0 for p in pts):
             raise InputError(f"{w}: forces must be >= 0")
+    _check_force_profile(v, flat, where)
     if v["controller.force_source"] == "sensor" and not v["sensors.force_sensor"]:
         k = _Said(v, flat, where, "controller.force_source", "sensors.force_sensor")
         raise k.error(f"{k('controller.force_source')} but {k('sensors.force_sensor')}")

@@ -99,6 +99,7 @@ MAX_MAGNITUDE = 1e12
 
 
 SURFACES = ("circle", "plane", "sphere", "cylinder", "wave", "heightfield")
+FORCE_PROFILES = ("paper", "constant", "table", "step", "chirp")
 
 SCHEMA: dict[str, Field] = {
     "name": Field("str", None, _name, help="scenario name (default: the file name)"),
@@ -258,9 +259,16 @@ SCHEMA: dict[str, Field] = {
         "float", 2.0, _positive, help="contact is detected when the force the controller uses exceeds this, N"
     ),
     "task.force_ramp_s": Field("float", 0.1, _positive, help="the desired force ramps up over this after contact, s"),
-    "force.profile": Field("str", "paper", _one_of("paper", "constant", "table")),
-    "force.value_N": Field("float", 20.0, _nonneg, help="the constant profile's force, N"),
+    "force.profile": Field("str", "paper", _one_of(*FORCE_PROFILES)),
+    "force.value_N": Field("float", 20.0, _nonneg, help="the constant force; the step's and chirp's base, N"),
     "force.table": Field("points", (), help="[[t_s, force_N], ...] for the table profile"),
+    "force.step_N": Field("float", 10.0, help="the step profile's size, N (value_N, then value_N + step_N)"),
+    "force.step_at_s": Field("float", 2.0, _positive, help="when the step comes, s (task time)"),
+    "force.chirp_amplitude_N": Field("float", 2.0, _positive, help="the chirp's amplitude about value_N, N"),
+    "force.chirp_f0_Hz": Field("float", 0.5, _positive, help="the chirp's first frequency, Hz"),
+    "force.chirp_f1_Hz": Field("float", 50.0, _positive, help="the chirp's last frequency, Hz (exponential sweep)"),
+    "force.chirp_start_s": Field("float", 1.0, _nonneg, help="when the chirp starts, s (task time)"),
+    "force.chirp_duration_s": Field("float", 8.0, _positive, help="how long the chirp sweeps, s"),
     "sensors.force_sensor": Field("bool", True),
     "sensors.encoder_counts_per_rev": Field("numbers", None, _all_nonneg, help="one, or one per joint; 0 = exact"),
     "sensors.noise": Field("str", "uniform", _one_of(*NOISES), help="the noise keys are bounds or sigmas"),

@@ -20,6 +20,7 @@ qd_ddot = J^-1 (xd_ddot - Jdot qd_dot).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -63,16 +64,30 @@ class ForceProfile:
     """lambda_d(t), N.
 
     Attributes:
-        kind: "paper" (eq. 36), "constant", or "table" (piecewise linear through points).
+        kind: "paper" (eq. 36), "constant", "table" (piecewise linear through points), "step"
+            (value_N, then value_N + step_N from step_at_s on) or "chirp" (value_N plus a sine
+            swept exponentially from chirp_f0_Hz to chirp_f1_Hz: ``chirp``).
         tf_s: the task time for eq. (36), s.
-        value_N: the constant force.
+        value_N: the constant force, and the step's and the chirp's base, N.
         table: (t_s, force_N) points, times increasing; held outside their range.
+        step_N: the step's size, N.
+        step_at_s: when the step comes, s.
+        chirp_amplitude_N: the sweep's amplitude, N.
+        chirp_f0_Hz, chirp_f1_Hz: the sweep's first and last frequency, Hz.
+        chirp_start_s, chirp_duration_s: when the sweep starts and how long it lasts, s.
     """
 
     kind: str = "paper"
     tf_s: float = 10.0
     value_N: float = 20.0
     table: tuple[tuple[float, float], ...] = ()
+    step_N: float = 10.0
+    step_at_s: float = 2.0
+    chirp_amplitude_N: float = 2.0
+    chirp_f0_Hz: float = 0.5
+    chirp_f1_Hz: float = 50.0
+    chirp_start_s: float = 1.0
+    chirp_duration_s: float = 8.0
 
     def __call__(self, t: np.ndarray | float) -> np.ndarray:
         t = np.asarray(t, dtype=float)
@@ -81,8 +96,32 @@ class ForceProfile:
             return 20.0 + 40.0 * np.cos(0.8 * np.pi * u) * np.sin(1.6 * np.pi * u)
         if self.kind == "constant":
             return np.full(t.shape, self.value_N)
+        if self.kind == "step":
+            return np.where(t >= self.step_at_s, self.value_N + self.step_N, self.value_N)
+        if self.kind == "chirp":
+            return self.value_N + self.chirp_amplitude_N * self.chirp(t)
         ts, fs = zip(*self.table, strict=True)
         return np.interp(t, ts, fs)
+
+    def chirp(self, t: np.ndarray) -> np.ndarray:
+        """The unit sweep: sin(phi(tau)), tau = t - chirp_start_s in [0, T], with the frequency
+        phi'/(2 pi) = f0 (f1/f0)^(tau/T), so that every octave gets the same time (an exponential
+        sweep), tapered by a half cosine over its first and last 5 % (no jump in lambda_d to
+        excite the loop outside the band); 0 outside the sweep."""
+        T, f0, f1 = self.chirp_duration_s, self.chirp_f0_Hz, self.chirp_f1_Hz
+        tau = np.asarray(t, dtype=float) - self.chirp_start_s
+        inside = (tau >= 0.0) & (tau <= T)
+        u = np.clip(tau, 0.0, T) / T
+        rate = math.log(f1 / f0)
+        phase = 2.0 * math.pi * f0 * T / rate * np.expm1(rate * u)
+        edge = CHIRP_TAPER
+        taper = np.where(u < edge, 0.5 - 0.5 * np.cos(np.pi * u / edge),
+                         np.where(u > 1.0 - edge, 0.5 - 0.5 * np.cos(np.pi * (1.0 - u) / edge), 1.0))  # fmt: skip
+        return np.where(inside, taper * np.sin(phase), 0.0)
+
+
+#: the share of a chirp's duration tapered at each end
+CHIRP_TAPER = 0.05
 
 
 class TwoLinkIK:
