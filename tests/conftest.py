@@ -28,3 +28,53 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if not _LOG_BEFORE and _LOG.exists():
         print(f"\nerror: the tests left {_LOG.absolute()}: a MuJoCo warning bypassed mjforce's handler")
         session.exitstatus = 1
+
+
+# -- a cold cache compiled once, on both cores -------------------------------------------------
+_WARM = """
+import sys
+from mjforce.scenario.build import build
+from mjforce.scenario.scenario import load
+for name in sys.argv[1:]:
+    for loop in ("fast", "python"):
+        build(load(name, ["simulation.duration_s=0.02", f'simulation.loop="{loop}"'])).run()
+"""
+
+
+def _kernels_of(name: str) -> tuple:
+    """What a built-in compiles: its plugins, and whether it runs the whole tasks' code."""
+    from mjforce.engine.normals import SOURCES
+    from mjforce.scenario.scenario import load
+
+    sc = load(name)
+    whole = sc["task.approach_m"] is not None or sc["surface.kind"] in ("wave", "heightfield")
+    return (sc["estimator.name"], sc["controller.name"], sc["observer.name"],
+            whole or sc["controller.normal_source"] in SOURCES)  # fmt: skip
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """On xdist's controller, with numba's cache cold (a fresh clone, or changed sources): compile
+    every built-in's kernels first, on as many processes as there are workers, each combination
+    of kernels on one of them. Otherwise the workers, each starting with the common scenarios,
+    compile the same combinations at once (measured: a cold suite 6 min 8 s, a third of its CPU
+    time numba's)."""
+    import subprocess
+    import sys
+
+    workers = getattr(config.option, "numprocesses", None)
+    if hasattr(config, "workerinput") or not isinstance(workers, int) or workers < 2:
+        return
+    from mjforce.compiled.kernel import cache_dir
+    from mjforce.scenario.scenario import built_in_names
+
+    if cache_dir().exists():
+        return
+    groups: dict[tuple, list[str]] = {}
+    for name in built_in_names():
+        groups.setdefault(_kernels_of(name), []).append(name)
+    shares: list[list[str]] = [[] for _ in range(workers)]
+    for names in sorted(groups.values(), key=len, reverse=True):  # the largest groups first, each to the lightest share
+        min(shares, key=len).extend(names)
+    procs = [subprocess.Popen([sys.executable, "-c", _WARM, *share]) for share in shares if share]
+    for p in procs:
+        p.wait()
