@@ -44,10 +44,11 @@ for name in sys.argv[1:]:
 def _kernels_of(name: str) -> tuple:
     """What a built-in compiles: its plugins, and whether it runs the whole tasks' code."""
     from mjforce.engine.normals import SOURCES
+    from mjforce.scenario.build import FREEFORM_KEYS
     from mjforce.scenario.scenario import load
 
     sc = load(name)
-    whole = sc["task.approach_m"] is not None or sc["surface.kind"] in ("wave", "heightfield")
+    whole = sc["task.approach_m"] is not None or sc["surface.kind"] in FREEFORM_KEYS
     return (sc["estimator.name"], sc["controller.name"], sc["observer.name"],
             whole or sc["controller.normal_source"] in SOURCES)  # fmt: skip
 
