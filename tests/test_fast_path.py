@@ -190,6 +190,7 @@ def _bus(lay: Layout, rng: np.random.Generator, t: float, dyn) -> np.ndarray:
     lay.view(b, S.H)[:] = dyn.mass_matrix(q).ravel()
     lay.view(b, S.J)[:] = dyn.tip_jacobian(q)[:d].ravel()
     lay.view(b, S.G)[:] = dyn.gravity(q)
+    lay.view(b, S.TIP)[:] = dyn.tip_position(q)[:d]
     return b
 
 
@@ -231,7 +232,7 @@ def test_each_estimator_kernel_matches_its_update_on_random_inputs(name: str, pa
             assert np.all(np.isnan(lay.view(b, S.F_HAT_VEC)))
 
 
-@pytest.mark.parametrize("name", ["hybrid", "pd"])
+@pytest.mark.parametrize("name", sorted(registry.names(registry.CONTROLLERS)))
 def test_each_controller_kernel_matches_its_update_on_random_inputs(name: str, paper) -> None:
     dyn, dt = paper.dynamics, 1e-3
     cls = registry.load(registry.CONTROLLERS, name)

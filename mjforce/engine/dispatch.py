@@ -21,7 +21,12 @@ from numba import types
 from numba.core.errors import TypingError
 from numba.extending import overload
 
+from mjforce.controllers.admittance import _admittance_step
+from mjforce.controllers.explicit_force import _explicit_force_step
 from mjforce.controllers.hybrid import _hybrid_step
+from mjforce.controllers.impedance import _impedance_step
+from mjforce.controllers.osc_hybrid import _osc_step
+from mjforce.controllers.parallel import _parallel_step
 from mjforce.controllers.pd import _pd_step
 from mjforce.estimators.baselines import _dirty_derivative_step, _finite_difference_step, _truth_step
 from mjforce.estimators.gpi import _gpi_step
@@ -44,6 +49,11 @@ KERNELS = (
     _momentum_step,
     _hybrid_step,
     _pd_step,
+    _impedance_step,
+    _admittance_step,
+    _parallel_step,
+    _osc_step,
+    _explicit_force_step,
 )
 NOT_LISTED = -1
 

@@ -23,7 +23,7 @@ from mjforce.compiled.linalg import dot, matvec, solve, transpose_solve
 from mjforce.plugins import registry
 from mjforce.plugins.controller import ControlInput, Controller, ControllerContext, Reference
 from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
-from mjforce.plugins.params import flag, floats, per_joint, positive, positive_number
+from mjforce.plugins.params import flag, floats, non_negative_number, per_joint, positive, positive_number
 from mjforce.world.dynamics import Dynamics
 
 __all__ = [
@@ -43,6 +43,7 @@ __all__ = [
     "floats",
     "jit",
     "matvec",
+    "non_negative_number",
     "part",
     "per_joint",
     "positive",

@@ -71,3 +71,9 @@ def positive_number(name: str, value: Any) -> None:
     """Raise ValueError naming the parameter unless it is one finite number > 0."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be one positive number, got {value!r}")
+
+
+def non_negative_number(name: str, value: Any) -> None:
+    """Raise ValueError naming the parameter unless it is one finite number >= 0."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be one number >= 0, got {value!r}")

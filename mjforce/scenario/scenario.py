@@ -28,6 +28,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mjforce.controllers import gains
 from mjforce.engine.metrics import MIN_WINDOW_STEPS
 from mjforce.errors import InputError, did_you_mean
 from mjforce.plugins import registry
@@ -192,6 +193,8 @@ def plugin_config(sc: Scenario, kind: str) -> tuple[type, Any]:
     except ValueError as e:
         raise InputError(f"{sc.where(f'{kind}.name')}: {kind}.name: {e}") from None
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in sc[f"{kind}.params"].items()}
+    if kind == "controller":  # the robot's default gains (data) under the scenario's own
+        params = {**gains.defaults(sc["robot.name"], sc["controller.name"]), **params}
     try:
         return cls, build_config(cls.Config, params, repr(sc[f"{kind}.name"]))
     except (ValueError, TypeError) as e:

@@ -1,0 +1,147 @@
+"""Operational-space hybrid motion/force control (Raibert and Craig 1981; Khatib 1987).
+
+Raibert and Craig's selection splits task space into a motion subspace and a force subspace;
+here they come from the normal: Omega = P_t = I - n n^T moves, n n^T presses. Khatib's
+operational space decouples the tip's dynamics through its inertia
+
+    Lambda = (J H^-1 J^T)^-1                                             (kg; d x d)
+
+so that the motion loop's gains are per unit mass (accelerations), with active damping of the
+tip's normal velocity in the force subspace:
+
+    a   = P_t (J qd_ddot - Kp e - Kd edot - Ki P_t int P_t e dt) - n Dn (n.v)      (m/s^2)
+    f_c = f_d + kP_f (f_d - f) + kI_f int (f_d - f) dt                              (N)
+    F   = Lambda a - n f_c
+    tau = J^T F + g^(q) + (I - J^T Jbar^T) tau_0,    Jbar = H^-1 J^T Lambda
+
+with the dynamically consistent null space (Khatib) for the joints the task leaves free
+(tau_0 as controllers/task_space.py). H, g and J are the plugins' model, with its errors.
+Left out, and why: the tip's Coriolis force mu and Jdot qd_dot in the desired acceleration
+(at the paper's 2 cm/s on a 0.1 m circle the centripetal term is 4 mm/s^2, against the
+motion loop's Kp e of metres per second squared per millimetre).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjforce.controllers.task_space import TaskSpaceController, along, errors, force_pi, inputs, tangent
+from mjforce.plugins import jit, non_negative_number, positive_number, solve_into
+
+
+@dataclass(frozen=True)
+class OscHybridConfig:
+    """Attributes:
+    Kp: the motion loop's stiffness per unit mass, 1/s^2.
+    Kd: its damping per unit mass, 1/s.
+    Ki: its integral per unit mass, 1/s^3.
+    Dn: the active damping of the normal velocity per unit mass, 1/s.
+    kP_f: the force error's proportional gain, N/N.
+    kI_f: the force error's integral gain, 1/s.
+    K_null, D_null: the null space's joint PD, N m/rad and N m s/rad (joints the task leaves free).
+    """
+
+    Kp: float = 4000.0
+    Kd: float = 30.0
+    Ki: float = 2000.0
+    Dn: float = 30.0
+    kP_f: float = 0.3
+    kI_f: float = 50.0
+    K_null: float = 100.0
+    D_null: float = 10.0
+
+    def __post_init__(self) -> None:
+        positive_number("Kp", self.Kp)
+        for name in ("Kd", "Ki", "Dn", "kP_f", "kI_f", "K_null", "D_null"):
+            non_negative_number(name, getattr(self, name))
+
+
+class OscHybrid(TaskSpaceController):
+    """Khatib's operational-space law with the normal's selection (module docstring)."""
+
+    Config = OscHybridConfig
+    terms = frozenset({"H", "J", "tip", "g"})
+
+    def params(self) -> np.ndarray:
+        c = self.config
+        return np.array([self.context.dt, c.Kp, c.Kd, c.Ki, c.Dn, c.kP_f, c.kI_f, c.K_null, c.D_null])
+
+    def state_size(self) -> int:
+        """[int (f_d - f) dt (N s), int P_t e dt (d, m s)]"""
+        return 1 + self.context.task_dim
+
+
+@jit
+def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau):
+    """``OscHybrid``'s law (module docstring)."""
+    dt, Kp, Kd, Ki, Dn, kP, kI, K0, D0 = params[0], params[1], params[2], params[3], params[4], params[5], \
+        params[6], params[7], params[8]  # fmt: skip
+    d, n = J.shape
+    integral, work = state[1 : 1 + d], state[1 + d :]
+    e, v, edot = errors(tip, xd, J, qdot, qd_dot, work)
+    a_m, i_t, F = work[3 * d : 4 * d], work[4 * d : 5 * d], work[5 * d : 6 * d]
+    X = work[6 * d : 6 * d + n * d].reshape(d, n)  # row k: H^-1 J[k]^T
+    Linv = work[6 * d + n * d : 6 * d + n * d + d * d].reshape(d, d)  # Lambda^-1 = J H^-1 J^T
+    col = work[6 * d + n * d + d * d : 6 * d + n * d + d * d + n]
+    rest = work[6 * d + n * d + d * d + n :]
+    f_c = force_pi(f, f_d, state, 0, kP, kI, dt)
+    for a in range(d):
+        integral[a] += (e[a] - normal[a] * along(normal, e)) * dt
+    tangent(normal, integral, i_t)
+    for a in range(d):  # the desired acceleration J qd_ddot with the motion loop, before its projection
+        acc = 0.0
+        for j in range(n):
+            acc += J[a, j] * qd_ddot[j]
+        F[a] = acc - Kp * e[a] - Kd * edot[a] - Ki * i_t[a]
+    tangent(normal, F, a_m)
+    vn = along(normal, v)
+    for a in range(d):
+        a_m[a] -= normal[a] * Dn * vn
+    for k in range(d):  # H^-1 J^T, one column of J^T at a time
+        for j in range(n):
+            col[j] = J[k, j]
+        solve_into(H, col, X[k], rest)
+    for a in range(d):
+        for c in range(d):
+            acc = 0.0
+            for j in range(n):
+                acc += J[a, j] * X[c, j]
+            Linv[a, c] = acc
+    solve_into(Linv, a_m, F, rest)  # Lambda a
+    for a in range(d):
+        F[a] -= normal[a] * f_c
+    for j in range(n):
+        acc = 0.0
+        for a in range(d):
+            acc += J[a, j] * F[a]
+        tau[j] = acc + g[j]
+    if n > d:  # the dynamically consistent null space: tau_0 - J^T Lambda J H^-1 tau_0
+        tau0, w = col, rest[:n]
+        u, lu = a_m, i_t  # done with them
+        for j in range(n):
+            tau0[j] = -K0 * (q[j] - qd[j]) - D0 * (qdot[j] - qd_dot[j])
+        solve_into(H, tau0, w, rest[n:])
+        for a in range(d):
+            acc = 0.0
+            for j in range(n):
+                acc += J[a, j] * w[j]
+            u[a] = acc
+        solve_into(Linv, u, lu, rest[n:])
+        for j in range(n):
+            acc = 0.0
+            for a in range(d):
+                acc += J[a, j] * lu[a]
+            tau[j] += tau0[j] - acc
+
+
+@jit
+def _osc_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
+    """``OscHybrid.update`` on the step vector."""
+    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L)
+    _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau)
+
+
+OscHybrid.law = _osc
+OscHybrid.step = _osc_step

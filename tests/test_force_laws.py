@@ -1,0 +1,242 @@
+"""Issue 33: the control laws practitioners use (impedance, admittance, parallel, osc-hybrid,
+explicit-force), each against its equations written again here with numpy, then in closed loop
+against the issue's targets: the ten built-ins, the same untuned on the surface-variant circle,
+each law on the UR5's sphere, and a 10 N force step on the paper's circle at 1 kHz.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Any
+
+import numpy as np
+import pytest
+
+import mjforce
+from mjforce.controllers import gains
+from mjforce.errors import InputError
+from mjforce.plugins import registry
+from mjforce.plugins.controller import ControlInput, ControllerContext, Reference
+from mjforce.scenario.build import build
+from mjforce.world.model import Robot, load_robot
+
+LAWS = ("impedance", "admittance", "parallel", "osc-hybrid", "explicit-force")
+BUILT_INS = {"impedance": "paper-impedance", "admittance": "paper-admittance", "parallel": "paper-parallel",
+             "osc-hybrid": "paper-osc", "explicit-force": "paper-explicit-force"}  # fmt: skip
+#: surface-variant's circle, path and constant force (mjforce/scenario/built_in/surface-variant.toml)
+VARIANT = ["surface.centre=[0.35, -0.05]", "surface.radius=0.15", "task.start=[0.26, 0.07]",
+           "task.end=[0.44, 0.07]", "task.tf_s=8.0", "simulation.duration_s=8.0", 'force.profile="constant"',
+           "force.value_N=30.0"]  # fmt: skip
+DT = 1e-3
+
+
+# -- each law against its equations ------------------------------------------------------------
+
+
+def _reference_law(name: str, c: Any, n: int, d: int):
+    """The law's torque written with numpy from its module docstring, one call a control step."""
+    s = {"I_f": 0.0, "I_t": np.zeros(d), "s": 0.0, "sdot": 0.0, "k": 0, "held": (0.0, 0.0)}
+
+    def null(J, H, q, qdot, qd, qd_dot, K0, D0, dynamic):
+        if n == d:
+            return np.zeros(n)
+        tau0 = -K0 * (q - qd) - D0 * (qdot - qd_dot)
+        if dynamic:
+            Lam = np.linalg.inv(J @ np.linalg.solve(H, J.T))
+            return tau0 - J.T @ Lam @ J @ np.linalg.solve(H, tau0)
+        return tau0 - J.T @ np.linalg.solve(J @ J.T, J @ tau0)
+
+    def law(q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, nrm, f, f_d):
+        e, v = tip - xd, J @ qdot
+        edot = v - J @ qd_dot
+        Pt, Pn = np.eye(d) - np.outer(nrm, nrm), np.outer(nrm, nrm)
+        if name == "admittance":
+            Kp, Kv = np.broadcast_to(c.Kp, (n,)), np.broadcast_to(c.Kv, (n,))
+            k_n = 1.0 / (nrm @ J @ np.diag(1 / Kp) @ J.T @ nrm)
+            w = k_n * (J.T @ nrm) / Kp
+            if s["k"] % max(1, round(c.outer_period_s / DT)) == 0:
+                T = max(1, round(c.outer_period_s / DT)) * DT
+                s["sdot"] += (f - f_d - c.D_a * s["sdot"] - c.K_a * s["s"]) / c.M_a * T
+                s["s"] += s["sdot"] * T
+                s["held"] = (s["s"] - f_d / k_n, s["sdot"])
+            s["k"] += 1
+            return g - Kp * (q - qd - w * s["held"][0]) - Kv * (qdot - qd_dot - w * s["held"][1])
+        s["I_f"] += (f_d - f) * DT
+        if name == "impedance":
+            delta = f_d / c.K_n + c.k_a * s["I_f"]
+            F = -(c.K_t * Pt + c.K_n * Pn) @ (e + nrm * delta) - (c.D_t * Pt + c.D_n * Pn) @ edot
+            return J.T @ F + g + null(J, H, q, qdot, qd, qd_dot, c.K_null, c.D_null, False)
+        f_c = f_d + c.kP_f * (f_d - f) + c.kI_f * s["I_f"]
+        if name == "parallel":
+            F = -c.K_x * e - c.D_x * edot - nrm * f_c
+            return J.T @ F + g + null(J, H, q, qdot, qd, qd_dot, c.K_null, c.D_null, False)
+        s["I_t"] = s["I_t"] + Pt @ e * DT
+        if name == "explicit-force":
+            F = -nrm * (f_c + c.D_n * nrm @ v) - Pt @ (c.K_t * e + c.D_t * edot + c.Ki_t * Pt @ s["I_t"])
+            return J.T @ F + g + null(J, H, q, qdot, qd, qd_dot, c.K_null, c.D_null, False)
+        Lam = np.linalg.inv(J @ np.linalg.solve(H, J.T))  # osc-hybrid
+        a = Pt @ (J @ qd_ddot - c.Kp * e - c.Kd * edot - c.Ki * Pt @ s["I_t"]) - nrm * c.Dn * (nrm @ v)
+        F = Lam @ a - nrm * f_c
+        return J.T @ F + g + null(J, H, q, qdot, qd, qd_dot, c.K_null, c.D_null, True)
+
+    return law
+
+
+@cache
+def _robot(name: str) -> Robot:
+    return load_robot(name)
+
+
+@pytest.mark.parametrize("robot", ["paper", "ur5"])
+@pytest.mark.parametrize("name", LAWS)
+def test_each_law_is_its_equations(name: str, robot: str) -> None:
+    """update() against the module docstring's equations in numpy, 200 control steps of random
+    inputs, on the planar arm (n = d = 2) and the UR5 (n = 6, d = 3: the null space)."""
+    dyn = _robot(robot).dynamics
+    n, d = dyn.n, 2 if robot == "paper" else 3
+    cls = registry.load(registry.CONTROLLERS, name)
+    config = cls.Config(**({"outer_period_s": 3 * DT} if name == "admittance" else {}))
+    ctl = cls(config, ControllerContext(dyn, DT, d))
+    ref_law = _reference_law(name, config, n, d)
+    rng = np.random.default_rng(33)
+    q0 = rng.uniform(-1, 1, n)
+    for k in range(200):
+        q = q0 + rng.uniform(-0.05, 0.05, n)
+        qdot, qd_dot, qd_ddot = rng.uniform(-0.3, 0.3, (3, n))
+        qd = q + rng.uniform(-1e-3, 1e-3, n)
+        nrm = rng.normal(size=d)
+        nrm /= np.linalg.norm(nrm)
+        f, f_d = rng.uniform(5, 50, 2)
+        xd = dyn.tip_position(qd)[:d]
+        ref = Reference(qd, qd_dot, qd_ddot, xd, f_d)
+        tau = ctl.update(ControlInput(k * DT, q, qdot, f, nrm, ref))
+        J = dyn.tip_jacobian(q)[:d]
+        want = ref_law(q, qdot, qd, qd_dot, qd_ddot, xd, dyn.tip_position(q)[:d], J, dyn.mass_matrix(q),
+                       dyn.gravity(q), nrm, f, f_d)  # fmt: skip
+        np.testing.assert_allclose(tau, want, rtol=1e-8, atol=1e-9 * (1 + np.abs(want).max()))
+
+
+@pytest.mark.parametrize("name", ["explicit-force", "parallel", "osc-hybrid", "impedance"])
+def test_at_rest_on_the_plan_each_force_law_presses_along_the_normal(name: str, paper: Robot) -> None:
+    """On the plan, at rest, with the force right: the torque is g + J^T (-n f_d), a push of f_d."""
+    cls = registry.load(registry.CONTROLLERS, name)
+    ctl = cls(cls.Config(), ControllerContext(paper.dynamics, DT, 2))
+    q = np.array([0.3, 1.2])
+    nrm = np.array([0.6, 0.8])
+    xd = paper.dynamics.tip_position(q)[:2]
+    tau = ctl.update(ControlInput(0.0, q, np.zeros(2), 20.0, nrm, Reference(q, np.zeros(2), np.zeros(2), xd, 20.0)))
+    J = paper.dynamics.tip_jacobian(q)[:2]
+    push = np.linalg.solve(J.T, tau - paper.dynamics.gravity(q))  # the tip force the torque makes
+    np.testing.assert_allclose(push, -20.0 * nrm, atol=1e-9)
+
+
+def test_too_much_force_backs_each_law_off(paper: Robot) -> None:
+    """Measured above the desired force, every law's push along the normal shrinks step by step."""
+    q = np.array([0.3, 1.2])
+    nrm = np.array([0.6, 0.8])
+    J = paper.dynamics.tip_jacobian(q)[:2]
+    xd = paper.dynamics.tip_position(q)[:2]
+    ref = Reference(q, np.zeros(2), np.zeros(2), xd, 20.0)
+    for name in LAWS:
+        cls = registry.load(registry.CONTROLLERS, name)
+        ctl = cls(cls.Config(), ControllerContext(paper.dynamics, DT, 2))
+        pushes = []
+        for k in range(5):
+            tau = ctl.update(ControlInput(k * DT, q, np.zeros(2), 30.0, nrm, ref))
+            pushes.append(-nrm @ np.linalg.solve(J.T, tau - paper.dynamics.gravity(q)))
+        assert np.all(np.diff(pushes) < 0), (name, pushes)
+
+
+def test_the_robots_default_gains_are_data_and_the_scenario_wins_key_by_key() -> None:
+    assert gains.defaults(None, "impedance") == {}  # the planar arm's: the Config's own
+    ur5 = gains.defaults("ur5", "impedance")
+    assert ur5["K_t"] == 10000.0
+    sim = build(mjforce.load("ur5-sphere-levant", ['controller.name="impedance"', "controller.params.D_t=7.0"]))
+    c = sim.controller.config
+    assert (c.K_t, c.D_t, c.k_a) == (10000.0, 7.0, ur5["k_a"])
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("controller.params.K_t=-3.0", "controller.params.K_t"),
+        ("controller.params.D_n=nan", "controller.params.D_n"),
+        ("controller.params.K_tt=1.0", "controller.params.K_tt"),
+    ],
+)
+def test_a_bad_gain_is_one_line_naming_the_key(override: str, key: str) -> None:
+    with pytest.raises(InputError) as e:
+        build(mjforce.load("paper-explicit-force-1khz", [override]))
+    msg = str(e.value)
+    assert key in msg and "\n" not in msg
+
+
+def test_an_admittance_period_off_the_control_grid_is_refused() -> None:
+    with pytest.raises(InputError, match=r"controller\.params\.outer_period_s.*whole number"):
+        build(mjforce.load("paper-admittance-1khz", ["controller.params.outer_period_s=0.0025"]))
+
+
+# -- in closed loop, against the issue's targets -----------------------------------------------
+
+
+@cache
+def _metrics(name: str, *overrides: str) -> dict[str, Any]:
+    sc = mjforce.load(name, list(overrides))
+    result = build(sc).run()
+    assert result.status == "ok", result.reason
+    assert result.t_end_s == pytest.approx(sc["simulation.duration_s"])
+    return result.metrics
+
+
+def _assert_targets(m: dict[str, Any]) -> None:
+    assert m["contact_lost_s"] == 0.0, m
+    assert m["rms_force_error_N"] <= 2.0, m
+    assert m["rms_position_error_m"] <= 1e-3, m
+
+
+RATES = pytest.mark.parametrize("rate", ["", "-1khz"], ids=["paper rate", "1 kHz"])
+
+
+@pytest.mark.slow
+@RATES
+@pytest.mark.parametrize("law", LAWS)
+def test_each_built_in_meets_the_targets(law: str, rate: str) -> None:
+    _assert_targets(_metrics(BUILT_INS[law] + rate))
+
+
+@pytest.mark.slow
+@RATES
+@pytest.mark.parametrize("law", LAWS)
+def test_each_built_in_meets_them_untuned_on_the_surface_variant(law: str, rate: str) -> None:
+    _assert_targets(_metrics(BUILT_INS[law] + rate, *VARIANT))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", LAWS)
+def test_each_law_meets_them_on_the_ur5_sphere(law: str) -> None:
+    """ur5-sphere-levant's sensing (Levant velocity, force sensor, 0.1 ms), the law's UR5 gains."""
+    _assert_targets(_metrics("ur5-sphere-levant", f'controller.name="{law}"'))
+
+
+STEP = ['force.profile="step"', "force.value_N=20.0", "force.step_N=10.0", "force.step_at_s=11.0",
+        "simulation.duration_s=12.0"]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_10_newton_step_on_the_paper_circle_at_1_khz() -> None:
+    """The arm at rest at its path's end. On the rigid contact the force is the law's command one
+    control period late, so a PI law overshoots by its first step's correction: kP_f + kI_f dt of
+    the step (the impedance law's adaptation: k_a K_n dt). At least one law settles (5 %) within
+    50 ms with an overshoot of at most 10 % (the issue's target)."""
+    figures = {}
+    for law, name in BUILT_INS.items():
+        m = _metrics(name + "-1khz", *STEP)
+        figures[law] = (m["force_rise_time_s"], m["force_overshoot_pct"], m["force_settle_time_s"])
+        assert m["force_rise_time_s"] is not None and m["force_overshoot_pct"] is not None, (law, m)
+        c = build(mjforce.load(name + "-1khz")).controller.config
+        if law in ("parallel", "osc-hybrid", "explicit-force"):
+            assert m["force_overshoot_pct"] == pytest.approx(100 * (c.kP_f + c.kI_f * DT), abs=1.0), (law, m)
+        elif law == "impedance":
+            assert m["force_overshoot_pct"] == pytest.approx(100 * c.k_a * c.K_n * DT, abs=1.0), (law, m)
+    good = [law for law, (_, over, settle) in figures.items() if settle is not None and settle <= 0.05 and over <= 10]
+    assert good, figures
