@@ -137,12 +137,13 @@ def accumulate(b: np.ndarray, t: float, f: float, f_d: float) -> None:
 
 
 def response(p: np.ndarray, st: np.ndarray) -> list[list[float]]:
-    """A chirp's measured frequency response: rows [f Hz, |H|, phase deg]."""
+    """A chirp's measured frequency response: rows [f Hz, |H|, phase deg], at the frequencies the
+    run reached (one that ended early, diverged, has none past its end)."""
     K = int(p[5])
     U = st[:K] + 1j * st[K : 2 * K]
     Y = st[2 * K : 3 * K] + 1j * st[3 * K :]
-    H = Y / U
-    return [[float(f), float(abs(h)), float(np.degrees(np.angle(h)))] for f, h in zip(p[_HEAD:], H, strict=True)]
+    return [[float(f), float(abs(y / u)), float(np.degrees(np.angle(y / u)))]
+            for f, u, y in zip(p[_HEAD:], U, Y, strict=True) if u != 0]  # fmt: skip
 
 
 def bandwidth_Hz(rows: list[list[float]]) -> float | None:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -308,7 +309,9 @@ def _draw_overlay(ax: Axes, overlay: dict, along: list, across: list, along_x: b
         pos, row = np.array(pts).T
         # each row a cell high: the line spans it, joined to the next row's
         line = np.repeat(pos, 2), np.ravel(np.column_stack([row - 0.5, row + 0.5]))
-        ax.plot(*(line if along_x else line[::-1]), color="white", **style, label=label)
+        # white, outlined in black: seen on the map's colours and on its empty (NaN) cells
+        ax.plot(*(line if along_x else line[::-1]), color="white", **style, label=label,
+                path_effects=[patheffects.withStroke(linewidth=3.5, foreground="black")])  # fmt: skip
     ax.legend(fontsize=7, loc="upper right", framealpha=0.6)
 
 

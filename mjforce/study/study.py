@@ -52,6 +52,7 @@ THEORY_AXES = {
     "surface-error": None,
     "stiffness": "surface.stiffness_N_per_m",
     "normal-lag": "surface.amplitude_m",
+    "force-loop": "surface.stiffness_N_per_m",
 }
 THEORIES = tuple(THEORY_AXES)
 _COMBINE = {"mode": "grid", "seeds": 1, "samples": 0, "sample_seed": 0}

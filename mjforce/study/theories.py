@@ -17,6 +17,9 @@ extra metrics to plot, and predicted-against-measured pairs for a scatter figure
   along the normal that the hybrid law's unprojected -Kp e1 makes from a plan off the surface.
 - ``stiffness`` (mjforce.world.contact): the stiffest surface the physics step integrates, and the
   static penetration max(lambda_d) / K against the measured largest penetration.
+- ``force-loop`` (mjforce.study.force_loop): each force law's loop along the normal as a linear
+  sampled model (the tip's mass on the surface's spring and damper, the law's gains, the control
+  period's hold): its -3 dB bandwidth against the chirp's measured one, and where it is unstable.
 - ``normal-lag`` (mjforce.engine.normals): on a freeform surface the true normal turns at the rate
   kappa v (the profile's curvature times the tip's speed along the plan); a normal estimate that
   follows it through a first-order filter of bandwidth w_c lags it by kappa v / w_c rad. Its RMS
@@ -387,6 +390,57 @@ def normal_lag(study: Study, rows: list[dict]) -> Theory:
                   [scatter] if pairs else [], overlays=per)  # fmt: skip
 
 
+def force_loop(study: Study, rows: list[dict]) -> Theory:
+    """Each law's force loop along the normal as a linear sampled model (mjforce.study.force_loop):
+    per point the predicted -3 dB bandwidth (up to the chirp's top frequency) and stability, per
+    scenario the bandwidth's curve against the stiffness and the stability boundaries in range."""
+    from mjforce.scenario.build import build
+    from mjforce.study import force_loop as fl
+    from mjforce.study.study import SCENARIO_AXIS
+
+    table, pairs, curves, ks, zetas = [], [], {}, set(), set()
+    for p in study.points:
+        sim = build(p.scenario)
+        K = p.scenario["surface.stiffness_N_per_m"]
+        top = float(p.scenario["force.chirp_f1_Hz"])
+        post = fl.posture(sim)
+        zeta = float(p.scenario["surface.damping_ratio"])
+        row: dict[str, Any] = {"point": p.index, "case": _label(p), "stiffness_N_per_m": K,
+                               "effective_mass_kg": post.mass_kg}  # fmt: skip
+        if K is not None:
+            ks.add(float(K))
+            A, B, C = fl.loop(post, float(K), zeta)
+            bw = fl.bandwidth_Hz(A, B, C, post.dt_s, top)
+            row.update({"damping_ratio": zeta, "predicted_stable": fl.stable(A), "predicted_bandwidth_Hz": bw,
+                        "predicted_bandwidth_above_sweep": bw is None and fl.stable(A)})  # fmt: skip
+            got = _row(rows, p.index)
+            if got is not None:
+                row["simulated_bandwidth_Hz"] = got.get("force_bandwidth_Hz")
+                row["simulated_contact_lost_s"] = got.get("contact_lost_s")
+                if isinstance(bw, float) and isinstance(got.get("force_bandwidth_Hz"), float):
+                    pairs.append((bw, got["force_bandwidth_Hz"], _label(p)))
+        table.append(row)
+        zetas.add(zeta)
+        curves.setdefault((p.values.get(SCENARIO_AXIS), zeta), (post, top))
+    xs = np.geomspace(min(ks), max(ks), 80) if ks else np.zeros(0)
+    per: dict[Any, dict[str, Any]] = {}
+    for (name, zeta), (post, top) in curves.items():
+        ys = np.array([np.nan if (b := fl.bandwidth_Hz(*fl.loop(post, k, zeta), post.dt_s, top)) is None else b
+                       for k in xs])  # fmt: skip
+        entry = per.setdefault(name, {"axis": "surface.stiffness_N_per_m", "lines": {}, "curves": {}})
+        entry["curves"].setdefault("force_bandwidth_Hz", {})[f"predicted (linear model), zeta = {zeta:g}"] = (xs, ys)
+        band = fl.unstable_band_N_m(post, zeta)
+        if band is not None and band[0] <= max(ks):
+            at = zeta if len(zetas) > 1 else None
+            entry["lines"].setdefault("predicted unstable from", {})[at] = band[0]
+            if band[1] <= max(ks):
+                entry["lines"].setdefault("predicted stable again from", {})[at] = band[1]
+    scatter = ("force-loop bandwidth against the linear model's", "predicted -3 dB bandwidth [Hz]",
+               "measured -3 dB bandwidth [Hz]", pairs)  # fmt: skip
+    only = per.pop(None, None)
+    return Theory(table, only, ("force_bandwidth_Hz",), [scatter] if pairs else [], overlays=per)
+
+
 def gpi_stability(study: Study, rows: list[dict]) -> Theory:
     from mjforce.study.stability import study_theory
 
@@ -401,6 +455,7 @@ THEORIES = {
     "surface-error": surface_error_floor,
     "stiffness": stiffness,
     "normal-lag": normal_lag,
+    "force-loop": force_loop,
 }
 
 
