@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 import mjforce
+from mjforce.engine.simulation import Simulation
 from mjforce.scenario.build import build
 from mjforce.study import force_loop as fl
 from mjforce.study.study import load as load_study
 
 
-def _point(name: str, stiffness: float, damping_ratio: float = 1.0, params: str | None = None):  # noqa: ANN202
+def _point(name: str, stiffness: float, damping_ratio: float = 1.0, params: dict | None = None) -> Simulation:
     """A simulation of the force-bandwidth study's setting (at rest, the chirp, ideal sensing)."""
     sets = {**load_study("force-bandwidth").fixed, "surface.stiffness_N_per_m": stiffness,
             "surface.damping_ratio": damping_ratio}  # fmt: skip
