@@ -431,14 +431,15 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
     from mjforce.study import leaderboard as lb
 
+    table = lb.CONTROLLER_ENTRIES if args.rank == "controllers" else lb.ENTRIES
     conditions = lb.pick("conditions", _names(args.conditions), lb.CONDITIONS)
-    entries = lb.pick("entries", _names(args.entries), lb.ENTRIES)
-    out = Path(args.out)
+    entries = lb.pick("entries", _names(args.entries), table)
+    out = Path(args.out or ("runs/controller-board" if args.rank == "controllers" else "runs/leaderboard"))
     workers = args.workers or os.cpu_count() or 1
     print(f"leaderboard: {len(entries)} entries under {len(conditions)} conditions, {workers} workers -> {out}")
     say = (lambda text: None) if args.quiet else print
     with _Interrupt() as interrupt:
-        rows = lb.run(out, conditions, entries, workers, args.trials, args.force, say, interrupt)
+        rows = lb.run(out, conditions, entries, workers, args.trials, args.force, say, interrupt, table)
     print(f"written: {out / 'leaderboard.md'}, {out / 'leaderboard.csv'} ({len(rows)} rows)")
     if interrupt():
         print("mjforce: interrupted: the entries tuned so far are kept; run again to go on", file=sys.stderr)
@@ -655,13 +656,18 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=_cmd_tune)
 
     lb = sub.add_parser(
-        "leaderboard", help="every estimator under every condition, tuned (mjforce tune) and checked off its path"
+        "leaderboard",
+        help="every estimator (or control law) under every condition, tuned (mjforce tune) and checked off its path",
     )
-    lb.add_argument("--out", default="runs/leaderboard", help="output folder (default runs/leaderboard); "
-                    "entries tuned there already are read back")  # fmt: skip
+    lb.add_argument("--rank", choices=("estimators", "controllers"), default="estimators",
+                    help="rank the estimators (the hybrid law's gains tuned with each), or the control laws, each "
+                    "with the Levant velocity and the force sensor and with GPI's own (entries <law>+levant, "
+                    "<law>+gpi)")  # fmt: skip
+    lb.add_argument("--out", help="output folder (default runs/leaderboard, or runs/controller-board with --rank "
+                    "controllers); entries tuned there already are read back")  # fmt: skip
     lb.add_argument("--conditions", help="comma-separated (default all: ideal-0.1ms, 1khz, realistic, ur5-sphere, "
                     "surface-friction)")  # fmt: skip
-    lb.add_argument("--entries", help="comma-separated estimators (default all)")
+    lb.add_argument("--entries", help="comma-separated estimators, or laws with --rank controllers (default all)")
     lb.add_argument("--trials", type=_count(1), help="trials per entry (default: the condition's, 40 or 80)")
     lb.add_argument("--workers", type=_count(1), help="local worker processes (default: every core)")
     lb.add_argument("--force", action="store_true", help="tune every entry afresh")

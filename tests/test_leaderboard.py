@@ -57,3 +57,30 @@ def test_an_unknown_condition_is_one_line(tmp_path: Path, capsys: pytest.Capture
     assert err.startswith("mjforce: error: --conditions: unknown condition 'moon'; known: ideal-0.1ms")
     assert "\n" not in err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("condition", list(lb.CONDITIONS))
+def test_every_controller_board_entry_is_a_valid_space_under_every_condition(tmp_path: Path, condition: str) -> None:
+    """Issue 33: each law with each sensing, its own gains' ranges (a decade about the robot's
+    defaults) checked as ``mjforce tune`` checks a space file."""
+    for name, entry in lb.CONTROLLER_ENTRIES.items():
+        space = tmp_path / f"{name}.toml"
+        space.write_text(lb.space_toml(lb.CONDITIONS[condition], entry))
+        sp = tune.load(space)
+        law, sensing = name.split("+")
+        assert sp.fixed["controller.name"] == law and sp.fixed["estimator.name"] == sensing
+        keys = [p.key for p in sp.params]
+        tuned = {k.removeprefix("controller.params.") for k in keys if k.startswith("controller.params.")}
+        assert tuned and tuned == {k.removeprefix("controller.params.") for k in lb.law_gains(law, lb.CONDITIONS[
+            condition].robot)}  # fmt: skip
+
+
+def test_a_small_controller_board_is_written(tmp_path: Path) -> None:
+    out = tmp_path / "cb"
+    args = ["leaderboard", "--rank", "controllers", "--conditions", "1khz", "--entries", "explicit-force+levant",
+            "--trials", "2", "--workers", "1", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    with open(out / "leaderboard.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["condition"], r["entry"]) for r in rows] == [("1khz", "explicit-force+levant")]
+    assert (out / "leaderboard.md").read_text().startswith("# mjforce controller board")

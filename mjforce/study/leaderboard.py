@@ -1,5 +1,8 @@
 """The leaderboard (``mjforce leaderboard``): every velocity estimator, and the force sources,
-under each condition the project knows, each at its best gains, checked off the tuned path.
+under each condition the project knows, each at its best gains, checked off the tuned path;
+and the controller board (``--rank controllers``): every control law with two sensings, the
+Levant velocity with the force sensor and GPI's own velocity, force and normal, the law's gains
+(``law_gains``) and the estimator's parameter tuned together the same way.
 
 For each condition (a built-in scenario of the Levant scheme: its robot, surface, rates,
 sensors and actuators) and each entry (an estimator, with the force and normal it is given
@@ -63,6 +66,7 @@ class Condition:
     trials: int
     gains: dict[str, Any]
     gpi: dict[str, Any] = field(default_factory=dict)
+    robot: str | None = None  #: the robot's name (robot.name; None: the planar arm), for a law's gains
 
 
 CONDITIONS = {
@@ -77,7 +81,7 @@ CONDITIONS = {
                   {"estimator.params.initial_normal": [-0.8, 0.6]}),
         Condition("ur5-sphere", "ur5-sphere-levant", "the UR5 on a sphere, 0.1 ms",
                   {"task.start": [0.4, 0.1, _Z], "task.end": [0.6, 0.1, _Z]}, 40, UR5_GAINS,
-                  {"estimator.params.initial_normal": [0.0, -0.6666666666666667, 0.74535599249993]}),
+                  {"estimator.params.initial_normal": [0.0, -0.6666666666666667, 0.74535599249993]}, "ur5"),
         Condition("surface-friction", "paper-levant-friction", "surface friction mu = 0.3, 0.1 ms", PLANAR_HELD_OUT,
                   40, PLANAR_GAINS, {"estimator.params.initial_normal": [-0.8, 0.6],
                                      "estimator.params.friction_aware": True}),
@@ -94,6 +98,7 @@ class Entry:
     set: dict[str, Any]
     params: dict[str, Any]
     gpi: bool = False  #: takes the condition's GPI settings (its own force and normal)
+    law: str | None = None  #: a controller board's row: this law's gains are tuned (not the hybrid law's)
 
 
 _NO_SENSOR = {"sensors.force_sensor": False}
@@ -132,9 +137,55 @@ ENTRIES = {
 }  # fmt: skip
 
 
+#: the laws the controller board ranks (controller names), with the two sensings each is given
+LAWS = ("hybrid", "impedance", "admittance", "parallel", "osc-hybrid", "explicit-force")
+_SENSING = {
+    "levant": ("the Levant velocity and the force sensor", {"estimator.name": "levant",
+               "estimator.params": {"order": 3}}, {"estimator.params.lipschitz": {"log": [0.01, 1e8]}}, False),
+    "gpi": ("GPI's velocity, force and normal (no force sensor, surface unknown)", {"estimator.name": "gpi",
+            "estimator.params": {}, "controller.force_source": "estimator", "controller.normal_source": "estimator",
+            **_NO_SENSOR}, {"estimator.params.Lambda": {"log": [10.0, 2000.0]}}, True),
+}  # fmt: skip
+CONTROLLER_ENTRIES = {
+    f"{law}+{sensing}": Entry(f"{law}+{sensing}", f"{law}, {about}", {**fixed, "controller.name": law,
+                              "controller.params": {}}, params, gpi, law)
+    for law in LAWS
+    for sensing, (about, fixed, params, gpi) in _SENSING.items()
+}  # fmt: skip
+#: a law's parameters the board does not tune: the null space's hold, the admittance's form, switches
+_NOT_TUNED = {"K_null", "D_null", "outer_period_s", "feedforward", "M_a", "K_a"}
+
+
+def law_gains(law: str, robot: str | None) -> dict[str, Any]:
+    """The ranges a law's gains are tuned over: a decade each side of its default on the robot
+    (controllers/gains.toml, else the Config's), one number for every joint; kP_f over [0, 0.9]
+    (1 would make the rigid contact's one-period-late loop marginal); the hybrid law's as the
+    estimator board's."""
+    import dataclasses
+
+    from mjforce.controllers import gains
+    from mjforce.plugins import registry
+
+    if law == "hybrid":
+        return UR5_GAINS if robot == "ur5" else PLANAR_GAINS
+    cls = registry.load(registry.CONTROLLERS, law)
+    base = {f.name: f.default for f in dataclasses.fields(cls.Config)} | gains.defaults(robot, law)
+    out: dict[str, Any] = {}
+    for key, v in base.items():
+        if key in _NOT_TUNED or isinstance(v, bool):
+            continue
+        v = float(v[0] if isinstance(v, tuple) else v)
+        if key == "kP_f":
+            out[f"controller.params.{key}"] = {"range": [0.0, 0.9]}
+        elif v > 0:
+            out[f"controller.params.{key}"] = {"log": [v / 10.0, v * 10.0]}
+    return out
+
+
 def space_toml(condition: Condition, entry: Entry, trials: int | None = None) -> str:
     """The entry's space file under the condition (``mjforce tune``'s format)."""
     fixed = dict(entry.set)
+    gains = condition.gains if entry.law is None else law_gains(entry.law, condition.robot)
     if entry.gpi:
         params = dict(fixed.get("estimator.params", {}))
         for key, value in condition.gpi.items():
@@ -150,7 +201,7 @@ def space_toml(condition: Condition, entry: Entry, trials: int | None = None) ->
         "[set]",
         *(f"{_literal(k)} = {_literal(v)}" for k, v in fixed.items()),
         "[params]",
-        *(f"{_literal(k)} = {_literal(v)}" for k, v in {**_for(entry.params, condition), **condition.gains}.items()),
+        *(f"{_literal(k)} = {_literal(v)}" for k, v in {**_for(entry.params, condition), **gains}.items()),
         "[objective]",
         *(f"{k} = {_literal(w)}" for k, w in OBJECTIVE.items()),
         "[[validate]]",
@@ -213,14 +264,16 @@ def run(
     force: bool = False,
     say: Callable[[str], None] = print,
     stop: Callable[[], bool] | None = None,
+    table: dict[str, Entry] = ENTRIES,
 ) -> list[dict[str, Any]]:
-    """Tune every entry under every condition into out (module docstring); the rows."""
+    """Tune every entry of ``table`` (ENTRIES, or CONTROLLER_ENTRIES) under every condition into out
+    (module docstring); the rows."""
     from mjforce.study import tune
 
     rows = []
     for c in conditions:
         for e in entries:
-            condition, entry = CONDITIONS[c], ENTRIES[e]
+            condition, entry = CONDITIONS[c], table[e]
             folder = out / c / e
             done = folder / "leaderboard-entry.json"
             if done.is_file() and not force:
@@ -243,7 +296,7 @@ def run(
             rows.append(_row(condition, entry, folder / "tune", info))
         if stop is not None and stop():
             break
-    write(rows, out)
+    write(rows, out, "controller board" if table is CONTROLLER_ENTRIES else "leaderboard")
     return rows
 
 
@@ -282,7 +335,7 @@ def summary(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
-def write(rows: list[dict[str, Any]], out: Path) -> None:
+def write(rows: list[dict[str, Any]], out: Path, title: str = "leaderboard") -> None:
     """leaderboard.csv (every figure) and leaderboard.md (a table per condition)."""
     if not rows:
         return
@@ -291,7 +344,7 @@ def write(rows: list[dict[str, Any]], out: Path) -> None:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    md = ["# mjforce leaderboard", "",
+    md = [f"# mjforce {title}", "",
           "Tuned on the condition's path / run on the held-out path (`mjforce leaderboard`; "
           "mjforce/study/leaderboard.py). Objective: RMS force error + 1000 x RMS position error + 0.5 x "
           "force error peak-to-peak, a trial missing the targets penalised. Sample: which position sample the "
