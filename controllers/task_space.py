@@ -186,6 +186,9 @@ class TaskSpaceController(Controller):
 
     needs_force = True
     needs_normal = True
+    #: not yet: along the normal a force law has no position loop for the approach, and its tip
+    #: reference is the plan's, which the phases do not move
+    whole_tasks = False
     law: ClassVar = None
     step: ClassVar = None
     terms: ClassVar[frozenset[str]] = frozenset({"J", "tip", "g"})

@@ -157,15 +157,25 @@ def estimator_overrides(name: str) -> list[str]:
     return COMPOSED.get(name, [f'estimator.name="{name}"', "estimator.params={}"])
 
 
-def run_bench(quick: bool = False, repeats: int | None = None, estimators: tuple[str, ...] = ()) -> dict[str, Any]:
+def controller_overrides(name: str) -> list[str]:
+    """The Levant scheme with this control law in place of the hybrid law (its default gains)."""
+    return [f'controller.name="{name}"', "controller.params={}"]
+
+
+def run_bench(
+    quick: bool = False, repeats: int | None = None, estimators: tuple[str, ...] = (), controllers: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Every case, side by side; returns the figures as a dict (what --json writes). Each name
-    in ``estimators`` adds (b) and (c) cases of the Levant scheme with that estimator."""
+    in ``estimators`` adds (b) and (c) cases of the Levant scheme with that estimator, each in
+    ``controllers`` the same with that control law (its kernel against the hybrid law's)."""
     duration = 0.5 if quick else 10.0
     repeats = repeats if repeats is not None else (1 if quick else 3)
     base = [f"simulation.duration_s={duration}"]
     compile_s = {}
     variants = [(f"paper-levant{rate} with {e}", f"paper-levant{rate}", estimator_overrides(e))
                 for e in estimators for rate in ("-1khz", "")]  # fmt: skip
+    variants += [(f"paper-levant{rate} with {c}", f"paper-levant{rate}", controller_overrides(c))
+                 for c in controllers for rate in ("-1khz", "")]  # fmt: skip
     first = [(scheme, scheme, []) for scheme in (*SCHEMES, *UR5)]
     for key, scheme, extra in (*first, *variants):  # compile (or load from the cache) before anything is timed
         t0 = time.perf_counter()

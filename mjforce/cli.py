@@ -461,7 +461,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     for name in estimators:
         if name not in known:
             raise InputError(f"--estimators: unknown estimator {name!r}; known: {', '.join(known)}")
-    report = run_bench(quick=args.quick, repeats=args.repeats, estimators=estimators)
+    controllers = tuple(_names(args.controllers) or ())
+    for name in controllers:
+        if name not in registry.names(registry.CONTROLLERS):
+            known = ", ".join(registry.names(registry.CONTROLLERS))
+            raise InputError(f"--controllers: unknown controller {name!r}; known: {known}")
+    report = run_bench(quick=args.quick, repeats=args.repeats, estimators=estimators, controllers=controllers)
     print(format_table(report))
     if args.json:
         write_json(report, Path(args.json))
@@ -633,6 +638,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     b.add_argument("--estimators", help="comma-separated: also the Levant scheme with each in place of Levant's, "
                    "at 1 kHz (b) and the paper rate (c) (levant-implicit+momentum: the composed scheme)")  # fmt: skip
+    b.add_argument("--controllers", help="comma-separated: also the Levant scheme with each control law in place "
+                   "of the hybrid law, at 1 kHz (b) and the paper rate (c)")  # fmt: skip
     b.set_defaults(func=_cmd_bench)
 
     s = sub.add_parser("sweep", help="run a study: scenario keys over grids, samples and seeds, in parallel")

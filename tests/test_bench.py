@@ -19,16 +19,17 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     r = subprocess.run(
         [sys.executable, "-m", "mjforce", "bench", "--quick", "--json", str(out), "--estimators",
-         "levant-implicit+momentum"], capture_output=True, text=True,
+         "levant-implicit+momentum", "--controllers", "explicit-force"], capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     report = json.loads(out.read_text())
     names = [c["case"] for c in report["cases"]]
     assert names[:4] == ["(a) MuJoCo's C loop", "(a) MuJoCo's C loop, UR5 scene", "(a) raw MuJoCo",
                          "(a) raw MuJoCo, UR5 scene"]  # fmt: skip
-    # the paper's schemes, and the Levant scheme with the composed estimators at both rates
-    assert sum(n.startswith("(b)") for n in names) == 6 and sum(n.startswith("(c)") for n in names) == 3
+    # the paper's schemes, and the Levant scheme with the composed estimators and a control law at both rates
+    assert sum(n.startswith("(b)") for n in names) == 7 and sum(n.startswith("(c)") for n in names) == 4
     assert "(b) paper-levant-1khz with levant-implicit+momentum" in names
+    assert "(b) paper-levant-1khz with explicit-force" in names and "(c) paper-levant with explicit-force" in names
     assert sum(n.startswith("(d) ur5") for n in names) == 3
     for c in report["cases"]:
         assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0 and c["ratio_to_c_loop"] > 0
@@ -49,7 +50,9 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
         assert c["fast_path"] is c["whole_steps"] is ("Python path" not in c["case"])
     assert set(report["compile_s"]) == {"paper-gpi", "paper-levant", "ur5-sphere-gpi", "ur5-sphere-levant",
                                         "paper-levant-1khz with levant-implicit+momentum",
-                                        "paper-levant with levant-implicit+momentum"}  # fmt: skip
+                                        "paper-levant with levant-implicit+momentum",
+                                        "paper-levant-1khz with explicit-force",
+                                        "paper-levant with explicit-force"}  # fmt: skip
     assert set(report["targets"]) == {
         "(b) 1 kHz control <= 1.1 x raw",
         "(b) with the recording <= 1.2 x raw",
@@ -79,3 +82,11 @@ def test_bench_names_an_unknown_estimator(capsys: pytest.CaptureFixture[str]) ->
     assert main(["bench", "--quick", "--estimators", "kalmn"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("mjforce: error: --estimators: unknown estimator 'kalmn'") and "\n" not in err
+
+
+def test_bench_names_an_unknown_controller(capsys: pytest.CaptureFixture[str]) -> None:
+    from mjforce.cli import main
+
+    assert main(["bench", "--quick", "--controllers", "impedence"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("mjforce: error: --controllers: unknown controller 'impedence'") and "\n" not in err

@@ -386,6 +386,7 @@ def test_everything_is_compiled_before_the_clock_starts(loop: str) -> None:
 
 
 _EVERY_BUILT_IN = """
+from mjforce.engine import dispatch
 from mjforce.scenario.build import build
 from mjforce.scenario.scenario import built_in_names, load
 
@@ -400,7 +401,13 @@ cases = [(name, []) for name in built_in_names()] + [
 whole = ["task.approach_m=0.002", "task.tf_s=0.1", "simulation.duration_s=0.6"]
 cases += [("wave-levant", [*whole, 'controller.normal_source="fused"']),  # the wave's proxy, the force normal's code
           ("ur5-freeform-gpi-friction", whole)]  # the height field's proxy, GPI's Coulomb model, friction
+# the fused step's own glue on two cases (without and with a whole task's extras); every other case
+# runs its kernels split, one call each: the same functions indexing the same memory, each compiled
+# once instead of once per combination of kernels (tests/test_fast_path.py: the fused step is the split one)
+fused = {("paper-levant", ()), ("wave-levant", tuple(cases[-2][1]))}
+number = dispatch.number
 for name, extra in cases:
+    dispatch.number = number if (name, tuple(extra)) in fused else (lambda step: dispatch.NOT_LISTED)
     for loop in ("fast", "python"):
         r = build(load(name, ["simulation.duration_s=0.02", f'simulation.loop="{loop}"', *extra])).run()
         assert r.status == "ok", (name, loop, r.status, r.reason)
@@ -413,9 +420,10 @@ def test_no_compiled_stage_reads_or_writes_out_of_bounds() -> None:
     """The kernels and the loop's compiled stages index the arena, MuJoCo's view and the step
     vector by offsets, which numba does not check by default: every built-in, on both paths, the
     joint friction laws on two of them, and whole tasks through every phase, compiled with numba's
-    bounds checks on (its own cache, for the checks change the code: kept
-    between runs under the user's cache folder, in a folder named for the sources' hash as the
-    normal cache is, so that only changed code is compiled again)."""
+    bounds checks on: the kernels split, one call each, but for two cases through the fused step.
+    Its own cache, for the checks change the code: kept between runs under the user's cache
+    folder, in a folder named for the sources' hash as the normal cache is, so that only changed
+    code is compiled again."""
     import os
     import subprocess
     import sys

@@ -240,3 +240,13 @@ def test_a_10_newton_step_on_the_paper_circle_at_1_khz() -> None:
             assert m["force_overshoot_pct"] == pytest.approx(100 * c.k_a * c.K_n * DT, abs=1.0), (law, m)
     good = [law for law, (_, over, settle) in figures.items() if settle is not None and settle <= 0.05 and over <= 10]
     assert good, figures
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_a_whole_tasks_approach_is_refused_in_one_line(law: str) -> None:
+    """The task-space laws act on the plan's tip position and have no approach in position
+    control along the normal, nor the contact switch: asked for a whole task they say so."""
+    with pytest.raises(InputError) as e:
+        build(mjforce.load("wave-levant", [f'controller.name="{law}"']))
+    msg = str(e.value)
+    assert "controller.name" in msg and "task.approach_m" in msg and "\n" not in msg

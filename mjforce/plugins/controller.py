@@ -53,6 +53,9 @@ class Controller(Plugin):
     #: True if the controller needs a contact force / a surface normal
     needs_force: ClassVar[bool] = False
     needs_normal: ClassVar[bool] = False
+    #: True if it follows a whole task's phases (task.approach_m): the approach on the plan's joint
+    #: reference, which the phases move along the normal once in contact (mjforce.engine.phases)
+    whole_tasks: ClassVar[bool] = True
 
     @abstractmethod
     def update(self, u: ControlInput) -> np.ndarray:

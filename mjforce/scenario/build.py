@@ -562,6 +562,11 @@ def build(sc: Scenario) -> Simulation:
     if type(controller).needs_normal and sc["controller.normal_source"] == "none":
         where = sc.where("controller.normal_source")
         raise InputError(f"{where}: controller.normal_source: {sc['controller.name']!r} needs a normal")
+    if sc["task.approach_m"] is not None and not type(controller).whole_tasks:
+        raise InputError(
+            f"{sc.where('controller.name')}: controller.name: {sc['controller.name']!r} does not run a "
+            "whole task (task.approach_m: the approach and the contact switch) yet; the hybrid law does"
+        )
     _contact(sc, robot, surface, task)
     whole = isinstance(task, ContactTask)
     freeform_truth = isinstance(surface, freeform.HeightSurface)
