@@ -16,22 +16,32 @@ from mjforce.study import force_loop as fl
 from mjforce.study.study import load as load_study
 
 
-def _point(name: str, stiffness: float, damping_ratio: float = 1.0, params: dict | None = None) -> Simulation:
-    """A simulation of the force-bandwidth study's setting (at rest, the chirp, ideal sensing)."""
-    sets = {**load_study("force-bandwidth").fixed, "surface.stiffness_N_per_m": stiffness,
-            "surface.damping_ratio": damping_ratio}  # fmt: skip
-    if params is not None:
-        sets["controller.params"] = params
-    return build(mjforce.load(name, set=sets))
+def _point(name: str, stiffness: float, damping_ratio: float = 1.0, chirp: bool = True, **sets: object) -> Simulation:
+    """A simulation of the force-bandwidth study's setting (at rest, the chirp unless not asked
+    for, ideal sensing), its kernels split, one call each: the same bits as fused
+    (tests/test_fast_path.py), and no compiled step of its own for each combination of kernels."""
+    from mjforce.engine import dispatch
+
+    fixed = {k: v for k, v in load_study("force-bandwidth").fixed.items() if chirp or not k.startswith("force.chirp")}
+    sets = {**fixed, "surface.stiffness_N_per_m": stiffness, "surface.damping_ratio": damping_ratio, **sets}
+    number = dispatch.number
+    dispatch.number = lambda step: dispatch.NOT_LISTED
+    try:
+        return build(mjforce.load(name, set=sets))
+    finally:
+        dispatch.number = number
+
+
+def _integral_only(kI: float) -> fl.Posture:
+    """Explicit force with only its force integral, on the arm's mass (the model needs no run)."""
+    return fl.Posture(1.5, 1.5, 0.0, 1e-3, "explicit-force", {"kP": 0.0, "kI": kI, "K": 0.0, "D": 0.0})
 
 
 def test_a_pure_force_integral_on_a_stiff_contact_is_its_closed_form() -> None:
     """Explicit force with only kI_f on a contact far stiffer than the sampling sees: the force is
-    the command one period late, f_k+1 = f_d,k + a sum_j<=k (f_d,j - f_j), a = kI_f T, so
-    f / f_d = (1 + a - z^-1) z^-1 / (1 - z^-1 + a z^-1)... written out: H(z) = z^-1 (1 + a / (1 - z^-1))
-    / (1 + z^-1 a / (1 - z^-1))."""
-    sim = _point("paper-explicit-force-1khz", 1e5, params={"kP_f": 0.0, "kI_f": 80.0, "D_n": 0.0})
-    p = fl.posture(sim)
+    the command one period late, f_k+1 = f_d,k + a sum_j<=k (f_d,j - f_j) with a = kI_f T, so that
+    f / f_d = z^-1 (1 + a / (1 - z^-1)) / (1 + z^-1 a / (1 - z^-1))."""
+    p = _integral_only(80.0)
     A, B, C = fl.loop(p, 1e10)
     f = np.geomspace(1.0, 200.0, 30)
     zi = np.exp(-2j * np.pi * f * p.dt_s)
@@ -46,15 +56,25 @@ def test_a_pure_force_integral_on_a_stiff_contact_is_its_closed_form() -> None:
 def test_the_loop_is_unstable_above_an_integral_gain_of_two_per_period() -> None:
     """The same loop's characteristic polynomial z - 1 + a: stable for 0 < a < 2."""
     for kI, ok in ((1900.0, True), (2100.0, False)):
-        sim = _point("paper-explicit-force-1khz", 1e5, params={"kP_f": 0.0, "kI_f": kI, "D_n": 0.0})
-        assert fl.stable(fl.loop(fl.posture(sim), 1e10)[0]) is ok
+        assert fl.stable(fl.loop(_integral_only(kI), 1e10)[0]) is ok
+
+
+def test_the_models_gains_along_the_normal_are_the_laws() -> None:
+    """posture() reads each law's gains as its docstring says (explicit force: its own)."""
+    p = fl.posture(_point("paper-explicit-force-1khz", 1e5))
+    c = build(mjforce.load("paper-explicit-force-1khz")).controller.config
+    assert p.law == "explicit-force" and p.gains == {"kP": c.kP_f, "kI": c.kI_f, "K": 0.0, "D": c.D_n}
+    assert p.mass_kg == pytest.approx(p.start_mass_kg)  # at rest where the plan starts
+    assert 1.0 < p.mass_kg < 2.0 and p.dt_s == 1e-3
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper-parallel-1khz", "paper-osc-1khz"])
 def test_the_predicted_bandwidth_is_the_measured_one(name: str) -> None:
-    """On a 1e5 N/m tool, at rest, with ideal sensing: within 10 % (docs/force-control.md)."""
-    sim = _point(name, 1e5)
+    """On a 1e5 N/m tool, at rest, with ideal sensing: within 10 % (docs/force-control.md; the
+    physics at the default 0.1 ms, which integrates this tool, where the study's 0.02 ms is for
+    its stiffest: 159.9 / 159.7 Hz against 154.8 / 154.8 there, 154.4 / 151.9 predicted)."""
+    sim = _point(name, 1e5, **{"simulation.physics_dt_s": 1e-4})
     r = sim.run()
     assert r.status == "ok"
     p = fl.posture(sim)
@@ -65,11 +85,12 @@ def test_the_predicted_bandwidth_is_the_measured_one(name: str) -> None:
 @pytest.mark.slow
 def test_where_the_model_says_unstable_the_simulation_loses_contact() -> None:
     """A lightly damped tool (zeta = 0.1): explicit force is unstable in a band of stiffness where
-    the contact's mode nears the control rate's Nyquist frequency; on either side it is stable."""
-    sim = _point("paper-explicit-force-1khz", 1e7, 0.1)
-    band = fl.unstable_band_N_m(fl.posture(sim), 0.1)
+    the contact's mode nears the control rate's Nyquist frequency; on either side it is stable.
+    A constant force for 1.5 s is enough to tell (the chirp's sets removed)."""
+    const = {"force.profile": "constant", "simulation.duration_s": 1.5}
+    band = fl.unstable_band_N_m(fl.posture(_point("paper-explicit-force-1khz", 1e7, 0.1)), 0.1)
     assert band is not None and 1e7 < band[0] < 1.5e7 < band[1] < 2.5e7, band
     for k, unstable in ((1e7, False), (1.5e7, True), (2.5e7, False)):
-        r = _point("paper-explicit-force-1khz", k, 0.1).run()
-        assert (r.metrics["contact_lost_s"] > 1.0) is unstable, (k, r.metrics["contact_lost_s"])
+        r = _point("paper-explicit-force-1khz", k, 0.1, chirp=False, **const).run()
+        assert (r.metrics["contact_lost_s"] > 0.5) is unstable, (k, r.metrics["contact_lost_s"])
         assert (r.metrics["rms_force_error_N"] > 10.0) is unstable, (k, r.metrics["rms_force_error_N"])

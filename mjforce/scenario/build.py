@@ -503,10 +503,10 @@ def plan_inv_masses(robot: Robot, surface: Surface, task: Task, samples: int = 1
     largest value along the plan (``samples`` postures): what a set stiffness is tuned on and
     what bounds it (mjforce.world.contact)."""
     qs = task.table(np.linspace(0.0, task.tf, samples)).qd
-    masses = []
+    masses, d = [], mujoco.MjData(robot.mj)
     for q in qs:
         x = robot.dynamics.tip_position(q)[: surface.dim]
-        masses.append(contact.normal_inv_mass(robot.mj, q, robot.tip_site, surface.normal(x)))
+        masses.append(contact.normal_inv_mass(robot.mj, q, robot.tip_site, surface.normal(x), d))
     return masses[0], max(masses)
 
 

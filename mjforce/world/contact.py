@@ -192,9 +192,12 @@ def creep_speed(force_N: float, friction_damping_per_s: float, regulariser: floa
     return regulariser / impratio * abs(force_N) / friction_damping_per_s
 
 
-def normal_inv_mass(mj: mujoco.MjModel, q: np.ndarray, site: int, normal: np.ndarray) -> float:
-    """A_nn = J_n H^-1 J_n^T at posture q, 1/kg: the tip's inverse effective mass along ``normal``."""
-    d = mujoco.MjData(mj)
+def normal_inv_mass(
+    mj: mujoco.MjModel, q: np.ndarray, site: int, normal: np.ndarray, d: mujoco.MjData | None = None
+) -> float:
+    """A_nn = J_n H^-1 J_n^T at posture q, 1/kg: the tip's inverse effective mass along ``normal``
+    (``d``: MuJoCo data to compute in, made if not given: making it is most of the cost)."""
+    d = mujoco.MjData(mj) if d is None else d
     d.qpos[:] = q
     mujoco.mj_forward(mj, d)
     H = np.zeros((mj.nv, mj.nv))
