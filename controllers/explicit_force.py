@@ -21,14 +21,13 @@ import numpy as np
 from mjforce.controllers.task_space import (
     TaskSpaceController,
     add_null_space,
-    along,
     errors,
     force_pi,
     inputs,
     joint_torque,
     tangent,
 )
-from mjforce.plugins import jit, non_negative_number, positive_number
+from mjforce.plugins import dot, jit, non_negative_number, positive_number
 
 
 @dataclass(frozen=True)
@@ -86,7 +85,7 @@ def _explicit_force(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, 
     for a in range(d):
         integral[a] += e_t[a] * dt
     tangent(normal, integral, i_t)
-    push = f_c + D_n * along(normal, v)
+    push = f_c + D_n * dot(normal, v)
     for a in range(d):
         F[a] = -normal[a] * push - K_t * e_t[a] - D_t * edot_t[a] - Ki_t * i_t[a]
     joint_torque(J, F, g, tau)

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.controllers.task_space import TaskSpaceController, along, errors, force_pi, inputs, tangent
-from mjforce.plugins import jit, non_negative_number, positive_number, solve_into
+from mjforce.controllers.task_space import TaskSpaceController, errors, force_pi, inputs, tangent
+from mjforce.plugins import dot, jit, non_negative_number, positive_number, solve_into
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,7 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     rest = work[6 * d + n * d + d * d + n :]
     f_c = force_pi(f, f_d, state, 0, kP, kI, dt)
     for a in range(d):
-        integral[a] += (e[a] - normal[a] * along(normal, e)) * dt
+        integral[a] += (e[a] - normal[a] * dot(normal, e)) * dt
     tangent(normal, integral, i_t)
     for a in range(d):  # the desired acceleration J qd_ddot with the motion loop, before its projection
         acc = 0.0
@@ -96,7 +96,7 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
             acc += J[a, j] * qd_ddot[j]
         F[a] = acc - Kp * e[a] - Kd * edot[a] - Ki * i_t[a]
     tangent(normal, F, a_m)
-    vn = along(normal, v)
+    vn = dot(normal, v)
     for a in range(d):
         a_m[a] -= normal[a] * Dn * vn
     for k in range(d):  # H^-1 J^T, one column of J^T at a time

@@ -33,7 +33,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, jit, solve_into
+from mjforce.compiled.linalg import pinv_times
+from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, dot, jit
 from mjforce.plugins import signals as S
 
 
@@ -89,18 +90,9 @@ def errors(
 
 
 @jit
-def along(normal: np.ndarray, x: np.ndarray) -> float:
-    """n . x"""
-    s = 0.0
-    for a in range(normal.shape[0]):
-        s += normal[a] * x[a]
-    return s
-
-
-@jit
 def tangent(normal: np.ndarray, x: np.ndarray, out: np.ndarray) -> np.ndarray:
     """P_t x = x - n (n . x), into out."""
-    s = along(normal, x)
+    s = dot(normal, x)
     for a in range(normal.shape[0]):
         out[a] = x[a] - normal[a] * s
     return out
@@ -123,27 +115,6 @@ def joint_torque(J: np.ndarray, F: np.ndarray, g: np.ndarray, tau: np.ndarray) -
         for a in range(d):
             acc += J[a, j] * F[a]
         tau[j] = acc + g[j]
-
-
-@jit
-def pinv_times(J: np.ndarray, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> np.ndarray:
-    """J^+ x = J^T (J J^T)^-1 x (n), the joint motion of least norm that moves the tip by x."""
-    d, n = J.shape
-    JJt = work[: d * d].reshape(d, d)
-    y = work[d * d : d * d + d]
-    for a in range(d):
-        for c in range(d):
-            acc = 0.0
-            for j in range(n):
-                acc += J[a, j] * J[c, j]
-            JJt[a, c] = acc
-    solve_into(JJt, x, y, work[d * d + d :])
-    for j in range(n):
-        acc = 0.0
-        for a in range(d):
-            acc += J[a, j] * y[a]
-        out[j] = acc
-    return out
 
 
 @jit

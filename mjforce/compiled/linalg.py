@@ -36,6 +36,28 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+@jit
+def pinv_times(J: np.ndarray, x: np.ndarray, out: np.ndarray, work: np.ndarray) -> np.ndarray:
+    """J^+ x = J^T (J J^T)^-1 x into out (n), for the d x n task rows J of full row rank: the
+    joint motion of least norm that moves the tip by x. ``work`` holds d d + d + d (d + 1) floats."""
+    d, n = J.shape
+    JJt = work[: d * d].reshape(d, d)
+    y = work[d * d : d * d + d]
+    for a in range(d):
+        for c in range(d):
+            acc = 0.0
+            for j in range(n):
+                acc += J[a, j] * J[c, j]
+            JJt[a, c] = acc
+    solve_into(JJt, x, y, work[d * d + d :])
+    for j in range(n):
+        acc = 0.0
+        for a in range(d):
+            acc += J[a, j] * y[a]
+        out[j] = acc
+    return out
+
+
 def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x with A x = b, for a small square, non-singular A."""
     A = np.ascontiguousarray(A, dtype=float)

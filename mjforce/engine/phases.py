@@ -42,7 +42,8 @@ import math
 import numpy as np
 
 from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import jit, part, solve_into
+from mjforce.compiled.kernel import jit, part
+from mjforce.compiled.linalg import pinv_times
 from mjforce.world.surface import distance_normal, unit_normal
 
 (PHASE, T_DETECT, F_DETECT, DELTA, T_TOUCH, PEAK, T_LAST_OUT, LOSSES, WAS_IN, NERR2, NCOUNT,
@@ -125,22 +126,11 @@ def step(bus: np.ndarray, L: np.ndarray, p: np.ndarray, st: np.ndarray, plan: np
         st[DELTA] = delta
     if phase >= 1.0:  # qd <- qd + J^+ n_p delta (delta kept in the retract)
         J = part(bus, L, S.J, d * n).reshape(d, n)
-        JJt = np.zeros((d, d))
-        for a in range(d):
-            for b in range(d):
-                acc = 0.0
-                for j in range(n):
-                    acc += J[a, j] * J[b, j]
-                JJt[a, b] = acc
-        y = np.zeros(d)
-        solve_into(JJt, n_p * st[DELTA], y, np.empty(d * (d + 1)))
+        move = pinv_times(J, n_p * st[DELTA], np.empty(n), np.empty(d * d + d + d * (d + 1)))
         qd = part(bus, L, S.QD, n)
         for j in range(n):
-            acc = 0.0
-            for a in range(d):
-                acc += J[a, j] * y[a]
-            if math.isfinite(acc):
-                qd[j] += acc
+            if math.isfinite(move[j]):
+                qd[j] += move[j]
     if phase == 1.0:
         u = min(1.0, (t - st[T_DETECT]) / ramp) if ramp > 0.0 else 1.0
         bus[L[S.F_D]] = st[F_DETECT] + (f_plan - st[F_DETECT]) * u if u < 1.0 else f_plan
