@@ -16,20 +16,22 @@ from mjforce.study import force_loop as fl
 from mjforce.study.study import load as load_study
 
 
-def _point(name: str, stiffness: float, damping_ratio: float = 1.0, chirp: bool = True, **sets: object) -> Simulation:
-    """A simulation of the force-bandwidth study's setting (at rest, the chirp unless not asked
-    for, ideal sensing), its kernels split, one call each: the same bits as fused
-    (tests/test_fast_path.py), and no compiled step of its own for each combination of kernels."""
+@pytest.fixture(autouse=True)
+def _split(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every run here with its kernels split, one call each: the same bits as fused
+    (tests/test_fast_path.py), and no compiled step of its own for each combination of kernels
+    (the truth's with three laws: about 6 s of compiling each, with numba's cache cold)."""
     from mjforce.engine import dispatch
 
+    monkeypatch.setattr(dispatch, "number", lambda step: dispatch.NOT_LISTED)
+
+
+def _point(name: str, stiffness: float, damping_ratio: float = 1.0, chirp: bool = True, **sets: object) -> Simulation:
+    """A simulation of the force-bandwidth study's setting (at rest, the chirp unless not asked
+    for, ideal sensing)."""
     fixed = {k: v for k, v in load_study("force-bandwidth").fixed.items() if chirp or not k.startswith("force.chirp")}
-    sets = {**fixed, "surface.stiffness_N_per_m": stiffness, "surface.damping_ratio": damping_ratio, **sets}
-    number = dispatch.number
-    dispatch.number = lambda step: dispatch.NOT_LISTED
-    try:
-        return build(mjforce.load(name, set=sets))
-    finally:
-        dispatch.number = number
+    return build(mjforce.load(name, set={**fixed, "surface.stiffness_N_per_m": stiffness,
+                                         "surface.damping_ratio": damping_ratio, **sets}))  # fmt: skip
 
 
 def _integral_only(kI: float) -> fl.Posture:
@@ -75,8 +77,9 @@ def test_the_predicted_bandwidth_is_the_measured_one(name: str) -> None:
     physics at the default 0.1 ms, which integrates this tool, where the study's 0.02 ms is for
     its stiffest: 159.9 / 159.7 Hz against 154.8 / 154.8 there, 154.4 / 151.9 predicted)."""
     sim = _point(name, 1e5, **{"simulation.physics_dt_s": 1e-4})
-    r = sim.run()
-    assert r.status == "ok"
+    profile: dict[str, float] = {}
+    r = sim.run(profile=profile)
+    assert r.status == "ok" and "estimator" in profile  # split: the estimator a call of its own
     p = fl.posture(sim)
     predicted = fl.bandwidth_Hz(*fl.loop(p, 1e5), p.dt_s, 250.0)
     assert predicted is not None and r.metrics["force_bandwidth_Hz"] == pytest.approx(predicted, rel=0.1)
