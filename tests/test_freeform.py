@@ -122,6 +122,8 @@ def test_a_bad_height_field_is_refused_in_one_line_naming_the_file_and_key(tmp_p
         ("ur5-freeform-levant", ['surface.file="nowhere.npy"'], r"surface\.file: .*not found"),
         ("ur5-freeform-levant", ["surface.extent_m=[0.6, 0.3, 0.0, 0.2]"], r"surface\.extent_m: "),
         ("wave-levant", ['surface.kind="heightfield"', 'surface.file="x.npy"', "surface.extent_m=[0, 1, 0, 1]"],
+         r"surface\.level_m: only for surface\.kind 'wave', not 'heightfield'"),  # the file's wave keys, first
+        ("paper-levant", ['surface.kind="heightfield"', 'surface.file="x.npy"', "surface.extent_m=[0, 1, 0, 1]"],
          r"surface\.kind: the MJCF model carries its circle, or a wave"),
         ("wave-levant", ["surface_error.offset_m=0.001"], r"surface_error\.offset_m: a freeform surface"),
         ("wave-levant", ["surface.file=\"x.npy\""], r"surface\.file: only for surface\.kind 'heightfield'"),

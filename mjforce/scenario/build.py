@@ -25,7 +25,7 @@ from mjforce.instruments.actuators import Actuators
 from mjforce.instruments.sensors import Sensors
 from mjforce.plugins.controller import ControllerContext
 from mjforce.plugins.estimator import EstimatorContext
-from mjforce.scenario.scenario import Scenario, plugin_config, plugin_error
+from mjforce.scenario.scenario import FREEFORM_KEYS, Scenario, plugin_config, plugin_error
 from mjforce.scenario.schema import SCHEMA
 from mjforce.world import contact, freeform, joint_friction, model_error, surface_error
 from mjforce.world.contact import ContactModel
@@ -52,11 +52,6 @@ def _surface3(sc: Scenario) -> Surface3:
     except ValueError as e:
         key = "surface.normal" if "normal" in str(e) else "surface.axis" if "axis" in str(e) else "surface.radius"
         raise InputError(f"{sc.where(key)}: {key}: {e}") from None
-
-
-#: each freeform surface's keys (mjforce.world.freeform)
-FREEFORM_KEYS = {"wave": ("surface.level_m", "surface.amplitude_m", "surface.wavelength_m", "surface.phase_rad"),
-                 "heightfield": ("surface.file", "surface.extent_m", "surface.base_m")}  # fmt: skip
 
 
 def heights_path(sc: Scenario) -> Path:
@@ -88,19 +83,15 @@ _WHOLE_TASK_KEYS = ("task.approach_speed_m_s", "task.retract_m", "task.contact_t
 
 
 def _check_applicable(sc: Scenario) -> None:
-    """A key set (to other than its default) where it means nothing is a mistake, said as one: a
-    freeform surface's key on another kind, a whole task's without one. (The normal estimators' keys are let be without
-    one: a study sets them for every scheme it compares, GPI's normal its own.)"""
+    """A whole task's key set (to other than its default) without a whole task is a mistake, said
+    as one (a key for one surface kind or force profile on another: at load, scenario.ONLY_FOR).
+    The normal estimators' keys are let be without one: a study sets them for every scheme it
+    compares, GPI's normal its own."""
 
     def set_(key: str) -> bool:  # set to other than its default (`mjforce show` writes the defaults out)
         return key in sc.origins and sc[key] != SCHEMA[key].default
 
-    kind = sc["surface.kind"]
-    for other, keys in FREEFORM_KEYS.items():
-        for key in keys:
-            if other != kind and set_(key):
-                raise InputError(f"{sc.where(key)}: {key}: only for surface.kind {other!r}, not {kind!r}")
-    whole = sc["task.approach_m"] is not None or kind in FREEFORM_KEYS
+    whole = sc["task.approach_m"] is not None or sc["surface.kind"] in FREEFORM_KEYS
     for key in _WHOLE_TASK_KEYS if not whole else ():
         if set_(key):
             raise InputError(f"{sc.where(key)}: {key}: only for a whole task (task.approach_m, or a freeform surface)")

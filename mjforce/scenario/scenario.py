@@ -309,23 +309,35 @@ class _Said:
         return InputError(f"{self.lead}: {text}")
 
 
-#: the keys of the step and chirp force profiles, refused (set away from their defaults) with another
+#: the keys of the step and chirp force profiles
 FORCE_PROFILE_KEYS = {
     "step": ("force.step_N", "force.step_at_s"),
     "chirp": ("force.chirp_amplitude_N", "force.chirp_f0_Hz", "force.chirp_f1_Hz", "force.chirp_start_s",
               "force.chirp_duration_s"),
 }  # fmt: skip
+#: each freeform surface's keys (mjforce.world.freeform)
+FREEFORM_KEYS = {"wave": ("surface.level_m", "surface.amplitude_m", "surface.wavelength_m", "surface.phase_rad"),
+                 "heightfield": ("surface.file", "surface.extent_m", "surface.base_m")}  # fmt: skip
+#: keys that mean something for one value of another key only: {that key: {its value: the keys}}
+ONLY_FOR = {"surface.kind": FREEFORM_KEYS, "force.profile": FORCE_PROFILE_KEYS}
+
+
+def _check_only_for(v: dict[str, Any], flat: dict[str, tuple[Any, str]], where: str) -> None:
+    """A key of ONLY_FOR given (away from its default: `mjforce show` writes the defaults out)
+    where its key's value is another: a mistake, said as one."""
+    for selector, table in ONLY_FOR.items():
+        chosen = v[selector]
+        for value, keys in table.items():
+            for key in keys if value != chosen else ():
+                if key in flat and v[key] != SCHEMA[key].default:
+                    raise InputError(f"{_where(flat, key, where)}: {key}: only for {selector} {value!r}, "
+                                     f"not {chosen!r}")  # fmt: skip
 
 
 def _check_force_profile(v: dict[str, Any], flat: dict[str, tuple[Any, str]], where: str) -> None:
     """A step or chirp profile that a contact cannot follow (a pull, a sweep past the control
-    rate's Nyquist frequency or past the run's end), or their keys with another profile."""
+    rate's Nyquist frequency or past the run's end)."""
     profile = v["force.profile"]
-    for other, keys in FORCE_PROFILE_KEYS.items():
-        for key in keys:
-            if other != profile and key in flat and v[key] != SCHEMA[key].default:
-                raise InputError(f"{_where(flat, key, where)}: {key}: only for force.profile {other!r}, "
-                                 f"not {profile!r}")  # fmt: skip
     if profile == "step" and v["force.value_N"] + v["force.step_N"] < 0:
         k = _Said(v, flat, where, "force.step_N", "force.value_N")
         raise k.error(f"{k('force.step_N', 'N')} after {k('force.value_N', 'N')} asks for a pull "
@@ -414,6 +426,7 @@ def _cross_checks(v: dict[str, Any], where: str, flat: dict[str, tuple[Any, str]
             raise InputError(f"{w}: times must increase")
         if any(p[1] < 0 for p in pts):
             raise InputError(f"{w}: forces must be >= 0")
+    _check_only_for(v, flat, where)
     _check_force_profile(v, flat, where)
     if v["controller.force_source"] == "sensor" and not v["sensors.force_sensor"]:
         k = _Said(v, flat, where, "controller.force_source", "sensors.force_sensor")
