@@ -6,7 +6,12 @@ normal, s_a (m, outward): a mass and a damper (and, if asked, a spring) driven b
 
     M_a s_a'' + D_a s_a' + K_a s_a = f - f_d                             (too much force: back off)
 
-updated every ``outer_period_s`` (held between). The reference is pushed into the surface by
+updated every ``outer_period_s`` T (held between), by backward Euler in the rate (stable for
+any T; explicit Euler needs T < 2 M_a / D_a, 2 ms with the defaults):
+
+    s_a' <- (s_a' + T (f - f_d - K_a s_a) / M_a) / (1 + T D_a / M_a),    s_a <- s_a + T s_a'
+
+The reference is pushed into the surface by
 the depth at which the inner loop's own stiffness presses with f_d (``feedforward``), so the
 admittance only corrects; and it moves the plan's joints along the inner loop's compliance, not
 along J^+ n, so that the inner loop's spring presses along the normal only (a joint spring is
@@ -109,8 +114,8 @@ def _admittance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, n
         w[j] *= k_n
     if int(state[2]) % every == 0:  # the outer loop: the admittance, then the reference it holds
         T, err = every * dt, f - f_d
-        if M_a > 0.0:
-            state[1] += (err - D_a * state[1] - K_a * state[0]) / M_a * T
+        if M_a > 0.0:  # backward Euler in s_a': stable for any T (explicit Euler needs T < 2 M_a / D_a)
+            state[1] = (state[1] + (err - K_a * state[0]) * T / M_a) / (1.0 + T * D_a / M_a)
         else:
             state[1] = (err - K_a * state[0]) / D_a
         state[0] += state[1] * T

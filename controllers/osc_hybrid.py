@@ -14,11 +14,14 @@ tip's normal velocity in the force subspace:
     F   = Lambda a - n f_c
     tau = J^T F + g^(q) + (I - J^T Jbar^T) tau_0,    Jbar = H^-1 J^T Lambda
 
-with the dynamically consistent null space (Khatib) for the joints the task leaves free
-(tau_0 as controllers/task_space.py). H, g and J are the plugins' model, with its errors.
-Left out, and why: the tip's Coriolis force mu and Jdot qd_dot in the desired acceleration
-(at the paper's 2 cm/s on a 0.1 m circle the centripetal term is 4 mm/s^2, against the
-motion loop's Kp e of metres per second squared per millimetre).
+The force servo f_c is added in newtons, not passed through Lambda as Khatib's active force
+(its gain then does not change with the posture); only the normal damping goes through Lambda.
+Lambda P_t a has a normal part and Lambda n Dn a tangential one: the known inconsistency of
+selection matrices in operational space (Duffy 1990). The null space is Khatib's dynamically
+consistent one for the joints the task leaves free (tau_0 as controllers/task_space.py). H, g
+and J are the plugins' model, with its errors. Left out, and why: the tip's Coriolis force mu
+and Jdot qd_dot in the desired acceleration (the paper's planned tip acceleration is of the
+order of 4 mm/s^2, against the motion loop's Kp e of metres per second squared per millimetre).
 """
 
 from __future__ import annotations

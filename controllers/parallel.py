@@ -1,7 +1,8 @@
 """Parallel force/position control (Chiaverini and Sciavicco 1993).
 
-A position PD and a force PI act together in every direction, unprojected; the force loop's
-integral makes it win along the normal (where a position error cannot be undone against a
+A position PD acts in every direction, unprojected, and a force PI along the normal (the
+normal component of their vector force loop: the tangential force, friction, is not servoed);
+the force loop's integral makes it win along the normal (where a position error cannot be undone against a
 surface, the force integral grows until the force is right), while the position loop, having
 no integral, yields there:
 

@@ -56,7 +56,7 @@ def _reference_law(name: str, c: Any, n: int, d: int):
             w = k_n * (J.T @ nrm) / Kp
             if s["k"] % max(1, round(c.outer_period_s / DT)) == 0:
                 T = max(1, round(c.outer_period_s / DT)) * DT
-                s["sdot"] += (f - f_d - c.D_a * s["sdot"] - c.K_a * s["s"]) / c.M_a * T
+                s["sdot"] = (s["sdot"] + (f - f_d - c.K_a * s["s"]) * T / c.M_a) / (1 + T * c.D_a / c.M_a)
                 s["s"] += s["sdot"] * T
                 s["held"] = (s["s"] - f_d / k_n, s["sdot"])
             s["k"] += 1

@@ -1,10 +1,15 @@
 """The force loop along the normal as a linear sampled model: what the force-bandwidth study draws.
 
-The tip at rest on the surface, moving along the normal only (the tangential loop holds the
-rest): its effective mass m = 1 / (n^T J H^-1 J^T n) at the posture, the joints' viscous
-damping seen along the normal, d_j = n^T J^+T D J^+ n, on the surface's spring K and damper
-c = 2 zeta sqrt(K m_0) (mjforce.world.contact: m_0 the tip's mass at the plan's start, where the
-damper is tuned). With x the penetration (m) and u the law's push into the surface (N):
+The tip at rest on the surface, pushed along the normal: its effective mass with the tangent
+free at the force loop's frequencies (above the tangential loop's), m = 1 / (n^T J H^-1 J^T n)
+at the posture (the mass with the tangent held, n^T (J H^-1 J^T)^-1 n, 2.77 kg against 1.52 on
+the study's posture, predicts parallel's bandwidth at 49 / 88 Hz where 76 / 155 are measured at
+3e4 / 1e5 N/m); the joints' viscous damping and the joint-space laws' gains (hybrid, admittance)
+are mapped through J^+ n, the joints' motion of a tip moving along the normal only (the model's
+other simplification: the hybrid law's bandwidth is its worst prediction), d_j = n^T J^+T D J^+ n;
+on the surface's spring K and damper c = 2 zeta sqrt(K m_0) (mjforce.world.contact: m_0 the
+tip's mass at the plan's start, where the damper is tuned). With x the penetration (m) and u
+the law's push into the surface (N):
 
     m x'' = u - K x - (c + d_j) x',        f = K x + c x'                 (the contact force)
 
@@ -19,9 +24,10 @@ normal (controllers/*.py; I += (f_d - f) T with the current sample, as the laws 
     parallel         u = f_c - K_x x - D_x x'
     osc-hybrid       u = f_c - Lambda_nn Dn x',  Lambda_nn = n^T (J H^-1 J^T)^-1 n
     impedance        u = K_n (f_d / K_n + k_a I - x) - D_n x'
-    admittance       u = f_d - k_n s_a - k_p x - k_v x' - k_w s_a',
-                     M_a s_a'' + D_a s_a' + K_a s_a = f - f_d  (every period; k_n, k_w: the inner
-                     loop's stiffness and damping along its reference's motion)
+    admittance       u = f_d - k_n s_a - k_p x - k_v x' - k_w s_a' (no f_d without its feedforward),
+                     M_a s_a'' + D_a s_a' + K_a s_a = f - f_d  (every period, backward Euler in s_a'
+                     as the law; k_n, k_w: the inner loop's stiffness and damping along its
+                     reference's motion)
 
 The closed loop is X_k+1 = A X_k + B f_d,k, f_k = C X_k. Its frequency response from the desired
 to the true force at z = exp(i 2 pi f T), its -3 dB bandwidth, and whether it is stable (every
@@ -102,7 +108,8 @@ def posture(sim: Simulation, q: np.ndarray | None = None) -> Posture:
         w = k_n * (J.T @ n) / Kp
         gains = {"k_n": k_n, "k_p": _along(a, np.diag(Kp), a), "k_v": _along(a, np.diag(Kv), a),
                  "k_w": float(a @ (Kv * w)), "M_a": c.M_a, "D_a": c.D_a, "K_a": c.K_a,
-                 "every": float(max(1, round(c.outer_period_s / sim.config.control_dt_s)))}  # fmt: skip
+                 "every": float(max(1, round(c.outer_period_s / sim.config.control_dt_s))),
+                 "ff": float(c.feedforward)}  # fmt: skip
     return Posture(1.0 / A_nn, 1.0 / start_A, _along(a, np.diag(damping), a), sim.config.control_dt_s, law, gains)
 
 
@@ -138,12 +145,12 @@ def loop(p: Posture, stiffness_N_m: float, damping_ratio: float = 1.0) -> tuple[
             u = g["K"] * (f_d / g["K"] + g["k_a"] * integral - x) - g["D"] * v
         else:  # admittance (every outer period; one control period here, as the study's built-ins)
             Ta = g["every"] * T
-            if g["M_a"] > 0:
-                sdot = sdot + (f - f_d - g["D_a"] * sdot - g["K_a"] * s) / g["M_a"] * Ta
+            if g["M_a"] > 0:  # backward Euler in the rate, as the law
+                sdot = (sdot + (f - f_d - g["K_a"] * s) * Ta / g["M_a"]) / (1.0 + Ta * g["D_a"] / g["M_a"])
             else:
                 sdot = (f - f_d - g["K_a"] * s) / g["D_a"]
             s = s + sdot * Ta
-            u = f_d - g["k_n"] * s - g["k_p"] * x - g["k_v"] * v - g["k_w"] * sdot
+            u = g["ff"] * f_d - g["k_n"] * s - g["k_p"] * x - g["k_v"] * v - g["k_w"] * sdot
         xv = Phi @ np.array([x, v]) + Gam * u
         return np.array([xv[0], xv[1], integral, s, sdot])
 
