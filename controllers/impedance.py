@@ -75,9 +75,9 @@ def _impedance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, no
     F = work[3 * d : 4 * d]
     state[0] += (f_d - f) * dt
     delta = f_d / K_n + k_a * state[0]
-    e_n = dot(normal, e) + delta  # (x - x_r) . n, with x_r = x_d - n delta
-    edot_n = dot(normal, edot)
     s = dot(normal, e)
+    e_n = s + delta  # (x - x_r) . n, with x_r = x_d - n delta
+    edot_n = dot(normal, edot)
     for a in range(d):  # P_t (x - x_r) = P_t e, for x_r - x_d lies along n
         F[a] = -K_t * (e[a] - normal[a] * s) - K_n * normal[a] * e_n - D_t * (edot[a] - normal[a] * edot_n) \
             - D_n * normal[a] * edot_n  # fmt: skip

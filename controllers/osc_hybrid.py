@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.controllers.task_space import TaskSpaceController, errors, force_pi, inputs, tangent
+from mjforce.controllers.task_space import TaskSpaceController, errors, force_pi, inputs, joint_torque, tangent
 from mjforce.plugins import dot, jit, non_negative_number, positive_number, solve_into
 
 
@@ -90,8 +90,9 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     col = work[6 * d + n * d + d * d : 6 * d + n * d + d * d + n]
     rest = work[6 * d + n * d + d * d + n :]
     f_c = force_pi(f, f_d, state, 0, kP, kI, dt)
+    tangent(normal, e, i_t)  # P_t e, then the integral's own tangent part
     for a in range(d):
-        integral[a] += (e[a] - normal[a] * dot(normal, e)) * dt
+        integral[a] += i_t[a] * dt
     tangent(normal, integral, i_t)
     for a in range(d):  # the desired acceleration J qd_ddot with the motion loop, before its projection
         acc = 0.0
@@ -115,11 +116,7 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     solve_into(Linv, a_m, F, rest)  # Lambda a
     for a in range(d):
         F[a] -= normal[a] * f_c
-    for j in range(n):
-        acc = 0.0
-        for a in range(d):
-            acc += J[a, j] * F[a]
-        tau[j] = acc + g[j]
+    joint_torque(J, F, g, tau)
     if n > d:  # the dynamically consistent null space: tau_0 - J^T Lambda J H^-1 tau_0
         tau0, w = col, rest[:n]
         u, lu = a_m, i_t  # done with them

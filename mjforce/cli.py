@@ -462,10 +462,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if name not in known:
             raise InputError(f"--estimators: unknown estimator {name!r}; known: {', '.join(known)}")
     controllers = tuple(_names(args.controllers) or ())
+    laws = registry.names(registry.CONTROLLERS)
     for name in controllers:
-        if name not in registry.names(registry.CONTROLLERS):
-            known = ", ".join(registry.names(registry.CONTROLLERS))
-            raise InputError(f"--controllers: unknown controller {name!r}; known: {known}")
+        if name not in laws:
+            raise InputError(f"--controllers: unknown controller {name!r}; known: {', '.join(laws)}")
     report = run_bench(quick=args.quick, repeats=args.repeats, estimators=estimators, controllers=controllers)
     print(format_table(report))
     if args.json:
