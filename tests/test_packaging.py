@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -22,8 +23,14 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
+    # built from a copy: setuptools writes mjforce.egg-info into the tree it builds, and one in
+    # the clone, half written, would shadow the installed metadata (its entry points) for the
+    # other worker's tests while this one builds
+    src = tmp_path_factory.mktemp("source") / "mjforce"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "*.egg-info", "runs", "__pycache__", ".*_cache"))  # fmt: skip
     r = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(out), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(out), str(src)],
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -38,7 +45,7 @@ def test_the_wheel_holds_only_mjforce(wheel: Path) -> None:
     assert top == {"mjforce", "mjforce-0.1.0.dist-info"}, top  # no data files beside the package
     assert "mjforce/estimators/gpi.py" in names and "mjforce/controllers/hybrid.py" in names
     assert "mjforce/models/two_link_surface.xml" in names  # the models as package data
-    # every module in it is one of the tree's (a stale build/ folder would carry old ones along)
+    # every module in it is one of the tree's, no more (an old build/ folder carries old ones along)
     sources = {f"mjforce/{p.relative_to(ROOT / 'mjforce').as_posix()}" for p in (ROOT / "mjforce").rglob("*.py")}
     sources |= {f"mjforce/{p.relative_to(ROOT).as_posix()}" for d in ("estimators", "controllers")
                 for p in (ROOT / d).rglob("*.py")}  # fmt: skip
