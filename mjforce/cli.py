@@ -38,7 +38,8 @@ def _validate_model(args: argparse.Namespace) -> int:
             return load_model(load(name))
         return load_robot(name)
 
-    names = args.model or ["paper", *EXAMPLE_ROBOTS, "ur5-sphere-gpi", "ur5-plane-gpi"]
+    scenes = ["ur5-sphere-gpi", "ur5-plane-gpi", "panda-sphere-gpi", "panda-plane-gpi"]
+    names = args.model or ["paper", *EXAMPLE_ROBOTS, *scenes]
     worst = 0.0
     print(f"Pinocchio vs MuJoCo, {args.states} random states each (relative error, tol {TOLERANCE:g})")
     print(f"{'model':<24} {'n':>3} {'H':>10} {'Cqd+g':>10} {'g':>10} {'J':>10}")

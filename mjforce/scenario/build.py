@@ -287,7 +287,8 @@ def build_task(
 
         def path_ik(curve: Curve, q: np.ndarray | None, heading: np.ndarray | None = None) -> PathIK:
             first = np.asarray(guess) if q is None else q
-            return PathIK(robot.dynamics, surface, curve, first, sc["task.orientation"], heading=heading)
+            return PathIK(robot.dynamics, surface, curve, first, sc["task.orientation"], heading=heading,
+                          posture=np.asarray(guess, dtype=float))  # fmt: skip
 
         try:
             if phased:  # the three parts' inverse kinematics, each made by the task

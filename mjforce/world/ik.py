@@ -11,7 +11,10 @@ qd_ddot = q''(s) s'^2 + q'(s) s'' (so they start and end at rest with the
 law). The tip's orientation is held where the robot has the freedom
 (``orientation="normal"``): its z axis along the surface's inward normal, its
 x axis along the path; otherwise (``"free"``) only the tip's position is
-solved for, the least-squares step using the spare joints least.
+solved for. Joints the pose leaves to spare (the Panda's seventh; three of the UR5's
+with a free orientation) follow a posture, the first guess: each sample's solution is
+the one nearest it (``solve_pose``), so the spare joints neither drift along the path
+nor depend on where the path starts.
 
 The planar arm's closed form (``mjforce.world.task.TwoLinkIK``) stays for the
 paper's arm; tests/test_ik.py holds the two to each other.
@@ -30,6 +33,7 @@ TOLERANCE = 1e-10
 _DAMPING = 1e-6  # Levenberg-Marquardt's mu^2, small: the poses asked for are well inside the workspace
 _MAX_STEP_RAD = 0.2  # per iteration, so a far first guess cannot jump branches
 _ITERATIONS = 200
+_POSTURE_TOLERANCE_RAD = 1e-9  # the posture's null-space step left at convergence
 
 
 def frame_along(normal: np.ndarray, tangent: np.ndarray) -> np.ndarray:
@@ -42,10 +46,18 @@ def frame_along(normal: np.ndarray, tangent: np.ndarray) -> np.ndarray:
 
 
 def solve_pose(
-    dyn: Dynamics, x: np.ndarray, R: np.ndarray | None, q0: np.ndarray, dim: int = 3
+    dyn: Dynamics,
+    x: np.ndarray,
+    R: np.ndarray | None,
+    q0: np.ndarray,
+    dim: int = 3,
+    posture: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """(q, residual): joint positions putting the tip at x (its first dim coordinates) and, if
-    R is given, the tip frame at rotation R; damped least squares from q0."""
+    R is given, the tip frame at rotation R; damped least squares from q0. With a posture q_p
+    (rad) and joints to spare (n > the pose's m coordinates), each step also moves the spare
+    joints toward it, dq += (I - J^+ J)(q_p - q), J^+ = J^T (J J^T)^-1: at convergence q is the
+    pose's solution nearest q_p (the null-space posture task; docs/robots.md)."""
     q = np.array(q0, dtype=float)
     err = np.inf
     for _ in range(_ITERATIONS):
@@ -58,9 +70,15 @@ def solve_pose(
         else:
             J = J[:dim]
         err = float(np.max(np.abs(e)))
-        if err < TOLERANCE:
+        spare = posture is not None and J.shape[1] > J.shape[0]
+        if spare:  # the posture's step within the pose's null space
+            toward = posture - q
+            drift = toward - J.T @ np.linalg.solve(J @ J.T, J @ toward)
+        if err < TOLERANCE and (not spare or float(np.max(np.abs(drift))) < _POSTURE_TOLERANCE_RAD):
             break
         dq = J.T @ np.linalg.solve(J @ J.T + _DAMPING * np.eye(len(e)), e)
+        if spare:
+            dq += drift
         big = float(np.max(np.abs(dq)))
         q += dq * (min(1.0, _MAX_STEP_RAD / big) if big > 0 else 1.0)
     return q, err
@@ -79,6 +97,9 @@ class PathIK:
         samples: points along the path.
         heading: the tool's x axis for the orientation, if not the path's tangent (a path along
             the normal: an approach or a retract), a task-space vector.
+        posture: rad, the joints' posture that a robot with joints to spare (the Panda's seventh
+            for a pose) keeps nearest at each sample (``solve_pose``); None: the spare joints
+            move least from the sample before.
 
     Raises:
         ValueError: a sample has no solution within TOLERANCE (out of reach, or a singular pose).
@@ -94,6 +115,7 @@ class PathIK:
         dim: int = 3,
         samples: int = 401,
         heading: np.ndarray | None = None,
+        posture: np.ndarray | None = None,
     ) -> None:
         if orientation not in ("normal", "free"):
             raise ValueError(f"orientation must be 'normal' or 'free', got {orientation!r}")
@@ -108,7 +130,7 @@ class PathIK:
         for k in range(samples):
             along = xd[k] if heading is None else heading
             R = frame_along(surface.normal(x[k]), along) if orientation == "normal" else None
-            q, err = solve_pose(dyn, x[k], R, q, dim)
+            q, err = solve_pose(dyn, x[k], R, q, dim, posture)
             if not err < TOLERANCE:
                 where = "its start" if k == 0 else f"{s[k]:.3g} m along it"
                 raise ValueError(f"no joint positions put the tip on the path at {where} (pose error {err:.2g})")

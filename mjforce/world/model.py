@@ -97,6 +97,13 @@ EXAMPLE_ROBOTS: dict[str, tuple[str, str]] = {
     "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", "link2"),
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "z1": ("z1_description/urdf/z1.urdf", "link06"),
+    "panda": ("panda_description/urdf/panda.urdf", "panda_link8"),  # the flange, before the hand
+    "xarm7": ("xarm_description/urdf/xarm7.urdf", "link7"),
+}
+#: joints made fixed in both engines, by URDF file (under robots/): the Panda's gripper fingers
+#: (prismatic; a force-control tool is held still, and mjforce models hinge robots)
+LOCKED_JOINTS: dict[str, tuple[str, ...]] = {
+    "panda_description/urdf/panda.urdf": ("panda_finger_joint1", "panda_finger_joint2"),
 }
 
 
@@ -234,13 +241,28 @@ def load_mjcf(
     return robot
 
 
+def _locked_joints(path: Path) -> tuple[str, ...]:
+    """The joints LOCKED_JOINTS makes fixed in this URDF file (none for a user's own file)."""
+    try:
+        rel = Path(path).resolve().relative_to(example_robot_data_dir().resolve()).as_posix()
+    except ValueError:
+        return ()
+    return LOCKED_JOINTS.get(rel, ())
+
+
 def _urdf_without_meshes(path: Path) -> str:
     root = ET.parse(path).getroot()
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
             for e in link.findall(tag):
                 link.remove(e)
+    locked = _locked_joints(path)
     for joint in root.findall("joint"):
+        if joint.get("name") in locked:  # a fixed joint: its child link rides on its parent
+            joint.set("type", "fixed")
+            for tag in ("limit", "mimic", "dynamics", "axis", "safety_controller"):
+                for e in joint.findall(tag):
+                    joint.remove(e)
         limit = joint.find("limit")
         # lower == upper means "no limit" in some URDFs; MuJoCo would warn and ignore it
         if limit is not None and limit.get("lower") is not None and limit.get("lower") == limit.get("upper"):

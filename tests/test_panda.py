@@ -1,0 +1,141 @@
+"""Issue 34, part 1: the Franka Panda (seven joints, one to spare for a pose), the posture its
+spare joint keeps, its four built-ins, and every controller on it."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import mujoco
+import numpy as np
+import pytest
+
+import mjforce
+from mjforce.scenario.build import build
+from mjforce.world.ik import PathIK, frame_along, solve_pose
+from mjforce.world.scene import Tool, compose
+from mjforce.world.surface import Sphere
+from mjforce.world.validate import compare
+
+POSTURE = np.array([0.0, 0.3, 0.0, -1.8, 0.0, 2.1, 0.785])  # rad: the built-ins' q_guess
+SPHERE = Sphere((0.5, 0.1, 0.1), 0.15)
+START, END = np.array([0.5, 0.0, 0.1 + np.sqrt(0.0125)]), np.array([0.5, 0.2, 0.1 + np.sqrt(0.0125)])
+PANDA = ["panda-sphere-gpi", "panda-sphere-levant", "panda-plane-gpi", "panda-plane-levant"]
+#: a sphere and an arc the built-ins were not tuned on (centre, radius; the arc along y at x = 0.45 m)
+_Z = 0.15 + (0.12**2 - 0.07**2) ** 0.5  # m: the arc's height on the other sphere
+OTHER_SPHERE = {
+    "surface.position": [0.45, -0.05, 0.15],
+    "surface.radius": 0.12,
+    "task.start": [0.45, -0.12, _Z],
+    "task.end": [0.45, 0.02, _Z],
+}
+OTHER_NORMAL = [0.0, -0.07 / 0.12, (_Z - 0.15) / 0.12]  # at the other arc's start
+
+
+@cache
+def _panda():
+    return compose("panda", Tool("panda_link8", (0.0, 0.0, 0.1034)), SPHERE, [0.1] * 7, [0.3] * 7)
+
+
+def test_the_panda_has_seven_hinges_its_fingers_locked_and_both_engines_agree() -> None:
+    robot = _panda()
+    m = robot.mj
+    assert robot.n == m.nv == m.nu == 7
+    assert [m.joint(i).name for i in range(m.njnt)] == [f"panda_joint{i}" for i in range(1, 8)]
+    # the fingers' bodies stay, fixed to the hand: both engines carry their 15 g each
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "panda_leftfinger") >= 0
+    pin_mass = sum(inertia.mass for inertia in robot.dynamics.model.inertias)
+    assert float(np.sum(m.body_mass)) == pytest.approx(pin_mass, rel=1e-12)
+    assert pin_mass == pytest.approx(17.451901, abs=1e-9)  # the URDF's links 0-7, hand and fingers
+    a = compare(robot, states=50)
+    assert a.worst() <= 1e-12, a  # the issue's bound for validate-model on the Panda's scene
+
+
+def _spare_drift(dyn, q: np.ndarray, posture: np.ndarray, R: np.ndarray) -> float:
+    """|(I - J^+ J)(q_p - q)|, J the pose's 6 x 7 Jacobian: what the posture task leaves."""
+    del R
+    J = dyn.tip_jacobian6(q)
+    toward = posture - q
+    return float(np.max(np.abs(toward - J.T @ np.linalg.solve(J @ J.T, J @ toward))))
+
+
+def test_the_spare_joint_keeps_the_posture_wherever_the_path_starts() -> None:
+    """With a posture, each sample's pose is the solution nearest it (no null-space step left),
+    so two first guesses give one joint path; without one, the spare joint follows the guess."""
+    dyn = _panda().dynamics
+    curve = SPHERE.path(START, END)
+    a = PathIK(dyn, SPHERE, curve, POSTURE, posture=POSTURE)
+    b = PathIK(dyn, SPHERE, curve, POSTURE + np.array([0.2, 0.0, -0.2, 0.0, 0.1, 0.0, 0.0]), posture=POSTURE)
+    assert a.residual < 1e-10 and b.residual < 1e-10
+    assert np.max(np.abs(a.q_samples - b.q_samples)) < 1e-7
+    for k in range(0, len(a.q_samples), 40):
+        assert _spare_drift(dyn, a.q_samples[k], POSTURE, np.eye(3)) < 1e-8
+    # without the posture the spare joint stays where the guess put it: another joint path
+    free = PathIK(dyn, SPHERE, curve, POSTURE + np.array([0.2, 0.0, -0.2, 0.0, 0.1, 0.0, 0.0]))
+    assert np.max(np.abs(free.q_samples - a.q_samples)) > 1e-2
+    # a pose on the path, solved alone, lands where the path's sample does
+    x = curve.point(0.5 * curve.length)
+    _, v, _ = curve.kinematics(np.array(0.5 * curve.length), np.array(1.0), np.array(0.0))
+    q, err = solve_pose(dyn, x, frame_along(SPHERE.normal(x), v), POSTURE, posture=POSTURE)
+    assert err < 1e-10 and _spare_drift(dyn, q, POSTURE, np.eye(3)) < 1e-8
+
+
+def posture_error_rad(sim_result, dyn) -> float:
+    """The largest |(I - J^+ J)(q - qd)| over the recorded rows, J the tip's 3 x 7 Jacobian: the
+    joints' error in the directions the task leaves free (the null-space posture error)."""
+    q, qd = sim_result.series["q_rad"], sim_result.series["qd_rad"]
+    worst = 0.0
+    for k in range(0, len(q), 10):
+        J = dyn.tip_jacobian(q[k])
+        e = q[k] - qd[k]
+        worst = max(worst, float(np.linalg.norm(e - J.T @ np.linalg.solve(J @ J.T, J @ e))))
+    return worst
+
+
+def _meets(name: str, sets: dict | None = None):
+    sim = build(mjforce.load(name, set=sets or {}))
+    r = sim.run()
+    m = r.metrics
+    assert r.status == "ok", (name, r.reason)
+    assert m["contact_lost_s"] == 0.0, m
+    assert m["rms_force_error_N"] <= 2.0, m
+    assert m["rms_position_error_m"] <= 1e-3, m
+    return r, sim.robot.dynamics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PANDA)
+def test_the_panda_built_ins_meet_the_targets(name: str) -> None:
+    r, dyn = _meets(name)
+    assert posture_error_rad(r, dyn) < 0.01  # rad: docs/robots.md, "The Panda", reports each
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["panda-sphere-gpi", "panda-sphere-levant"])
+def test_the_panda_meets_the_targets_untuned_on_another_sphere_and_arc(name: str) -> None:
+    sets = dict(OTHER_SPHERE)
+    if name.endswith("gpi"):
+        sets["estimator.params.initial_normal"] = OTHER_NORMAL
+    _meets(name, sets)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["impedance", "admittance", "parallel", "osc-hybrid", "explicit-force"])
+def test_every_task_space_law_meets_the_targets_on_the_panda_with_the_force_sensor(law: str) -> None:
+    """The laws with their own (the planar arm's) defaults: the null-space joint PD holds the
+    four joints a 3-D task leaves free (controllers/task_space.py)."""
+    r, dyn = _meets("panda-sphere-levant", {"controller.name": law})
+    assert posture_error_rad(r, dyn) < 0.05
+
+
+#: the held-out arm: example-robot-data's xArm7 on the Panda's sphere task, untuned (its tool
+#: 0.1 m out along the last link's z; q_guess picks the elbow-up branch, which is not a gain)
+XARM7 = {"robot.name": "xarm7", "robot.tool_link": "link7", "robot.tool_offset": [0.0, 0.0, 0.1],
+         "task.q_guess": [0.0, 0.2, 0.0, 1.0, 0.0, 0.8, 0.0]}  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the xArm7's last joint (0.14 g m^2) breaks the sampled damping "
+                   "limit Kv T / I < 2 of the joint gains every joint shares (7.1; docs/robots.md)")  # fmt: skip
+@pytest.mark.parametrize("name", ["panda-sphere-gpi", "panda-sphere-levant"])
+def test_the_held_out_arm_meets_the_targets_untuned(name: str) -> None:
+    _meets(name, XARM7)
