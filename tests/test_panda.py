@@ -136,6 +136,7 @@ XARM7 = {"robot.name": "xarm7", "robot.tool_link": "link7", "robot.tool_offset":
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the xArm7's last joint (0.14 g m^2) breaks the sampled damping "
                    "limit Kv T / I < 2 of the joint gains every joint shares (7.1; docs/robots.md)")  # fmt: skip
+@pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")  # its divergence
 @pytest.mark.parametrize("name", ["panda-sphere-gpi", "panda-sphere-levant"])
 def test_the_held_out_arm_meets_the_targets_untuned(name: str) -> None:
     _meets(name, XARM7)
