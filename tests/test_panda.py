@@ -134,9 +134,47 @@ XARM7 = {"robot.name": "xarm7", "robot.tool_link": "link7", "robot.tool_offset":
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the xArm7's last joint (0.14 g m^2) breaks the sampled damping "
-                   "limit Kv T / I < 2 of the joint gains every joint shares (7.1; docs/robots.md)")  # fmt: skip
-@pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")  # its divergence
 @pytest.mark.parametrize("name", ["panda-sphere-gpi", "panda-sphere-levant"])
-def test_the_held_out_arm_meets_the_targets_untuned(name: str) -> None:
+def test_the_held_out_arm_meets_the_targets_with_the_panda_s_gains(name: str) -> None:
     _meets(name, XARM7)
+
+
+@pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")  # its divergence
+def test_without_the_damping_limit_the_held_out_arm_s_wrist_diverges() -> None:
+    """Kv T / I = 10 x 1e-4 / 1.4e-4 = 7.1 on its joint 7: past 2, the sampled loop's Nyquist mode."""
+    sets = {**XARM7, "controller.params.damping_limit": 0.0, "estimator.name": "truth", "simulation.duration_s": 2.0}
+    r = build(mjforce.load("panda-sphere-gpi", set=sets)).run()
+    assert r.status != "ok" or r.metrics["contact_lost_s"] > 0.01, r.metrics
+
+
+def test_the_damping_limit_scales_only_the_joints_past_it() -> None:
+    from mjforce.controllers.hybrid import HybridConfig, HybridController
+    from mjforce.plugins import ControllerContext
+
+    sim = build(mjforce.load("panda-sphere-gpi", set=XARM7))
+    ctx = ControllerContext(sim.robot.dynamics, 1e-4, 3)
+    free = HybridController(HybridConfig(Kp=3000.0, Kv=10.0, Ki=5000.0), ctx)
+    held = HybridController(HybridConfig(Kp=3000.0, Kv=10.0, Ki=5000.0, damping_limit=0.05), ctx)
+    inertia = np.diag(sim.robot.dynamics.mass_matrix(np.zeros(7)))
+    past = 10.0 * 1e-4 / inertia > 0.05
+    assert past.tolist() == [False, False, False, False, True, True, True]  # the xArm's wrist
+    assert np.array_equal(held.Kv[~past], free.Kv[~past]) and np.array_equal(held.Kp[~past], free.Kp[~past])
+    assert np.allclose(held.Kv[past] * 1e-4 / inertia[past], 0.05, rtol=1e-12)
+    assert np.allclose(held.Kp / held.Kv, 300.0) and np.allclose(held.Ki / held.Kp, 5000.0 / 3000.0)
+    for bad in (-0.1, 2.0, True):
+        with pytest.raises(ValueError, match="damping_limit"):
+            HybridConfig(damping_limit=bad)
+
+
+_NO_LIMIT = (
+    "the laws' joint damping (null-space D0 = 10, admittance's inner Kv = 5 N m s/rad) and task-space "
+    "J^T D J break the xArm7's wrist (D0 T / I = 7.1); no damping limit in them"
+)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=_NO_LIMIT)
+@pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")
+@pytest.mark.parametrize("law", ["impedance", "admittance", "parallel", "osc-hybrid", "explicit-force"])
+def test_every_task_space_law_on_the_held_out_arm(law: str) -> None:
+    _meets("panda-sphere-levant", {**XARM7, "controller.name": law})
