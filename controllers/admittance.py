@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce.controllers.joint_gains import check_damping_limit, damping_scale
 from mjforce.controllers.task_space import TaskSpaceController, inputs
 from mjforce.plugins import flag, jit, non_negative_number, per_joint, positive, positive_number
 
@@ -54,6 +55,8 @@ class AdmittanceConfig:
     feedforward: push the reference in by f_d / k_n (module docstring).
     Kp: the inner joint loop's stiffness, N m/rad (one number or one per joint).
     Kv: the inner joint loop's damping, N m s/rad (one number or one per joint).
+    damping_limit: the largest Kv_j T / I_j an inner joint keeps, its Kp and Kv scaled down
+        together past it (0 = off; controllers/joint_gains.py).
     """
 
     M_a: float = 1.0
@@ -63,6 +66,7 @@ class AdmittanceConfig:
     feedforward: bool = True
     Kp: float | tuple[float, ...] = 500.0
     Kv: float | tuple[float, ...] = 5.0
+    damping_limit: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("M_a", "K_a", "outer_period_s"):
@@ -71,6 +75,7 @@ class AdmittanceConfig:
         flag("feedforward", self.feedforward)
         positive("Kp", self.Kp)
         positive("Kv", self.Kv)
+        check_damping_limit(self.damping_limit)
 
 
 class Admittance(TaskSpaceController):
@@ -86,8 +91,11 @@ class Admittance(TaskSpaceController):
             raise ValueError(
                 f"outer_period_s must be a whole number of control periods ({dt} s), got {c.outer_period_s}"
             )
-        return np.concatenate([[dt, c.M_a, c.D_a, c.K_a, every, float(c.feedforward)], per_joint("Kp", c.Kp, n),
-                               per_joint("Kv", c.Kv, n)])  # fmt: skip
+        Kp, Kv = per_joint("Kp", c.Kp, n), per_joint("Kv", c.Kv, n)
+        if c.damping_limit > 0:  # else the gains exactly as given
+            scale = damping_scale(Kv, self.context, c.damping_limit)
+            Kp, Kv = Kp * scale, Kv * scale
+        return np.concatenate([[dt, c.M_a, c.D_a, c.K_a, every, float(c.feedforward)], Kp, Kv])
 
     def state_size(self) -> int:
         """[s_a (m), s_a' (m/s), steps so far, s (m), s' (m/s) held]"""

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce.controllers.joint_gains import check_damping_limit
 from mjforce.controllers.task_space import (
     TaskSpaceController,
     add_null_space,
@@ -25,6 +26,7 @@ from mjforce.controllers.task_space import (
     force_pi,
     inputs,
     joint_torque,
+    null_space_scale,
     tangent,
 )
 from mjforce.plugins import dot, jit, non_negative_number, positive_number
@@ -39,6 +41,7 @@ class ExplicitForceConfig:
     K_t, D_t: the tangential stiffness, N/m, and damping, N s/m.
     Ki_t: the tangential position integral gain, N/(m s).
     K_null, D_null: the null space's joint PD, N m/rad and N m s/rad (joints the task leaves free).
+    damping_limit: the largest D_null T / I_j a null-space joint keeps (0 = off; controllers/joint_gains.py).
     """
 
     kP_f: float = 0.3
@@ -49,8 +52,10 @@ class ExplicitForceConfig:
     Ki_t: float = 1500.0
     K_null: float = 100.0
     D_null: float = 10.0
+    damping_limit: float = 0.0
 
     def __post_init__(self) -> None:
+        check_damping_limit(self.damping_limit)
         for name in ("kP_f", "kI_f", "D_n", "D_t", "Ki_t", "K_null", "D_null"):
             non_negative_number(name, getattr(self, name))
         positive_number("K_t", self.K_t)
@@ -63,7 +68,8 @@ class ExplicitForce(TaskSpaceController):
 
     def params(self) -> np.ndarray:
         c = self.config
-        return np.array([self.context.dt, c.kP_f, c.kI_f, c.D_n, c.K_t, c.D_t, c.Ki_t, c.K_null, c.D_null])
+        own = [self.context.dt, c.kP_f, c.kI_f, c.D_n, c.K_t, c.D_t, c.Ki_t, c.K_null, c.D_null]
+        return np.concatenate([own, null_space_scale(c, self.context)])
 
     def state_size(self) -> int:
         """[int (f_d - f) dt (N s), int P_t e dt (d, m s)]"""
@@ -75,6 +81,7 @@ def _explicit_force(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, 
     """``ExplicitForce``'s law (module docstring)."""
     dt, kP, kI, D_n, K_t, D_t, Ki_t, K0, D0 = params[0], params[1], params[2], params[3], params[4], params[5], \
         params[6], params[7], params[8]  # fmt: skip
+    scale = params[9 : 9 + J.shape[1]]  # the null space's damping-limit factors
     d = J.shape[0]
     integral, work = state[1 : 1 + d], state[1 + d :]
     e, v, edot = errors(tip, xd, J, qdot, qd_dot, work)
@@ -89,7 +96,7 @@ def _explicit_force(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, 
     for a in range(d):
         F[a] = -normal[a] * push - K_t * e_t[a] - D_t * edot_t[a] - Ki_t * i_t[a]
     joint_torque(J, F, g, tau)
-    add_null_space(J, q, qdot, qd, qd_dot, K0, D0, tau, work[7 * d :])
+    add_null_space(J, q, qdot, qd, qd_dot, K0, D0, scale, tau, work[7 * d :])
 
 
 @jit

@@ -34,14 +34,9 @@ makes contact from free space (``task.approach_m``) holds the arm's weight by a 
 error until contact and hands it to the force loop at the switch, a force error that takes
 that pole's time to go. With the feed-forward no weight is handed over.
 
-Damping limit (an option, not the paper's; off by default): a velocity feedback applied once
-per control period T is stable on a joint of inertia I only for Kv T / I < 2, and through a
-differentiator's estimate for far less. Gains that suit a robot's heavy joints break its
-light wrist joints (the xArm7's joint 7, 1.4e-4 kg m^2: Kv T / I = 7.1 at Kv = 10 N m s/rad,
-T = 0.1 ms). With ``damping_limit`` = kappa > 0 each joint whose Kv_j T / I_j exceeds kappa has
-its Kp, Kv and Ki scaled down together by kappa I_j / (Kv_j T), so that it keeps the others'
-ratios (Kp/Kv, Ki/Kp) at the largest gains its inertia allows; I_j = H_jj at the model's zero
-posture (the joint's own inertia, nearly posture-free for the distal joints this touches).
+Damping limit (an option, not the paper's; off by default): ``damping_limit`` = kappa > 0 scales
+down Kp, Kv and Ki together on each joint too light for Kv at the control rate (Kv_j T / I_j >
+kappa; controllers/joint_gains.py).
 """
 
 from __future__ import annotations
@@ -51,6 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce.controllers.joint_gains import check_damping_limit, damping_scale
 from mjforce.plugins import (
     ControlInput,
     Controller,
@@ -104,15 +100,7 @@ class HybridConfig:
         positive_number("friction_speed_m_s", self.friction_speed_m_s)
         if not isinstance(self.gravity_feedforward, bool):
             raise ValueError(f"gravity_feedforward must be true or false, got {self.gravity_feedforward!r}")
-        if isinstance(self.damping_limit, bool) or not isinstance(self.damping_limit, int | float) \
-                or not 0 <= self.damping_limit < 2:  # fmt: skip
-            raise ValueError(f"damping_limit must be >= 0 and < 2 (0 = off), got {self.damping_limit!r}")
-
-
-def damping_scale(Kv: np.ndarray, context: ControllerContext, kappa: float) -> np.ndarray:
-    """Each joint's gain factor min(1, kappa I_j / (Kv_j T)), I_j = H_jj(0) (module docstring)."""
-    inertia = np.diag(context.dynamics.mass_matrix(np.zeros(context.n)))
-    return np.minimum(1.0, kappa * inertia / (Kv * context.dt))
+        check_damping_limit(self.damping_limit)
 
 
 class HybridController(Controller):
@@ -128,11 +116,9 @@ class HybridController(Controller):
         self.Kp = per_joint("Kp", config.Kp, n)
         self.Kv = per_joint("Kv", config.Kv, n)
         self.Ki = per_joint("Ki", config.Ki, n)
-        if config.damping_limit > 0:
-            self.gain_scale = damping_scale(self.Kv, context, config.damping_limit)
-            self.Kp, self.Kv, self.Ki = self.Kp * self.gain_scale, self.Kv * self.gain_scale, self.Ki * self.gain_scale
-        else:
-            self.gain_scale = np.ones(n)
+        if config.damping_limit > 0:  # else the gains exactly as given
+            scale = damping_scale(self.Kv, context, config.damping_limit)
+            self.Kp, self.Kv, self.Ki = self.Kp * scale, self.Kv * scale, self.Ki * scale
         self._eye = np.eye(n)
         self.reset()
 

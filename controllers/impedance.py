@@ -22,7 +22,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.controllers.task_space import TaskSpaceController, add_null_space, errors, inputs, joint_torque
+from mjforce.controllers.joint_gains import check_damping_limit
+from mjforce.controllers.task_space import (
+    TaskSpaceController,
+    add_null_space,
+    errors,
+    inputs,
+    joint_torque,
+    null_space_scale,
+)
 from mjforce.plugins import dot, jit, non_negative_number, positive_number
 
 
@@ -33,6 +41,7 @@ class ImpedanceConfig:
     D_t, D_n: the tangential and the normal damping, N s/m.
     k_a: the reference's adaptation gain, m/(N s) (0: the feed-forward depth only).
     K_null, D_null: the null space's joint PD, N m/rad and N m s/rad (joints the task leaves free).
+    damping_limit: the largest D_null T / I_j a null-space joint keeps (0 = off; controllers/joint_gains.py).
     """
 
     K_t: float = 3000.0
@@ -42,8 +51,10 @@ class ImpedanceConfig:
     k_a: float = 0.01
     K_null: float = 100.0
     D_null: float = 10.0
+    damping_limit: float = 0.0
 
     def __post_init__(self) -> None:
+        check_damping_limit(self.damping_limit)
         for name in ("K_t", "K_n"):
             positive_number(name, getattr(self, name))
         for name in ("D_t", "D_n", "k_a", "K_null", "D_null"):
@@ -57,7 +68,8 @@ class Impedance(TaskSpaceController):
 
     def params(self) -> np.ndarray:
         c = self.config
-        return np.array([self.context.dt, c.K_t, c.K_n, c.D_t, c.D_n, c.k_a, c.K_null, c.D_null])
+        own = [self.context.dt, c.K_t, c.K_n, c.D_t, c.D_n, c.k_a, c.K_null, c.D_null]
+        return np.concatenate([own, null_space_scale(c, self.context)])
 
     def state_size(self) -> int:
         """[int (f_d - f) dt, N s]"""
@@ -69,6 +81,7 @@ def _impedance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, no
     """``Impedance``'s law (module docstring)."""
     dt, K_t, K_n, D_t, D_n, k_a, K0, D0 = params[0], params[1], params[2], params[3], params[4], params[5], \
         params[6], params[7]  # fmt: skip
+    scale = params[8 : 8 + J.shape[1]]  # the null space's damping-limit factors
     d = J.shape[0]
     work = state[1:]
     e, _, edot = errors(tip, xd, J, qdot, qd_dot, work)
@@ -82,7 +95,7 @@ def _impedance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, no
         F[a] = -K_t * (e[a] - normal[a] * s) - K_n * normal[a] * e_n - D_t * (edot[a] - normal[a] * edot_n) \
             - D_n * normal[a] * edot_n  # fmt: skip
     joint_torque(J, F, g, tau)
-    add_null_space(J, q, qdot, qd, qd_dot, K0, D0, tau, work[4 * d :])
+    add_null_space(J, q, qdot, qd, qd_dot, K0, D0, scale, tau, work[4 * d :])
 
 
 @jit

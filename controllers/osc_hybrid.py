@@ -30,7 +30,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.controllers.task_space import TaskSpaceController, errors, force_pi, inputs, joint_torque, tangent
+from mjforce.controllers.joint_gains import check_damping_limit
+from mjforce.controllers.task_space import (
+    TaskSpaceController,
+    errors,
+    force_pi,
+    inputs,
+    joint_torque,
+    null_space_scale,
+    posture_torque,
+    tangent,
+)
 from mjforce.plugins import dot, jit, non_negative_number, positive_number, solve_into
 
 
@@ -44,6 +54,7 @@ class OscHybridConfig:
     kP_f: the force error's proportional gain, N/N.
     kI_f: the force error's integral gain, 1/s.
     K_null, D_null: the null space's joint PD, N m/rad and N m s/rad (joints the task leaves free).
+    damping_limit: the largest D_null T / I_j a null-space joint keeps (0 = off; controllers/joint_gains.py).
     """
 
     Kp: float = 4000.0
@@ -54,8 +65,10 @@ class OscHybridConfig:
     kI_f: float = 50.0
     K_null: float = 100.0
     D_null: float = 10.0
+    damping_limit: float = 0.0
 
     def __post_init__(self) -> None:
+        check_damping_limit(self.damping_limit)
         positive_number("Kp", self.Kp)
         for name in ("Kd", "Ki", "Dn", "kP_f", "kI_f", "K_null", "D_null"):
             non_negative_number(name, getattr(self, name))
@@ -69,7 +82,8 @@ class OscHybrid(TaskSpaceController):
 
     def params(self) -> np.ndarray:
         c = self.config
-        return np.array([self.context.dt, c.Kp, c.Kd, c.Ki, c.Dn, c.kP_f, c.kI_f, c.K_null, c.D_null])
+        own = [self.context.dt, c.Kp, c.Kd, c.Ki, c.Dn, c.kP_f, c.kI_f, c.K_null, c.D_null]
+        return np.concatenate([own, null_space_scale(c, self.context)])
 
     def state_size(self) -> int:
         """[int (f_d - f) dt (N s), int P_t e dt (d, m s)]"""
@@ -81,6 +95,7 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     """``OscHybrid``'s law (module docstring)."""
     dt, Kp, Kd, Ki, Dn, kP, kI, K0, D0 = params[0], params[1], params[2], params[3], params[4], params[5], \
         params[6], params[7], params[8]  # fmt: skip
+    scale = params[9 : 9 + J.shape[1]]  # the null space's damping-limit factors
     d, n = J.shape
     integral, work = state[1 : 1 + d], state[1 + d :]
     e, v, edot = errors(tip, xd, J, qdot, qd_dot, work)
@@ -120,8 +135,7 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     if n > d:  # the dynamically consistent null space: tau_0 - J^T Lambda J H^-1 tau_0
         tau0, w = col, rest[:n]
         u, lu = a_m, i_t  # done with them
-        for j in range(n):
-            tau0[j] = -K0 * (q[j] - qd[j]) - D0 * (qdot[j] - qd_dot[j])
+        posture_torque(q, qdot, qd, qd_dot, K0, D0, scale, tau0)
         solve_into(H, tau0, w, rest[n:])
         for a in range(d):
             acc = 0.0

@@ -20,7 +20,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.controllers.task_space import TaskSpaceController, add_null_space, errors, force_pi, inputs, joint_torque
+from mjforce.controllers.joint_gains import check_damping_limit
+from mjforce.controllers.task_space import (
+    TaskSpaceController,
+    add_null_space,
+    errors,
+    force_pi,
+    inputs,
+    joint_torque,
+    null_space_scale,
+)
 from mjforce.plugins import jit, non_negative_number, positive_number
 
 
@@ -31,6 +40,7 @@ class ParallelConfig:
     kI_f: the force error's integral gain, 1/s (> 0: it is what makes the force loop dominate).
     K_x, D_x: the position loop's stiffness, N/m, and damping, N s/m, in every direction.
     K_null, D_null: the null space's joint PD, N m/rad and N m s/rad (joints the task leaves free).
+    damping_limit: the largest D_null T / I_j a null-space joint keeps (0 = off; controllers/joint_gains.py).
     """
 
     kP_f: float = 0.3
@@ -39,8 +49,10 @@ class ParallelConfig:
     D_x: float = 20.0
     K_null: float = 100.0
     D_null: float = 10.0
+    damping_limit: float = 0.0
 
     def __post_init__(self) -> None:
+        check_damping_limit(self.damping_limit)
         for name in ("kP_f", "D_x", "K_null", "D_null"):
             non_negative_number(name, getattr(self, name))
         positive_number("kI_f", self.kI_f)
@@ -54,7 +66,8 @@ class Parallel(TaskSpaceController):
 
     def params(self) -> np.ndarray:
         c = self.config
-        return np.array([self.context.dt, c.kP_f, c.kI_f, c.K_x, c.D_x, c.K_null, c.D_null])
+        own = [self.context.dt, c.kP_f, c.kI_f, c.K_x, c.D_x, c.K_null, c.D_null]
+        return np.concatenate([own, null_space_scale(c, self.context)])
 
     def state_size(self) -> int:
         """[int (f_d - f) dt, N s]"""
@@ -65,6 +78,7 @@ class Parallel(TaskSpaceController):
 def _parallel(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau):
     """``Parallel``'s law (module docstring)."""
     dt, kP, kI, K_x, D_x, K0, D0 = params[0], params[1], params[2], params[3], params[4], params[5], params[6]
+    scale = params[7 : 7 + J.shape[1]]  # the null space's damping-limit factors
     d = J.shape[0]
     work = state[1:]
     e, _, edot = errors(tip, xd, J, qdot, qd_dot, work)
@@ -73,7 +87,7 @@ def _parallel(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, nor
     for a in range(d):
         F[a] = -K_x * e[a] - D_x * edot[a] - normal[a] * f_c
     joint_torque(J, F, g, tau)
-    add_null_space(J, q, qdot, qd, qd_dot, K0, D0, tau, work[4 * d :])
+    add_null_space(J, q, qdot, qd, qd_dot, K0, D0, scale, tau, work[4 * d :])
 
 
 @jit

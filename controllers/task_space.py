@@ -17,9 +17,11 @@ On a robot with more joints than task coordinates (the UR5: n = 6, d = 3) the ta
 n - d joints free; a joint PD towards the plan's joints, projected into the null space of J,
 holds them (the tool's orientation on the UR5):
 
-    tau_0 = -K_null (q - qd) - D_null (qdot^ - qd_dot),    tau += (I - J^T J^+T) tau_0
+    tau_0 = -s (K_null (q - qd) + D_null (qdot^ - qd_dot)),    tau += (I - J^T J^+T) tau_0
 
-with the kinematic J^+ = J^T (J J^T)^-1 (statically, tau_0 then makes no force at the tip).
+with the kinematic J^+ = J^T (J J^T)^-1 (statically, tau_0 then makes no force at the tip) and
+s the joint's damping-limit factor (controllers/joint_gains.py: ``damping_limit``, off by default,
+s = 1), which the laws' parameters carry after their own (``null_space_scale``).
 
 Each law's body is one compiled function over plain arrays. Its plugin's ``update()`` calls it
 with the model's terms (``TaskSpaceController``) and its kernel with the step vector's
@@ -34,6 +36,7 @@ from typing import ClassVar
 import numpy as np
 
 from mjforce.compiled.linalg import pinv_times
+from mjforce.controllers.joint_gains import damping_scale
 from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, dot, jit
 from mjforce.plugins import signals as S
 
@@ -118,6 +121,21 @@ def joint_torque(J: np.ndarray, F: np.ndarray, g: np.ndarray, tau: np.ndarray) -
 
 
 @jit
+def posture_torque(
+    q: np.ndarray, qdot: np.ndarray, qd: np.ndarray, qd_dot: np.ndarray, K0: float, D0: float, scale: np.ndarray,
+    tau0: np.ndarray,
+) -> None:  # fmt: skip
+    """tau_0 = -s (K0 (q - qd) + D0 (qdot^ - qd_dot)), per joint (module docstring)."""
+    for j in range(q.shape[0]):
+        tau0[j] = (-K0 * (q[j] - qd[j]) - D0 * (qdot[j] - qd_dot[j])) * scale[j]
+
+
+def null_space_scale(config: object, context: ControllerContext) -> np.ndarray:
+    """The joints' damping-limit factors s for the null space's D_null (controllers/joint_gains.py)."""
+    return damping_scale(np.full(context.n, config.D_null), context, config.damping_limit)
+
+
+@jit
 def add_null_space(
     J: np.ndarray,
     q: np.ndarray,
@@ -126,17 +144,17 @@ def add_null_space(
     qd_dot: np.ndarray,
     K0: float,
     D0: float,
+    scale: np.ndarray,
     tau: np.ndarray,
     work: np.ndarray,
 ) -> None:
-    """tau += (I - J^T J^+T) tau_0, tau_0 = -K0 (q - qd) - D0 (qdot^ - qd_dot) (module docstring);
-    nothing if J is square (no joint is left free)."""
+    """tau += (I - J^T J^+T) tau_0, tau_0 = ``posture_torque`` (module docstring); nothing if J is
+    square (no joint is left free)."""
     d, n = J.shape
     if n == d:
         return
     tau0, Jtau0, back = work[:n], work[n : n + d], work[n + d : 2 * n + d]
-    for j in range(n):
-        tau0[j] = -K0 * (q[j] - qd[j]) - D0 * (qdot[j] - qd_dot[j])
+    posture_torque(q, qdot, qd, qd_dot, K0, D0, scale, tau0)
     for a in range(d):  # J^+T tau_0 = (J J^T)^-1 J tau_0; J^T of it = J^T (J J^T)^-1 (J tau_0)
         acc = 0.0
         for j in range(n):

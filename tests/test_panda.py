@@ -166,15 +166,38 @@ def test_the_damping_limit_scales_only_the_joints_past_it() -> None:
             HybridConfig(damping_limit=bad)
 
 
-_NO_LIMIT = (
-    "the laws' joint damping (null-space D0 = 10, admittance's inner Kv = 5 N m s/rad) and task-space "
-    "J^T D J break the xArm7's wrist (D0 T / I = 7.1); no damping limit in them"
-)
-
-
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=_NO_LIMIT)
-@pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")
-@pytest.mark.parametrize("law", ["impedance", "admittance", "parallel", "osc-hybrid", "explicit-force"])
-def test_every_task_space_law_on_the_held_out_arm(law: str) -> None:
-    _meets("panda-sphere-levant", {**XARM7, "controller.name": law})
+@pytest.mark.parametrize(
+    "law",
+    [
+        "impedance",
+        "admittance",
+        "parallel",
+        pytest.param("osc-hybrid", marks=pytest.mark.xfail(strict=True, reason="2.24 mm RMS position (force 0.071 N)")),
+        "explicit-force",
+    ],
+)
+def test_every_task_space_law_on_the_held_out_arm_with_the_damping_limit(law: str) -> None:
+    """The Panda built-ins' kappa = 0.05 (the laws' own default is off): without it each law's
+    joint damping (the null space's D_null = 10, admittance's inner Kv = 5 N m s/rad) breaks the
+    xArm7's wrist (D T / I = 7.1 at joint 7)."""
+    _meets("panda-sphere-levant", {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
+
+
+@pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")  # its divergence
+def test_without_the_damping_limit_a_task_space_law_breaks_the_held_out_arm_s_wrist() -> None:
+    r = build(mjforce.load("panda-sphere-levant", set={**XARM7, "controller.name": "impedance"})).run()
+    assert r.status != "ok", r.metrics
+
+
+def test_the_null_space_carries_the_damping_limit_s_factors() -> None:
+    from mjforce.controllers.impedance import Impedance, ImpedanceConfig
+    from mjforce.controllers.joint_gains import damping_scale
+    from mjforce.plugins import ControllerContext
+
+    sim = build(mjforce.load("panda-sphere-gpi", set=XARM7))
+    ctx = ControllerContext(sim.robot.dynamics, 1e-4, 3)
+    off, on = Impedance(ImpedanceConfig(), ctx), Impedance(ImpedanceConfig(damping_limit=0.05), ctx)
+    assert np.array_equal(off._params[-7:], np.ones(7))  # the laws' default: the gains as given
+    assert np.array_equal(on._params[-7:], damping_scale(np.full(7, 10.0), ctx, 0.05))
+    assert np.all(on._params[-7:][4:] < 1) and np.all(on._params[-7:][:4] == 1)  # the wrist only
