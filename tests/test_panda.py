@@ -119,11 +119,13 @@ def test_the_panda_meets_the_targets_untuned_on_another_sphere_and_arc(name: str
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("scheme", ["panda-sphere-levant", "panda-sphere-gpi"])
 @pytest.mark.parametrize("law", ["impedance", "admittance", "parallel", "osc-hybrid", "explicit-force"])
-def test_every_task_space_law_meets_the_targets_on_the_panda_with_the_force_sensor(law: str) -> None:
-    """The laws with their own (the planar arm's) defaults: the null-space joint PD holds the
-    four joints a 3-D task leaves free (controllers/task_space.py)."""
-    r, dyn = _meets("panda-sphere-levant", {"controller.name": law})
+def test_every_task_space_law_meets_the_targets_on_the_panda(law: str, scheme: str) -> None:
+    """The laws with their own (the planar arm's) defaults, with the force sensor and with GPI's
+    velocity and force (its Lambda = 100: with 50 three of them diverge): the null-space joint PD
+    holds the four joints a 3-D task leaves free (controllers/task_space.py)."""
+    r, dyn = _meets(scheme, {"controller.name": law})
     assert posture_error_rad(r, dyn) < 0.05
 
 
