@@ -30,6 +30,8 @@ from mjforce.engine.config import FORCE_SOURCES, NORMAL_SOURCES, SimConfig
 from mjforce.engine.metrics import CONTACT_GRACE_S, accumulate, accumulator
 from mjforce.instruments.actuators import apply, command
 from mjforce.instruments.sensors import measure
+from mjforce.instruments.wrist import N_PARAMS as N_WRIST_PARAMS
+from mjforce.instruments.wrist import compensated
 from mjforce.world import joint_friction
 from mjforce.world.height import place_proxy
 from mjforce.world.surface import Surface, unit_normal
@@ -38,18 +40,18 @@ from mjforce.world.surface import Surface, unit_normal
 # (SURFACE is MuJoCo's, for the truth; ASSUMED the one the known-surface normal assumes)
 (BUS, SURFACE, SENSORS, SENSOR_STATE, ACTUATORS, ACTUATOR_STATE, ACC, LOSS, COUNTS, CONTACT, SETTINGS,
  EST_PARAMS, EST_STATE, CTRL_PARAMS, CTRL_STATE, ASSUMED, OBS_PARAMS, OBS_STATE, JOINT_FRICTION,
- JOINT_FRICTION_STATE, PROXY, TASK, TASK_STATE, NORMAL_EST, NORMAL_EST_STATE) = range(25)  # fmt: skip
-N_PARTS = 25
+ JOINT_FRICTION_STATE, PROXY, TASK, TASK_STATE, NORMAL_EST, NORMAL_EST_STATE, WRIST) = range(26)  # fmt: skip
+N_PARTS = 26
 #: after the parts' bounds, the table ``A`` holds where MuJoCo's arrays start in its view
-#: (MJ_SENSOR -1: the contact is read from the contact list; MJ_MOCAP -1: no proxy surface)
-MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_QFRC, MJ_SENSOR, MJ_MOCAP_POS, MJ_MOCAP_QUAT = range(
-    N_PARTS + 1, N_PARTS + 10
-)
+#: (MJ_SENSOR -1: the contact is read from the contact list; MJ_MOCAP -1: no proxy surface;
+#: MJ_FT, MJ_FT_R -1: no wrist sensor, else its six readings and its frame's rotation)
+(MJ_QPOS, MJ_QVEL, MJ_TIP, MJ_ANCHORS, MJ_CTRL, MJ_QFRC, MJ_SENSOR, MJ_MOCAP_POS, MJ_MOCAP_QUAT, MJ_FT,
+ MJ_FT_R) = range(N_PARTS + 1, N_PARTS + 12)  # fmt: skip
 #: then MuJoCo's C API (``mjforce.compiled.mujoco_c``; 0: not bound) and what the physics stage
 #: needs: the functions' and the model's and data's addresses, the physics steps after the
 #: first, whether a lagging motor changes its torque at every physics step
-C_FORWARD, C_STEP, C_STEP2, C_MODEL, C_DATA, C_MORE, C_LAG = range(N_PARTS + 10, N_PARTS + 17)
-N_TABLE = N_PARTS + 17
+C_FORWARD, C_STEP, C_STEP2, C_MODEL, C_DATA, C_MORE, C_LAG = range(N_PARTS + 12, N_PARTS + 19)
+N_TABLE = N_PARTS + 19
 #: the SETTINGS part: the run's numbers the compiled stages read (flags and modes as floats)
 (
     DT,
@@ -108,7 +110,11 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
         joints[j] = mj[A[MJ_ANCHORS] + j]
     surface = piece(arena, A, SURFACE)
     unit_normal(surface, x, part(bus, L, S.NORMAL, d))
-    measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i)
+    f_in = bus[L[S.F]]  # what the force sensor sees: the contact's normal force, or the wrist's compensated
+    if A[MJ_FT] >= 0:
+        f_in = compensated(piece(arena, A, WRIST), mj[A[MJ_FT] : A[MJ_FT] + 6], mj[A[MJ_FT_R] : A[MJ_FT_R] + 9],
+                           noise[i, n + 1 : n + 4], k)  # fmt: skip
+    measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i, f_in)
     if extras is not None:
         force_vector(arena, A, L, mj, contact)
 
@@ -125,7 +131,14 @@ def force_vector(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray
         return
     vec = part(bus, L, S.F_MEAS_VEC, d)
     vec[:] = np.nan
-    if s[FROM_SENSOR] != 0.0:
+    if A[MJ_FT] >= 0:  # the wrist's compensated vector, scaled as the measured force is
+        w = piece(arena, A, WRIST)[N_WRIST_PARAMS:]
+        if w[3] > 0.0:
+            for a in range(d):
+                vec[a] = w[4 + a] * bus[L[S.F_MEAS]] / w[3]
+        elif math.isfinite(bus[L[S.F_MEAS]]):
+            vec[:] = 0.0
+    elif s[FROM_SENSOR] != 0.0:
         if active and contact[1] > 0.0:
             c = mj[A[MJ_SENSOR] : A[MJ_SENSOR] + SENSOR_WIDTH]
             nx, ny, nz, tx, ty, tz = c[5], c[6], c[7], c[8], c[9], c[10]
@@ -540,5 +553,6 @@ def run_arena(
                 cfg.control_dt_s,
             ),
             np.concatenate([cfg.normal_start, [0.0]]),
+            cfg.wrist.params(cfg.control_dt_s) if cfg.wrist is not None else none,
         ]
     )

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from mjforce.instruments.actuators import Actuators
 from mjforce.instruments.sensors import Sensors
+from mjforce.instruments.wrist import Wrist
 from mjforce.world.joint_friction import JointFriction
 
 #: how the estimator and controller run: "auto" (the fast path when both have a kernel), or one
@@ -55,6 +56,8 @@ class SimConfig:
         normal_start: the normal estimators' start, the plan's normal at its start (task space).
         force_dynamics: a step or chirp force profile's measurement (``mjforce.engine.force_dynamics.params``;
             empty: none).
+        wrist: the wrist force/torque sensor, its tool's parameters identified (None: the
+            contact reading; ``mjforce.instruments.wrist``).
     """
 
     physics_dt_s: float = 1e-4
@@ -80,6 +83,7 @@ class SimConfig:
     normal_speed_m_s: float = 2e-3
     normal_start: tuple[float, ...] = ()
     force_dynamics: tuple[float, ...] = ()
+    wrist: Wrist | None = None
 
     @property
     def substeps(self) -> int:

@@ -100,6 +100,7 @@ class Stages:
         # noise: one seeded stream per signal, drawn a block at a time
         self.rng_q = np.random.default_rng([cfg.seed, 1])
         self.rng_f = np.random.default_rng([cfg.seed, 2])
+        self.rng_w = np.random.default_rng([cfg.seed, 3]) if cfg.wrist is not None else None  # its bias's walk
         self.gaussian = cfg.sensors.noise == "gaussian"
         self.lag = cfg.actuators.bandwidth_hz > 0
         # before each physics step: a joint friction law's force applied, a freeform surface's proxy
@@ -162,6 +163,9 @@ class Stages:
             else None,
             data.mocap_pos[int(cfg.proxy[0]) - 1] if cfg.proxy else None,
             data.mocap_quat[int(cfg.proxy[0]) - 1] if cfg.proxy else None,
+            # a wrist sensor: its force and torque, and its frame's rotation
+            data.sensordata[robot.ft_sensor : robot.ft_sensor + 6] if cfg.wrist is not None else None,
+            data.site_xmat[robot.ft_site] if cfg.wrist is not None else None,
         ]
         self.mj, at_given = mujoco_view(data, mj_arrays + [a for a in optional if a is not None])
         at_optional, given = [], iter(at_given[len(mj_arrays) :])
@@ -333,7 +337,10 @@ class Stages:
             u_q, u_f = self.rng_q.standard_normal((len(ks), self.n)), self.rng_f.standard_normal(len(ks))
         else:
             u_q, u_f = self.rng_q.uniform(-1.0, 1.0, (len(ks), self.n)), self.rng_f.uniform(-1.0, 1.0, len(ks))
-        self.noise_block = np.ascontiguousarray(np.column_stack([u_q, u_f]), dtype=float)
+        columns = [u_q, u_f]
+        if self.rng_w is not None:  # three standard normals a step for the wrist sensor's bias
+            columns.append(self.rng_w.standard_normal((len(ks), 3)))
+        self.noise_block = np.ascontiguousarray(np.column_stack(columns), dtype=float)
         if self.T is not None:  # the whole step's table of addresses: the new blocks
             self.T[at.T_REFS :] = arena_table([self.ref_block, self.noise_block, self.rec])
 

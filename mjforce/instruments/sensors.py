@@ -97,9 +97,12 @@ def quantize(x: float, step: float) -> float:
 
 
 @jit
-def measure(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray, noise: np.ndarray, i: int) -> None:
-    """Q and F (the truth, already in the bus) -> Q_MEAS and F_MEAS, through the models above.
-    noise[i] = [u_1..u_n, u_f]: uniform in [-1, 1], or standard normal."""
+def measure(
+    bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray, noise: np.ndarray, i: int, f_in: float
+) -> None:
+    """Q (the truth, already in the bus) and the force the sensor sees f_in (the truth's F, or a
+    wrist sensor's compensated reading: ``mjforce.instruments.wrist``) -> Q_MEAS and F_MEAS,
+    through the models above. noise[i] = [u_1..u_n, u_f, ...]: uniform in [-1, 1], or standard normal."""
     n = L[S.N_JOINTS]
     b_q, b_f, sensor = params[1], params[2], params[3]
     bias, a, f_range, f_res = params[4], params[5], params[6], params[7]
@@ -127,7 +130,7 @@ def measure(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarra
     if sensor == 0.0:
         bus[L[S.F_MEAS]] = np.nan
     else:
-        f = bus[L[S.F]]
+        f = f_in
         y = f if (k == 0 or a == 0.0) else a * state[1] + (1.0 - a) * f
         state[1] = y
         v = y + bias

@@ -303,6 +303,8 @@ def run_metrics(sc: Scenario, sim: Simulation, result: Result, logging_s: float 
     metrics["surface_error"] = surface_error_of(sc).describe()  # {}: the plan's surface is MuJoCo's
     # the truth's joint friction law as simulated, its defaults filled in (mjforce.world.joint_friction)
     metrics["joint_friction"] = cfg.joint_friction.describe()
+    # a wrist sensor's tool, and what its compensation took it for (mjforce.instruments.wrist)
+    metrics["wrist_sensor"] = cfg.wrist.describe() if cfg.wrist is not None else None
     metrics["targets"] = {
         k: sc[f"targets.{k}"] for k in ("rms_force_error_N", "rms_position_error_m", "contact_lost_s")
     }

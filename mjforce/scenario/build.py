@@ -23,6 +23,7 @@ from mjforce.engine.simulation import Simulation
 from mjforce.errors import InputError
 from mjforce.instruments.actuators import Actuators
 from mjforce.instruments.sensors import Sensors
+from mjforce.instruments.wrist import Wrist
 from mjforce.plugins.controller import ControllerContext
 from mjforce.plugins.estimator import EstimatorContext
 from mjforce.scenario.scenario import FREEFORM_KEYS, Scenario, plugin_config, plugin_error
@@ -143,9 +144,10 @@ def _urdf_scene(sc: Scenario) -> Robot:
     beside = sc.source.parent / name if sc.source is not None else None
     if beside is not None and not Path(name).is_absolute() and beside.is_file():
         name = str(beside)  # a robot file beside the scenario
+    wrist = wrist_of(sc)
     try:
         return compose(name, tool, surface, sc["model.joint_damping"], sc["model.joint_coulomb"],
-                       sc["surface.friction"])  # fmt: skip
+                       sc["surface.friction"], wrist)  # fmt: skip
     except InputError as e:  # "<key>: <problem>" for the scenario's keys, else the robot file's problem
         msg = str(e)
         keys = (
@@ -181,6 +183,10 @@ def load_model(sc: Scenario) -> Robot:
             raise InputError(f"{sc.where(key)}: {key}: only for {what}")
     if urdf:
         return _urdf_scene(sc)
+    if sc["sensors.force_kind"] == "wrist":
+        k = "sensors.force_kind"
+        raise InputError(f"{sc.where(k)}: {k}: a wrist sensor needs a URDF robot's scene (robot.name); the "
+                         "planar arm's force is its contact's")  # fmt: skip
     wave = freeform_of(sc, 2) if sc["surface.kind"] == "wave" else None
     if sc["surface.kind"] not in ("circle", "wave"):
         raise InputError(
@@ -327,15 +333,45 @@ def _per_joint(sc: Scenario, key: str, n: int, default: float) -> tuple[float, .
     return tuple(v) * (n if len(v) == 1 else 1)
 
 
+def wrist_of(sc: Scenario) -> Wrist | None:
+    """The wrist sensor and its tool (``sensors.force_kind = "wrist"``), its parameters not yet
+    identified; None for the contact reading."""
+    if sc["sensors.force_kind"] != "wrist":
+        return None
+    if not sc["sensors.force_sensor"]:
+        k = "sensors.force_kind"
+        raise InputError(f"{sc.where(k)}: {k}: 'wrist' is a force sensor, but sensors.force_sensor is false")
+    if sc["sensors.tool_mass_kg"] + sc["sensors.tool_mass_error_kg"] < 0:
+        k = "sensors.tool_mass_error_kg"
+        raise InputError(f"{sc.where(k)}: {k}: the given mass would be below 0 kg")
+    inertia = sc["sensors.tool_inertia_kg_m2"]
+    return Wrist(
+        tool_mass_kg=sc["sensors.tool_mass_kg"],
+        tool_com_m=tuple(sc["sensors.tool_com_m"]),
+        tool_inertia_kg_m2=None if inertia is None else tuple(inertia),
+        bias_N=sc["sensors.force_bias_N"],
+        bias_drift_N_per_sqrt_s=sc["sensors.force_bias_drift_N_per_sqrt_s"],
+        thermal_drift_N=sc["sensors.force_thermal_drift_N"],
+        thermal_time_s=sc["sensors.force_thermal_time_s"],
+        sample_rate_hz=sc["sensors.force_sample_rate_hz"],
+        compensation=sc["sensors.tool_compensation"],
+        mass_error_kg=sc["sensors.tool_mass_error_kg"],
+        com_error_m=tuple(sc["sensors.tool_com_error_m"]),
+        noise_N=sc["sensors.force_noise_N"],
+        gaussian=sc["sensors.noise"] == "gaussian",
+    )
+
+
 def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
-    """The sensor and actuator models of the scenario (mjforce.instruments)."""
+    """The sensor and actuator models of the scenario (mjforce.instruments); with a wrist sensor
+    the force's bias is on its axes (mjforce.instruments.wrist), not in the scalar chain."""
     sensors = Sensors(
         force_sensor=sc["sensors.force_sensor"],
         encoder_counts_per_rev=_per_joint(sc, "sensors.encoder_counts_per_rev", n, 0.0),
         noise=sc["sensors.noise"],
         position_noise_rad=sc["sensors.position_noise_rad"],
         force_noise_N=sc["sensors.force_noise_N"],
-        force_bias_N=sc["sensors.force_bias_N"],
+        force_bias_N=0.0 if sc["sensors.force_kind"] == "wrist" else sc["sensors.force_bias_N"],
         force_bandwidth_hz=sc["sensors.force_bandwidth_hz"],
         force_range_N=math.inf if sc["sensors.force_range_N"] is None else sc["sensors.force_range_N"],
         force_resolution_N=sc["sensors.force_resolution_N"],
@@ -594,6 +630,10 @@ def build(sc: Scenario) -> Simulation:
         normal_start=tuple(plan_surface.normal(task.reference(0.0).xd if not whole else task.arc.point(0.0))),
         force_dynamics=tuple(force_dynamics.params(getattr(task, "force", None), task.t_slide if whole else 0.0)),
     )
+    if robot.ft_sensor >= 0:  # the tool identified at rest where the run starts (or given and tared)
+        start = task.reference(0.0).qd if q0 is None else q0
+        wrist = wrist_of(sc).identify(robot.mj, robot.ft_sensor, robot.ft_site, start, sc["seed"])
+        cfg = dataclasses.replace(cfg, wrist=wrist)
     return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface, observer)
 
 

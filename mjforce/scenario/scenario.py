@@ -319,7 +319,22 @@ FORCE_PROFILE_KEYS = {
 FREEFORM_KEYS = {"wave": ("surface.level_m", "surface.amplitude_m", "surface.wavelength_m", "surface.phase_rad"),
                  "heightfield": ("surface.file", "surface.extent_m", "surface.base_m")}  # fmt: skip
 #: keys that mean something for one value of another key only: {that key: {its value: the keys}}
-ONLY_FOR = {"surface.kind": FREEFORM_KEYS, "force.profile": FORCE_PROFILE_KEYS}
+#: the wrist sensor's keys (``sensors.force_kind = "wrist"``), and a given tool's errors
+WRIST_KEYS = {
+    "wrist": (
+        "sensors.tool_mass_kg",
+        "sensors.tool_com_m",
+        "sensors.tool_inertia_kg_m2",
+        "sensors.force_bias_drift_N_per_sqrt_s",
+        "sensors.force_thermal_drift_N",
+        "sensors.force_thermal_time_s",
+        "sensors.force_sample_rate_hz",
+        "sensors.tool_compensation",
+    )
+}
+GIVEN_TOOL_KEYS = {"given": ("sensors.tool_mass_error_kg", "sensors.tool_com_error_m")}
+ONLY_FOR = {"surface.kind": FREEFORM_KEYS, "force.profile": FORCE_PROFILE_KEYS, "sensors.force_kind": WRIST_KEYS,
+            "sensors.tool_compensation": GIVEN_TOOL_KEYS}  # fmt: skip
 
 
 def _check_only_for(v: dict[str, Any], flat: dict[str, tuple[Any, str]], where: str) -> None:

@@ -11,6 +11,8 @@ from typing import Any
 
 from mjforce.engine.config import FORCE_PROJECTIONS, FORCE_SOURCES, LOOPS, NORMAL_SOURCES
 from mjforce.instruments.sensors import NOISES
+from mjforce.instruments.wrist import COMPENSATIONS
+from mjforce.instruments.wrist import KINDS as WRIST_KINDS
 from mjforce.world.contact import CONES, DEFAULT_IMPRATIO, MAX_FRICTION
 from mjforce.world.joint_friction import LAWS as JOINT_FRICTION_LAWS
 
@@ -280,6 +282,32 @@ SCHEMA: dict[str, Field] = {
     "sensors.force_resolution_N": Field("float", 0.0, _nonneg, help="quantization step, N; 0 = none"),
     "sensors.position_delay_steps": Field("int", 0, _nonneg, help="control periods late"),
     "sensors.force_delay_steps": Field("int", 0, _nonneg, help="control periods late"),
+    "sensors.force_kind": Field(
+        "str",
+        "contact",
+        _one_of(*WRIST_KINDS),
+        help="contact: MuJoCo's normal force at the contact; wrist: a six-axis sensor between the tool link and "
+        "the tool (mjforce.instruments.wrist)",
+    ),
+    "sensors.tool_mass_kg": Field("float", 0.0, _nonneg, help="the tool's mass, kg (wrist)"),
+    "sensors.tool_com_m": Field("vec3", (0.0, 0.0, 0.0), help="the tool's centre of mass, tool link's frame, m"),
+    "sensors.tool_inertia_kg_m2": Field(
+        "vec3",
+        None,
+        _all_nonneg,
+        help="the tool's principal moments about its centre of mass, kg m^2 (default: a solid sphere of 3 cm)",
+    ),
+    "sensors.force_bias_drift_N_per_sqrt_s": Field(
+        "float", 0.0, _nonneg, help="each force axis's bias random walk, N/sqrt(s)"
+    ),
+    "sensors.force_thermal_drift_N": Field("float", 0.0, help="the warm-up drift along the sensor's z, N"),
+    "sensors.force_thermal_time_s": Field("float", 600.0, _positive, help="its time constant, s"),
+    "sensors.force_sample_rate_hz": Field("float", 0.0, _nonneg, help="the wrist sensor's rate, Hz; 0 = every step"),
+    "sensors.tool_compensation": Field(
+        "str", "identified", _one_of(*COMPENSATIONS), help="identified at rest, or given (with the errors below)"
+    ),
+    "sensors.tool_mass_error_kg": Field("float", 0.0, help="the given tool mass's error, kg"),
+    "sensors.tool_com_error_m": Field("vec3", (0.0, 0.0, 0.0), help="the given centre of mass's error, m"),
     "actuators.torque_limit_Nm": Field("numbers", None, _all_positive, help="saturation, one or per joint, N m"),
     "actuators.torque_resolution_Nm": Field("float", 0.0, _nonneg, help="quantization step, N m; 0 = none"),
     "actuators.bandwidth_hz": Field("float", 0.0, _nonneg, help="first-order lag of the torque, Hz; 0 = none"),

@@ -122,6 +122,8 @@ class Robot:
         tip_radius: radius of the tip sphere, m (0 without one).
         contact_sensor: where MuJoCo's tip-surface contact sensor starts in ``sensordata``
             (``CONTACT_SENSOR_DATA``), or -1 without one.
+        ft_sensor: where a wrist sensor's force (3) and torque (3) start in ``sensordata``, or -1.
+        ft_site: the wrist sensor's site id (its frame), or -1.
     """
 
     mj: mujoco.MjModel
@@ -133,6 +135,8 @@ class Robot:
     tip_geom: int = -1
     tip_radius: float = 0.0
     contact_sensor: int = -1
+    ft_sensor: int = -1
+    ft_site: int = -1
 
     @property
     def n(self) -> int:

@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from mjforce.errors import InputError
+from mjforce.instruments.wrist import Wrist
 from mjforce.plugins.params import per_joint
 from mjforce.world.dynamics import Dynamics
 from mjforce.world.freeform import HeightSurface, add_proxy
@@ -48,6 +49,9 @@ from mjforce.world.model import (
 from mjforce.world.model import example_robot_data_dir as _erd
 from mjforce.world.surface import Surface
 
+#: the wrist sensor's names in MuJoCo: the tool's body, the sensor's site, its force and torque
+TOOL_BODY, FT_SITE, FT_FORCE, FT_TORQUE = "mjforce_tool", "mjforce_ft", "mjforce_ft_force", "mjforce_ft_torque"
+_SENSOR = mujoco.mjtObj.mjOBJ_SENSOR
 #: the paper model's contact and joint-friction tuning (models/two_link_surface.xml)
 SOLREF = (2e-4, 1.0)
 SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
@@ -111,8 +115,12 @@ def compose(
     joint_damping: Sequence[float] | None = None,
     joint_coulomb: Sequence[float] | None = None,
     friction: float = 0.0,
+    wrist: Wrist | None = None,
 ) -> Robot:
-    """The robot (``robot_path``) with the tool and the surface, in both engines."""
+    """The robot (``robot_path``) with the tool and the surface, in both engines; with a wrist
+    sensor, the tool a body of its own on the tool link, carrying the tip, its mass in both
+    engines, and MuJoCo's force and torque sensors at the link's origin
+    (``mjforce.instruments.wrist``)."""
     path = robot_path(robot)
     spec, pm = _load(path)
     link = spec.body(tool.link)
@@ -121,6 +129,12 @@ def compose(
     if not tool.radius_m > 0:
         raise InputError(f"robot.tip_radius: must be > 0 m, got {tool.radius_m}")
     offset = [float(c) for c in tool.offset_m]
+    if wrist is not None:  # the tool welded to the link at its origin, the sensor between them
+        link = link.add_body(name=TOOL_BODY, pos=[0.0, 0.0, 0.0], mass=wrist.tool_mass_kg, explicitinertial=True,
+                             ipos=list(wrist.tool_com_m), inertia=list(wrist.inertia()))  # fmt: skip
+        link.add_site(name=FT_SITE, pos=[0.0, 0.0, 0.0], size=[0.004, 0, 0])
+        for kind, name in ((mujoco.mjtSensor.mjSENS_FORCE, FT_FORCE), (mujoco.mjtSensor.mjSENS_TORQUE, FT_TORQUE)):
+            spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=FT_SITE)
     link.add_site(name="tip", pos=offset, size=[0.004, 0, 0])
     link.add_geom(name="tip", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[tool.radius_m, 0, 0], pos=offset,
                   contype=0, conaffinity=0, density=0.0, rgba=[0.2, 0.2, 0.2, 1])  # fmt: skip
@@ -163,6 +177,10 @@ def compose(
         raise InputError(f"robot.tool_link: Pinocchio's model of {path} has no frame {tool.link!r}")
     parent = pm.getFrameId(tool.link)
     frame = pm.frames[parent]
+    if wrist is not None and wrist.tool_mass_kg > 0:  # the tool's inertia on the link's joint
+        tool_inertia = pin.Inertia(wrist.tool_mass_kg, np.asarray(wrist.tool_com_m, dtype=float),
+                                   np.diag(wrist.inertia()))  # fmt: skip
+        pm.appendBodyToJoint(frame.parentJoint, tool_inertia, frame.placement)
     placement = frame.placement * pin.SE3(np.eye(3), np.asarray(offset))
     pm.addFrame(pin.Frame("tip", frame.parentJoint, parent, placement, pin.FrameType.OP_FRAME))
     pm.damping[:] = D
@@ -179,4 +197,6 @@ def compose(
         tip_geom=mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_GEOM, "tip"),
         tip_radius=tool.radius_m,
         contact_sensor=int(mj.sensor_adr[sensor]),
+        ft_sensor=-1 if wrist is None else int(mj.sensor_adr[mujoco.mj_name2id(mj, _SENSOR, FT_FORCE)]),
+        ft_site=-1 if wrist is None else mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, FT_SITE),
     )
