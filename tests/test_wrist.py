@@ -91,7 +91,7 @@ def test_a_given_tool_s_mass_error_shows_as_it_turns_from_the_tare() -> None:
         d = _held(robot, q)
         part = w.params(1e-3)
         ft, xmat = d.sensordata[robot.ft_sensor : robot.ft_sensor + 6].copy(), d.site_xmat[robot.ft_site].copy()
-        f = compensated(part, ft, xmat, np.zeros(3), 0)
+        f = compensated(part, ft, xmat, np.zeros(6), 0)
         g_s = d.site_xmat[robot.ft_site].reshape(3, 3).T @ g
         assert f == pytest.approx(0.1 * (g_s[2] - g0[2]), abs=1e-9)  # no contact: f is the error
 
@@ -112,7 +112,7 @@ def test_the_bias_random_walk_grows_as_sigma_sqrt_t_and_the_warm_up_as_its_expon
     finals = np.empty(walks)
     for n in range(walks):
         part = _static_part(w)
-        draws = rng.standard_normal((steps + 1, 3))
+        draws = np.column_stack([rng.standard_normal((steps + 1, 3)), np.zeros((steps + 1, 3))])
         for k in range(steps + 1):
             f = compensated(part, zero, eye, draws[k], k)
         finals[n] = f
@@ -120,19 +120,36 @@ def test_the_bias_random_walk_grows_as_sigma_sqrt_t_and_the_warm_up_as_its_expon
     warm = Wrist(thermal_drift_N=0.3, thermal_time_s=2.0, estimate=NO_TOOL)
     part = _static_part(warm)
     for k in (0, 10, 1000, 5000):
-        assert compensated(part, zero, eye, np.zeros(3), k) == pytest.approx(
+        assert compensated(part, zero, eye, np.zeros(6), k) == pytest.approx(
             0.3 * (1 - np.exp(-k * dt / 2.0)), abs=1e-15
         )
 
 
-def test_the_sample_rate_holds_the_reading_between_samples() -> None:
-    w = Wrist(sample_rate_hz=100.0, estimate=NO_TOOL)
+def test_the_sample_rate_holds_the_reading_and_its_noise_between_samples() -> None:
+    w = Wrist(sample_rate_hz=100.0, noise_N=0.5, estimate=NO_TOOL)
     part = w.params(1e-3)
     assert w.hold_steps(1e-3) == 10
-    eye = np.eye(3).ravel()
-    out = [compensated(part, np.array([0.0, 0.0, float(k), 0.0, 0.0, 0.0]), eye, np.zeros(3), k) for k in range(25)]
-    assert out == [float(10 * (k // 10)) for k in range(25)]
-    assert np.array_equal(part[N_PARAMS + 4 : N_PARAMS + 7], [0.0, 0.0, -20.0])  # the held world vector
+    eye, rng = np.eye(3).ravel(), np.random.default_rng(3)
+    out = []
+    for k in range(25):
+        draws = np.concatenate([np.zeros(3), rng.uniform(-1.0, 1.0, 3)])  # fresh noise every step
+        out.append(compensated(part, np.array([0.0, 0.0, float(k), 0.0, 0.0, 0.0]), eye, draws, k))
+    for k in range(25):  # the value sampled at the step's sample, noise and all
+        assert out[k] == out[10 * (k // 10)]
+        assert abs(out[k] - 10 * (k // 10)) <= 0.5
+    assert len(set(out)) == 3
+    assert part[N_PARAMS + 6] == pytest.approx(-out[20], abs=1e-12)  # the held world vector, on the tip
+    with pytest.raises(ValueError, match="whole number"):
+        Wrist(sample_rate_hz=300.0).hold_steps(1e-3)
+
+
+def test_the_identification_refuses_postures_that_do_not_turn_the_sensor(monkeypatch) -> None:
+    from mjforce.instruments import wrist
+
+    robot = _panda()
+    monkeypatch.setattr(wrist, "IDENTIFY_TURN_RAD", 0.0)  # nine times the same posture: the mass is the bias
+    with pytest.raises(ValueError, match="do not turn the sensor enough"):
+        Wrist(tool_mass_kg=1.0).identify(robot.mj, robot.ft_sensor, robot.ft_site, Q0, seed=0)
 
 
 @pytest.mark.slow
@@ -153,7 +170,7 @@ def test_a_1_kg_tool_identified_at_rest_is_compensated_within_0_2_N_while_slidin
     assert m["rms_force_measurement_error_N"] <= 0.2, m
     assert m["contact_lost_s"] == 0.0 and m["rms_force_error_N"] <= 2.0 and m["rms_position_error_m"] <= 1e-3, m
     d = sim.config.wrist.describe()
-    assert abs(d["mass_error_kg"]) < 0.01 and d["com_error_m"] < 5e-3, d
+    assert abs(d["mass_error_kg"]) < 0.01 and d["com_error_m"] < 5e-3, d  # reported, not used by the force
 
 
 def test_a_wrist_sensor_runs_the_same_on_the_three_paths() -> None:
@@ -176,6 +193,11 @@ def test_a_wrist_sensor_runs_the_same_on_the_three_paths() -> None:
             "sensors.tool_mass_error_kg: the given mass would be below 0 kg",
         ),
         ("panda-sphere-levant", {**TOOL, "sensors.force_thermal_time_s": 0.0}, "sensors.force_thermal_time_s"),
+        (
+            "panda-sphere-levant",
+            {**TOOL, "sensors.force_sample_rate_hz": 3000.0},
+            "sensors.force_sample_rate_hz: must divide the control rate",
+        ),
     ],
 )
 def test_bad_wrist_keys_are_one_line_errors(name: str, sets: dict, said: str) -> None:

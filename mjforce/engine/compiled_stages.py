@@ -113,7 +113,7 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
     f_in = bus[L[S.F]]  # what the force sensor sees: the contact's normal force, or the wrist's compensated
     if A[MJ_FT] >= 0:
         f_in = compensated(piece(arena, A, WRIST), mj[A[MJ_FT] : A[MJ_FT] + 6], mj[A[MJ_FT_R] : A[MJ_FT_R] + 9],
-                           noise[i, n + 1 : n + 4], k)  # fmt: skip
+                           noise[i, n + 1 : n + 7], k)  # fmt: skip
     measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i, f_in)
     if extras is not None:
         force_vector(arena, A, L, mj, contact)

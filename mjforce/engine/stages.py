@@ -338,8 +338,10 @@ class Stages:
         else:
             u_q, u_f = self.rng_q.uniform(-1.0, 1.0, (len(ks), self.n)), self.rng_f.uniform(-1.0, 1.0, len(ks))
         columns = [u_q, u_f]
-        if self.rng_w is not None:  # three standard normals a step for the wrist sensor's bias
+        if self.rng_w is not None:  # the wrist sensor's: three standard normals for its bias, its axes' noise
             columns.append(self.rng_w.standard_normal((len(ks), 3)))
+            columns.append(self.rng_w.standard_normal((len(ks), 3)) if self.gaussian
+                           else self.rng_w.uniform(-1.0, 1.0, (len(ks), 3)))  # fmt: skip
         self.noise_block = np.ascontiguousarray(np.column_stack(columns), dtype=float)
         if self.T is not None:  # the whole step's table of addresses: the new blocks
             self.T[at.T_REFS :] = arena_table([self.ref_block, self.noise_block, self.rec])

@@ -345,7 +345,7 @@ def wrist_of(sc: Scenario) -> Wrist | None:
         k = "sensors.tool_mass_error_kg"
         raise InputError(f"{sc.where(k)}: {k}: the given mass would be below 0 kg")
     inertia = sc["sensors.tool_inertia_kg_m2"]
-    return Wrist(
+    wrist = Wrist(
         tool_mass_kg=sc["sensors.tool_mass_kg"],
         tool_com_m=tuple(sc["sensors.tool_com_m"]),
         tool_inertia_kg_m2=None if inertia is None else tuple(inertia),
@@ -356,22 +356,28 @@ def wrist_of(sc: Scenario) -> Wrist | None:
         sample_rate_hz=sc["sensors.force_sample_rate_hz"],
         compensation=sc["sensors.tool_compensation"],
         mass_error_kg=sc["sensors.tool_mass_error_kg"],
-        com_error_m=tuple(sc["sensors.tool_com_error_m"]),
         noise_N=sc["sensors.force_noise_N"],
         gaussian=sc["sensors.noise"] == "gaussian",
     )
+    try:
+        wrist.hold_steps(sc["simulation.control_dt_s"])
+    except ValueError as e:
+        k = "sensors.force_sample_rate_hz"
+        raise InputError(f"{sc.where(k)}: {k}: {e}") from None
+    return wrist
 
 
 def _instruments(sc: Scenario, n: int) -> tuple[Sensors, Actuators]:
     """The sensor and actuator models of the scenario (mjforce.instruments); with a wrist sensor
-    the force's bias is on its axes (mjforce.instruments.wrist), not in the scalar chain."""
+    the force's bias and noise are on its axes (mjforce.instruments.wrist), not in the scalar chain."""
+    wrist = sc["sensors.force_kind"] == "wrist"
     sensors = Sensors(
         force_sensor=sc["sensors.force_sensor"],
         encoder_counts_per_rev=_per_joint(sc, "sensors.encoder_counts_per_rev", n, 0.0),
         noise=sc["sensors.noise"],
         position_noise_rad=sc["sensors.position_noise_rad"],
-        force_noise_N=sc["sensors.force_noise_N"],
-        force_bias_N=0.0 if sc["sensors.force_kind"] == "wrist" else sc["sensors.force_bias_N"],
+        force_noise_N=0.0 if wrist else sc["sensors.force_noise_N"],
+        force_bias_N=0.0 if wrist else sc["sensors.force_bias_N"],
         force_bandwidth_hz=sc["sensors.force_bandwidth_hz"],
         force_range_N=math.inf if sc["sensors.force_range_N"] is None else sc["sensors.force_range_N"],
         force_resolution_N=sc["sensors.force_resolution_N"],
@@ -632,7 +638,11 @@ def build(sc: Scenario) -> Simulation:
     )
     if robot.ft_sensor >= 0:  # the tool identified at rest where the run starts (or given and tared)
         start = task.reference(0.0).qd if q0 is None else q0
-        wrist = wrist_of(sc).identify(robot.mj, robot.ft_sensor, robot.ft_site, start, sc["seed"])
+        try:
+            wrist = wrist_of(sc).identify(robot.mj, robot.ft_sensor, robot.ft_site, start, sc["seed"])
+        except ValueError as e:
+            k = "sensors.tool_compensation"
+            raise InputError(f"{sc.where(k)}: {k}: {e}") from None
         cfg = dataclasses.replace(cfg, wrist=wrist)
     return Simulation(robot, surface, task, estimator, controller, cfg, q0, plan_surface, observer)
 

@@ -332,7 +332,7 @@ WRIST_KEYS = {
         "sensors.tool_compensation",
     )
 }
-GIVEN_TOOL_KEYS = {"given": ("sensors.tool_mass_error_kg", "sensors.tool_com_error_m")}
+GIVEN_TOOL_KEYS = {"given": ("sensors.tool_mass_error_kg",)}
 ONLY_FOR = {"surface.kind": FREEFORM_KEYS, "force.profile": FORCE_PROFILE_KEYS, "sensors.force_kind": WRIST_KEYS,
             "sensors.tool_compensation": GIVEN_TOOL_KEYS}  # fmt: skip
 

@@ -307,7 +307,6 @@ SCHEMA: dict[str, Field] = {
         "str", "identified", _one_of(*COMPENSATIONS), help="identified at rest, or given (with the errors below)"
     ),
     "sensors.tool_mass_error_kg": Field("float", 0.0, help="the given tool mass's error, kg"),
-    "sensors.tool_com_error_m": Field("vec3", (0.0, 0.0, 0.0), help="the given centre of mass's error, m"),
     "actuators.torque_limit_Nm": Field("numbers", None, _all_positive, help="saturation, one or per joint, N m"),
     "actuators.torque_resolution_Nm": Field("float", 0.0, _nonneg, help="quantization step, N m; 0 = none"),
     "actuators.bandwidth_hz": Field("float", 0.0, _nonneg, help="first-order lag of the torque, Hz; 0 = none"),
