@@ -80,7 +80,7 @@ IDENTIFY_SAMPLES = 100
 TORQUE_NOISE_ARM_M = 0.01
 NOISE_SCALE = np.array([1.0, 1.0, 1.0, TORQUE_NOISE_ARM_M, TORQUE_NOISE_ARM_M, TORQUE_NOISE_ARM_M])
 #: the identification's largest condition number of its stacked force matrix (the Panda's and the
-#: UR5's are 24-44 on the built-in tasks, force and torque)
+#: UR5's are 24-55 on the built-in tasks, force and torque)
 MAX_CONDITION = 1e3
 #: "held still": the largest joint acceleration at an identification posture, rad/s^2
 AT_REST_RAD_S2 = 1e-6
