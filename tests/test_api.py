@@ -35,6 +35,15 @@ def test_run_from_python_equals_the_cli(tmp_path: Path) -> None:
         mjforce.run("paper-levant", out=tmp_path / "w", set=sets)
 
 
+def test_numpy_values_set_from_python_are_their_python_values() -> None:
+    """numpy's scalars and arrays (what a script computes a point with) as overrides."""
+    sc = mjforce.load("ur5-sphere-gpi", set={"surface.radius": np.float64(0.15), "seed": np.int64(3),
+                                             "task.end": np.array([0.5, 0.2, 0.1 + np.sqrt(0.0125)]),
+                                             "sensors.force_sensor": np.bool_(True)})  # fmt: skip
+    assert sc["surface.radius"] == 0.15 and sc["seed"] == 3 and sc["sensors.force_sensor"] is True
+    assert list(sc["task.end"]) == [0.5, 0.2, 0.1 + float(np.sqrt(0.0125))]
+
+
 def test_compare_and_sweep_from_python(tmp_path: Path) -> None:
     runs = mjforce.compare(["paper-gpi", "paper-levant"], out=tmp_path / "c", set={"simulation.duration_s": 0.3})
     assert set(runs) == {"paper-gpi", "paper-levant"} and (tmp_path / "c" / "comparison.md").is_file()

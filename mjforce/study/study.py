@@ -127,7 +127,9 @@ def resolve(name_or_path: str) -> Path:
 
 
 def _literal(v: Any) -> str:
-    """A value as a TOML literal, for an override."""
+    """A value as a TOML literal, for an override (numpy's scalars and arrays as Python's)."""
+    if isinstance(v, np.generic | np.ndarray):
+        v = v.tolist()
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
@@ -137,7 +139,7 @@ def _literal(v: Any) -> str:
     if isinstance(v, dict):  # an inline table: a plugin's whole params, say
         return "{" + ", ".join(f"{_literal(str(k))} = {_literal(x)}" for k, x in v.items()) + "}"
     if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+        return repr(float(v)) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
     return repr(v)
 
 
