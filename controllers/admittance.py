@@ -91,11 +91,10 @@ class Admittance(TaskSpaceController):
             raise ValueError(
                 f"outer_period_s must be a whole number of control periods ({dt} s), got {c.outer_period_s}"
             )
-        Kp, Kv = per_joint("Kp", c.Kp, n), per_joint("Kv", c.Kv, n)
-        if c.damping_limit > 0:  # else the gains exactly as given
-            scale = damping_scale(Kv, self.context, c.damping_limit)
-            Kp, Kv = Kp * scale, Kv * scale
-        return np.concatenate([[dt, c.M_a, c.D_a, c.K_a, every, float(c.feedforward)], Kp, Kv])
+        Kv = per_joint("Kv", c.Kv, n)
+        scale = damping_scale(Kv, self.context, c.damping_limit)  # ones with the limit off: the gains as given
+        return np.concatenate([[dt, c.M_a, c.D_a, c.K_a, every, float(c.feedforward)], per_joint("Kp", c.Kp, n) * scale,
+                               Kv * scale])  # fmt: skip
 
     def state_size(self) -> int:
         """[s_a (m), s_a' (m/s), steps so far, s (m), s' (m/s) held]"""

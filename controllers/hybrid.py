@@ -116,9 +116,8 @@ class HybridController(Controller):
         self.Kp = per_joint("Kp", config.Kp, n)
         self.Kv = per_joint("Kv", config.Kv, n)
         self.Ki = per_joint("Ki", config.Ki, n)
-        if config.damping_limit > 0:  # else the gains exactly as given
-            scale = damping_scale(self.Kv, context, config.damping_limit)
-            self.Kp, self.Kv, self.Ki = self.Kp * scale, self.Kv * scale, self.Ki * scale
+        scale = damping_scale(self.Kv, context, config.damping_limit)  # ones with the limit off: the gains as given
+        self.Kp, self.Kv, self.Ki = self.Kp * scale, self.Kv * scale, self.Ki * scale
         self._eye = np.eye(n)
         self.reset()
 

@@ -50,9 +50,8 @@ def test_the_panda_has_seven_hinges_its_fingers_locked_and_both_engines_agree() 
     assert a.worst() <= 1e-12, a  # the issue's bound for validate-model on the Panda's scene
 
 
-def _spare_drift(dyn, q: np.ndarray, posture: np.ndarray, R: np.ndarray) -> float:
+def _spare_drift(dyn, q: np.ndarray, posture: np.ndarray) -> float:
     """|(I - J^+ J)(q_p - q)|, J the pose's 6 x 7 Jacobian: what the posture task leaves."""
-    del R
     J = dyn.tip_jacobian6(q)
     toward = posture - q
     return float(np.max(np.abs(toward - J.T @ np.linalg.solve(J @ J.T, J @ toward))))
@@ -68,7 +67,7 @@ def test_the_spare_joint_keeps_the_posture_wherever_the_path_starts() -> None:
     assert a.residual < 1e-10 and b.residual < 1e-10
     assert np.max(np.abs(a.q_samples - b.q_samples)) < 1e-7
     for k in range(0, len(a.q_samples), 40):
-        assert _spare_drift(dyn, a.q_samples[k], POSTURE, np.eye(3)) < 1e-8
+        assert _spare_drift(dyn, a.q_samples[k], POSTURE) < 1e-8
     # without the posture the spare joint stays where the guess put it: another joint path
     free = PathIK(dyn, SPHERE, curve, POSTURE + np.array([0.2, 0.0, -0.2, 0.0, 0.1, 0.0, 0.0]))
     assert np.max(np.abs(free.q_samples - a.q_samples)) > 1e-2
@@ -76,7 +75,7 @@ def test_the_spare_joint_keeps_the_posture_wherever_the_path_starts() -> None:
     x = curve.point(0.5 * curve.length)
     _, v, _ = curve.kinematics(np.array(0.5 * curve.length), np.array(1.0), np.array(0.0))
     q, err = solve_pose(dyn, x, frame_along(SPHERE.normal(x), v), POSTURE, posture=POSTURE)
-    assert err < 1e-10 and _spare_drift(dyn, q, POSTURE, np.eye(3)) < 1e-8
+    assert err < 1e-10 and _spare_drift(dyn, q, POSTURE) < 1e-8
 
 
 def posture_error_rad(sim_result, dyn) -> float:

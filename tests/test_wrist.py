@@ -96,11 +96,6 @@ def test_a_given_tool_s_mass_error_shows_as_it_turns_from_the_tare() -> None:
         assert f == pytest.approx(0.1 * (g_s[2] - g0[2]), abs=1e-9)  # no contact: f is the error
 
 
-def _static_part(w: Wrist) -> np.ndarray:
-    """A fresh compiled part at dt = 1 ms."""
-    return w.params(1e-3)
-
-
 def test_the_bias_random_walk_grows_as_sigma_sqrt_t_and_the_warm_up_as_its_exponential() -> None:
     """The measured force of a massless, untouched tool is the bias drift alone: over 2000
     independent walks its variance after k steps is sigma^2 k dt (within 10 %), and the warm-up
@@ -111,14 +106,14 @@ def test_the_bias_random_walk_grows_as_sigma_sqrt_t_and_the_warm_up_as_its_expon
     eye, zero = np.eye(3).ravel(), np.zeros(6)
     finals = np.empty(walks)
     for n in range(walks):
-        part = _static_part(w)
+        part = w.params(1e-3)
         draws = np.column_stack([rng.standard_normal((steps + 1, 3)), np.zeros((steps + 1, 3))])
         for k in range(steps + 1):
             f = compensated(part, zero, eye, draws[k], k)
         finals[n] = f
     assert np.var(finals) == pytest.approx(sigma**2 * steps * dt, rel=0.1)
     warm = Wrist(thermal_drift_N=0.3, thermal_time_s=2.0, estimate=NO_TOOL)
-    part = _static_part(warm)
+    part = warm.params(1e-3)
     for k in (0, 10, 1000, 5000):
         assert compensated(part, zero, eye, np.zeros(6), k) == pytest.approx(
             0.3 * (1 - np.exp(-k * dt / 2.0)), abs=1e-15
