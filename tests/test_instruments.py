@@ -34,7 +34,7 @@ def _measure_sequence(sensors: Sensors, q: np.ndarray, f: np.ndarray, dt: float 
     for i in range(k):
         lay.view(bus, S.Q)[:] = q[i]
         bus[lay.offsets[S.F]] = f[i]
-        measure(bus, lay.offsets, params, state, noise, i, bus[lay.offsets[S.F]])
+        measure(bus, lay.offsets, params, state, noise, i, lay.view(bus, S.Q), bus[lay.offsets[S.F]])
         out_q[i], out_f[i] = lay.view(bus, S.Q_MEAS), bus[lay.offsets[S.F_MEAS]]
     return out_q, out_f
 

@@ -67,7 +67,8 @@ N_TABLE = N_PARTS + 19
     WHOLE_TASK,
     HOOKS,
     FORCE_VECTOR,
-) = range(13)
+    ENCODER,
+) = range(14)
 #: SETTINGS[HOOKS]'s bits: what ``friction`` has to do before each physics step (0: nothing)
 HOOK_FRICTION, HOOK_PROXY, HOOK_IMPACT = 1, 2, 4
 #: the contact sensor's width in MuJoCo's data (``mjforce.world.model.CONTACT_SENSOR_DATA``)
@@ -114,7 +115,8 @@ def sense(arena: np.ndarray, A: np.ndarray, L: np.ndarray, mj: np.ndarray, noise
     if A[MJ_FT] >= 0:
         f_in = compensated(piece(arena, A, WRIST), mj[A[MJ_FT] : A[MJ_FT] + 6], mj[A[MJ_FT_R] : A[MJ_FT_R] + 9],
                            noise[i, n + 1 : n + 7], k)  # fmt: skip
-    measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i, f_in)
+    enc = A[MJ_QPOS] + int(s[ENCODER])  # the encoders: on the links, or on elastic joints' motors
+    measure(bus, L, piece(arena, A, SENSORS), piece(arena, A, SENSOR_STATE), noise, i, mj[enc : enc + n], f_in)
     if extras is not None:
         force_vector(arena, A, L, mj, contact)
 
@@ -502,7 +504,9 @@ def run_arena(
     read from the contact list, the settings, the kernels' parameters and states (empty on
     the Python path), the assumed surface, the observer's parameters and state (empty
     without one), and the joint friction law's parameters and state."""
-    settings = np.zeros(13)
+    settings = np.zeros(14)
+    # where the encoders read in MuJoCo's qpos: the links (0), or an elastic joint's motors (n on)
+    settings[ENCODER] = float(n) if cfg.elastic is not None and cfg.elastic.motor_encoders else 0.0
     hooks = (HOOK_FRICTION * cfg.joint_friction.applied + HOOK_PROXY * bool(cfg.proxy)
              + HOOK_IMPACT * bool(cfg.phases))  # fmt: skip
     settings[[WHOLE_TASK, HOOKS, FORCE_VECTOR]] = (float(bool(cfg.phases)), float(hooks),

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from mjforce.instruments.actuators import Actuators
 from mjforce.instruments.sensors import Sensors
 from mjforce.instruments.wrist import Wrist
+from mjforce.world.elastic import ElasticJoints
 from mjforce.world.joint_friction import JointFriction
 
 #: how the estimator and controller run: "auto" (the fast path when both have a kernel), or one
@@ -58,6 +59,7 @@ class SimConfig:
             empty: none).
         wrist: the wrist force/torque sensor, its tool's parameters identified (None: the
             contact reading; ``mjforce.instruments.wrist``).
+        elastic: the truth's flexible joints (None: rigid; ``mjforce.world.elastic``).
     """
 
     physics_dt_s: float = 1e-4
@@ -84,6 +86,7 @@ class SimConfig:
     normal_start: tuple[float, ...] = ()
     force_dynamics: tuple[float, ...] = ()
     wrist: Wrist | None = None
+    elastic: ElasticJoints | None = None
 
     @property
     def substeps(self) -> int:

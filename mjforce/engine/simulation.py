@@ -58,7 +58,7 @@ from mjforce.engine.metrics import finish
 from mjforce.engine.stages import FUSED, WHOLE, Stages
 from mjforce.plugins.controller import Controller
 from mjforce.plugins.estimator import Estimator
-from mjforce.world import freeform
+from mjforce.world import elastic, freeform
 from mjforce.world.model import Robot
 from mjforce.world.surface import Surface
 from mjforce.world.task import Task
@@ -179,7 +179,7 @@ class Simulation:
             raise ValueError("simulation.loop = 'fast', but a plugin has no compiled kernel")
         fast = kernels[0] is not None
         mujoco.mj_resetData(m, d)
-        d.qpos[:] = self.q0
+        elastic.set_rest(m, d, self.q0)  # an elastic joint's spring already holds its link
         if cfg.proxy:  # a freeform surface's proxy under the tip from the start (the loop moves it after)
             freeform.place(m, d, self.surface, self.robot.tip_site, self.robot.tip_radius)
         for plugin in (self.estimator, self.controller, self.observer):

@@ -98,9 +98,17 @@ def quantize(x: float, step: float) -> float:
 
 @jit
 def measure(
-    bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray, noise: np.ndarray, i: int, f_in: float
+    bus: np.ndarray,
+    L: np.ndarray,
+    params: np.ndarray,
+    state: np.ndarray,
+    noise: np.ndarray,
+    i: int,
+    q_in: np.ndarray,
+    f_in: float,
 ) -> None:
-    """Q (the truth, already in the bus) and the force the sensor sees f_in (the truth's F, or a
+    """The angles the encoders see q_in (the truth's Q, or an elastic joint's motor angles:
+    ``mjforce.world.elastic``) and the force the sensor sees f_in (the truth's F, or a
     wrist sensor's compensated reading: ``mjforce.instruments.wrist``) -> Q_MEAS and F_MEAS,
     through the models above. noise[i] = [u_1..u_n, u_f, ...]: uniform in [-1, 1], or standard normal."""
     n = L[S.N_JOINTS]
@@ -111,10 +119,9 @@ def measure(
     ring_q = state[2 : 2 + (dq + 1) * n].reshape(dq + 1, n)
     ring_f = state[2 + (dq + 1) * n : 3 + (dq + 1) * n + df]
     k = int(state[0])  # steps measured so far
-    q = part(bus, L, S.Q, n)
     slot = k % (dq + 1)
     for j in range(n):
-        v = q[j]
+        v = q_in[j]
         if grid[j] > 0.0:
             v = quantize(v, grid[j])
         if b_q != 0.0:

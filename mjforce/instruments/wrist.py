@@ -70,6 +70,7 @@ import mujoco
 import numpy as np
 
 from mjforce.compiled.kernel import jit
+from mjforce.world.elastic import set_rest
 
 KINDS = ("contact", "wrist")
 COMPENSATIONS = ("identified", "given")
@@ -229,9 +230,9 @@ class Wrist:
         saved = mj.opt.disableflags
         mj.opt.disableflags = saved | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         try:
-            d.qpos[:] = q
+            set_rest(mj, d, q)  # an elastic joint's spring holding its link (mjforce.world.elastic)
             mujoco.mj_forward(mj, d)
-            d.ctrl[:] = d.qfrc_bias  # at rest, qfrc_bias is gravity: the arm held still
+            d.ctrl[:] = d.qfrc_bias[: len(q)]  # at rest, qfrc_bias is gravity: the arm held still
             mujoco.mj_forward(mj, d)
         finally:
             mj.opt.disableflags = saved

@@ -289,7 +289,8 @@ def _categories(rows: list[dict], a: str, metrics: tuple[str, ...], out: Path, v
     return paths
 
 
-_OVERLAY_STYLES = ({"ls": "-", "lw": 2.0}, {"ls": "--", "lw": 1.5}, {"ls": ":", "lw": 1.5})
+_OVERLAY_STYLES = ({"ls": "-", "lw": 2.0}, {"ls": "--", "lw": 1.5}, {"ls": ":", "lw": 1.5}, {"ls": "-.", "lw": 1.5},
+                   {"ls": (0, (5, 1)), "lw": 1.0}, {"ls": (0, (1, 3)), "lw": 1.0})  # fmt: skip
 
 
 def _index(values: list, v: float) -> float:

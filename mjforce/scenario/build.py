@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,7 @@ from mjforce.scenario.scenario import FREEFORM_KEYS, Scenario, plugin_config, pl
 from mjforce.scenario.schema import SCHEMA
 from mjforce.world import contact, freeform, joint_friction, model_error, surface_error
 from mjforce.world.contact import ContactModel
+from mjforce.world.elastic import ElasticJoints, add_motors
 from mjforce.world.ik import PathIK
 from mjforce.world.model import MODELS_DIR, Robot, load_mjcf, set_joint
 from mjforce.world.surface import Arc, Circle, Curve, Cylinder, Plane, Sphere, Surface, Surface3
@@ -147,7 +149,9 @@ def _urdf_scene(sc: Scenario) -> Robot:
     wrist = wrist_of(sc)
     try:
         return compose(name, tool, surface, sc["model.joint_damping"], sc["model.joint_coulomb"],
-                       sc["surface.friction"], wrist)  # fmt: skip
+                       sc["surface.friction"], wrist, _motors(sc))  # fmt: skip
+    except _Said:
+        raise
     except InputError as e:  # "<key>: <problem>" for the scenario's keys, else the robot file's problem
         msg = str(e)
         keys = (
@@ -238,7 +242,7 @@ def load_model(sc: Scenario) -> Robot:
             pair.condim = 3 if mu > 0 else 1
 
     try:
-        return load_mjcf(path, edit=edit, surface=wave)
+        return load_mjcf(path, edit=edit, surface=wave, motors=_motors(sc))
     except _Said:
         raise
     except InputError as e:
@@ -331,6 +335,74 @@ def _per_joint(sc: Scenario, key: str, n: int, default: float) -> tuple[float, .
     if len(v) not in (1, n):
         raise InputError(f"{sc.where(key)}: {key}: {len(v)} values for {n} joints (give one, or one per joint)")
     return tuple(v) * (n if len(v) == 1 else 1)
+
+
+#: the elastic joints' keys other than the stiffness, which they need
+ELASTIC_KEYS = ("actuators.joint_damping_Nms_per_rad", "actuators.rotor_inertia_kg_m2", "actuators.encoder_side",
+                "actuators.joint_damping_ratio")  # fmt: skip
+
+
+def elastic_of(sc: Scenario, n: int) -> ElasticJoints | None:
+    """The scenario's flexible joints (mjforce.world.elastic), checked; None for rigid ones."""
+    stiff = "actuators.joint_stiffness_Nm_per_rad"
+    if sc[stiff] is None:
+        for key in ELASTIC_KEYS:
+            if sc[key] != SCHEMA[key].default:
+                raise _Said(f"{sc.where(key)}: {key}: only for elastic joints ({stiff})")
+        return None
+    inertia = "actuators.rotor_inertia_kg_m2"
+    if sc[inertia] is None:
+        raise _Said(f"{sc.where(stiff)}: {inertia}: elastic joints need their motors' rotor inertia (link side, "
+                    "kg m^2; one, or one per joint)")  # fmt: skip
+    damping, ratio = "actuators.joint_damping_Nms_per_rad", "actuators.joint_damping_ratio"
+    if sc[damping] is not None and sc[ratio] is not None:
+        raise _Said(f"{sc.where(ratio)}: {ratio}: give the spring's damping once ({damping} or this)")
+    try:
+        K, J = _per_joint(sc, stiff, n, 0.0), _per_joint(sc, inertia, n, 0.0)
+        side = sc["actuators.encoder_side"]
+        if sc[ratio] is not None:  # zeta of the motor's own mode on its spring
+            ej = ElasticJoints.from_ratio(K, _per_joint(sc, ratio, n, 0.0), J, side)
+        else:
+            ej = ElasticJoints(K, _per_joint(sc, damping, n, 0.0), J, side)
+    except InputError as e:
+        raise _Said(str(e)) from None
+    wrong = ej.check()
+    if wrong:
+        key = "actuators." + wrong.split(":", 1)[0]
+        raise _Said(f"{sc.where(key)}: actuators.{wrong}")
+    return ej
+
+
+def _elastic_checked(sc: Scenario, robot: Robot, q0: np.ndarray) -> ElasticJoints | None:
+    """The flexible joints, their springs checked against MuJoCo's step at the start posture q0
+    (each spring's mode with its motor and link alone: mjforce.world.elastic)."""
+    ej = elastic_of(sc, robot.n)
+    if ej is None:
+        return None
+    h = sc["simulation.physics_dt_s"]
+    limit = ej.stiffness_limit_Nm_per_rad(joint_friction.effective_inv_inertia(robot.mj, q0), h)
+    over = [j for j in range(robot.n) if ej.stiffness_Nm_per_rad[j] > limit[j]]
+    if over:
+        key, j = "actuators.joint_stiffness_Nm_per_rad", over[0]
+        raise InputError(f"{sc.where(key)}: {key}: joint {j + 1}'s {ej.stiffness_Nm_per_rad[j]:g} N m/rad is too "
+                         f"stiff to integrate faithfully at simulation.physics_dt_s = {h:g} s (at most "
+                         f"{limit[j]:.3g} N m/rad with its rotor inertia: mjforce.world.elastic); a smaller "
+                         "physics step, or leave it unset for a rigid joint")  # fmt: skip
+    return ej
+
+
+def _motors(sc: Scenario) -> Callable[[mujoco.MjSpec], None] | None:
+    """The truth's edit that makes the joints elastic (mjforce.world.elastic), or None."""
+    if sc["actuators.joint_stiffness_Nm_per_rad"] is None:
+        elastic_of(sc, 0)  # its other keys without it: said as a mistake
+        return None
+
+    def motors(spec: mujoco.MjSpec) -> None:
+        ej = elastic_of(sc, len(spec.joints))
+        assert ej is not None
+        add_motors(spec, ej)
+
+    return motors
 
 
 def wrist_of(sc: Scenario) -> Wrist | None:
@@ -519,7 +591,7 @@ def joint_friction_of(sc: Scenario, robot: Robot, q0: np.ndarray) -> joint_frict
             if "sigmoid" in key and name not in fields:
                 raise InputError(f"{sc.where(key)}: {key}: the sigmoid law needs it for a robot of {n} joints "
                                  "(one value, or one per joint; the Panda's: docs/friction-and-errors.md)")  # fmt: skip
-    coulomb = tuple(float(c) for c in robot.mj.dof_frictionloss)
+    coulomb = tuple(float(c) for c in robot.mj.dof_frictionloss[:n])
     jf = joint_friction.JointFriction(law, coulomb, **fields)
     if not jf.applied:  # Coulomb's law: MuJoCo's own frictionloss, nothing to fill in or check
         return jf
@@ -606,6 +678,7 @@ def build(sc: Scenario) -> Simulation:
     freeform_truth = isinstance(surface, freeform.HeightSurface)
     friction = joint_friction_of(sc, robot, task.reference(0.0).qd if q0 is None else q0)
     joint_friction.apply(robot.mj, friction)
+    elastic = _elastic_checked(sc, robot, task.reference(0.0).qd if q0 is None else q0)
     phase_params: tuple[float, ...] = ()
     if whole:  # the plan's joints and tip where the slide begins, held from contact until then
         at_slide = task.reference(task.t_slide)
@@ -635,6 +708,7 @@ def build(sc: Scenario) -> Simulation:
         normal_speed_m_s=sc["controller.normal_speed_m_s"],
         normal_start=tuple(plan_surface.normal(task.reference(0.0).xd if not whole else task.arc.point(0.0))),
         force_dynamics=tuple(force_dynamics.params(getattr(task, "force", None), task.t_slide if whole else 0.0)),
+        elastic=elastic,
     )
     if robot.ft_sensor >= 0:  # the tool identified at rest where the run starts (or given and tared)
         start = task.reference(0.0).qd if q0 is None else q0

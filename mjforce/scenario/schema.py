@@ -14,6 +14,7 @@ from mjforce.instruments.sensors import NOISES
 from mjforce.instruments.wrist import COMPENSATIONS
 from mjforce.instruments.wrist import KINDS as WRIST_KINDS
 from mjforce.world.contact import CONES, DEFAULT_IMPRATIO, MAX_FRICTION
+from mjforce.world.elastic import ENCODER_SIDES
 from mjforce.world.joint_friction import LAWS as JOINT_FRICTION_LAWS
 
 
@@ -313,6 +314,21 @@ SCHEMA: dict[str, Field] = {
     "actuators.delay_steps": Field("int", 0, _nonneg, help="control periods between computing and applying"),
     "actuators.known_delay_steps": Field(
         "int", 0, _nonneg, help="the delay the estimators are told of (the torque commanded this many periods back)"
+    ),
+    "actuators.joint_stiffness_Nm_per_rad": Field(
+        "numbers", None, _all_positive, help="each joint's spring between motor and link, N m/rad; unset = rigid"
+    ),
+    "actuators.joint_damping_Nms_per_rad": Field(
+        "numbers", None, _all_nonneg, help="that spring's damping, N m s/rad; unset = none, or from the ratio"
+    ),
+    "actuators.joint_damping_ratio": Field(
+        "numbers", None, _all_nonneg, help="or that damping as a ratio of the motor's mode, D = 2 zeta sqrt(K J)"
+    ),
+    "actuators.rotor_inertia_kg_m2": Field(
+        "numbers", None, _all_positive, help="each motor's rotor inertia through its gear (link side), kg m^2"
+    ),
+    "actuators.encoder_side": Field(
+        "str", "motor", _one_of(*ENCODER_SIDES), help="where the encoders read an elastic joint: link or motor"
     ),
     "estimator.name": Field("str", None, required=True, help="an installed estimator"),
     "estimator.params": Field("table", {}, help="the estimator's Config fields"),

@@ -84,7 +84,7 @@ def posture(sim: Simulation, q: np.ndarray | None = None) -> Posture:
     a = Jpinv @ n  # rad/m
     A_nn = float(n @ J @ np.linalg.solve(H, J.T) @ n)
     start_A, _ = plan_inv_masses(sim.robot, sim.surface, sim.task)
-    damping = np.asarray(sim.robot.mj.dof_damping, dtype=float)
+    damping = np.asarray(sim.robot.mj.dof_damping[: sim.robot.n], dtype=float)
     c, gains = sim.controller.config, {}
     if law == "hybrid":
         Jphi = J.T @ n

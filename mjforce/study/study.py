@@ -53,6 +53,7 @@ THEORY_AXES = {
     "stiffness": "surface.stiffness_N_per_m",
     "normal-lag": "surface.amplitude_m",
     "force-loop": "surface.stiffness_N_per_m",
+    "elastic-joint": "actuators.joint_stiffness_Nm_per_rad",
 }
 THEORIES = tuple(THEORY_AXES)
 _COMBINE = {"mode": "grid", "seeds": 1, "samples": 0, "sample_seed": 0}

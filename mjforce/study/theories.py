@@ -20,6 +20,10 @@ extra metrics to plot, and predicted-against-measured pairs for a scatter figure
 - ``force-loop`` (mjforce.study.force_loop): each force law's loop along the normal as a linear
   sampled model (the tip's mass on the surface's spring and damper, the law's gains, the control
   period's hold): its -3 dB bandwidth against the chirp's measured one, and where it is unstable.
+- ``elastic-joint`` (mjforce.study.elastic_loop): the hybrid law's joint loop on elastic joints,
+  linearised about the plan's postures and sampled at the control period: the joint stiffnesses
+  at which it turns unstable, with an ideal velocity and with a backward difference, against
+  the points that failed.
 - ``normal-lag`` (mjforce.engine.normals): on a freeform surface the true normal turns at the rate
   kappa v (the profile's curvature times the tip's speed along the plan); a normal estimate that
   follows it through a first-order filter of bandwidth w_c lags it by kappa v / w_c rad. Its RMS
@@ -333,7 +337,7 @@ def _friction_tilt_deg(sim: Simulation) -> float:
     ref = task.table(np.arange(task.t_slide, task.t_retract, 0.005))
     out = []
     for q, qd, x, f in zip(ref.qd, ref.qd_dot, ref.xd, ref.force_N, strict=True):
-        tau = np.asarray(m.dof_frictionloss) * np.sign(qd)  # the viscous part is in the model (D)
+        tau = np.asarray(m.dof_frictionloss[: len(qd)]) * np.sign(qd)  # the viscous part is in the model (D)
         J = sim.robot.dynamics.tip_jacobian(q)[: sim.dim]
         force = np.linalg.lstsq(J.T, tau, rcond=None)[0]
         n = sim.surface.normal(sim.surface.closest_point(x))
@@ -441,6 +445,13 @@ def force_loop(study: Study, rows: list[dict]) -> Theory:
     return Theory(table, only, ("force_bandwidth_Hz",), [scatter] if pairs else [], overlays=per)
 
 
+def elastic_joint(study: Study, rows: list[dict]) -> Theory:
+    from mjforce.study.elastic_loop import study_theory
+
+    table, overlays = study_theory(study, rows)
+    return Theory(table, overlays=overlays)
+
+
 def gpi_stability(study: Study, rows: list[dict]) -> Theory:
     from mjforce.study.stability import study_theory
 
@@ -456,6 +467,7 @@ THEORIES = {
     "stiffness": stiffness,
     "normal-lag": normal_lag,
     "force-loop": force_loop,
+    "elastic-joint": elastic_joint,
 }
 
 

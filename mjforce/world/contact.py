@@ -198,7 +198,7 @@ def normal_inv_mass(
     """A_nn = J_n H^-1 J_n^T at posture q, 1/kg: the tip's inverse effective mass along ``normal``
     (``d``: MuJoCo data to compute in, made if not given: making it is most of the cost)."""
     d = mujoco.MjData(mj) if d is None else d
-    d.qpos[:] = q
+    d.qpos[: len(q)] = q  # the links (an elastic joint's motor, after them, is apart: mjforce.world.elastic)
     mujoco.mj_forward(mj, d)
     H = np.zeros((mj.nv, mj.nv))
     mujoco.mj_fullM(mj, d, H)  # MuJoCo 4's signature, as mjforce.world.validate uses it

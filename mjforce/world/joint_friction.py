@@ -153,11 +153,12 @@ class JointFriction:
 def effective_inv_inertia(mj: mujoco.MjModel, q: np.ndarray) -> np.ndarray:
     """(H^-1)_jj at posture q, 1/(kg m^2): each joint's inverse inertia with the others free."""
     d = mujoco.MjData(mj)
-    d.qpos[:] = q
+    n = len(q)
+    d.qpos[:n] = q  # the links (an elastic joint's motor, after them, is apart: mjforce.world.elastic)
     mujoco.mj_forward(mj, d)
     H = np.zeros((mj.nv, mj.nv))
     mujoco.mj_fullM(mj, d, H)
-    return np.diag(np.linalg.inv(H)).copy()
+    return np.diag(np.linalg.inv(H))[:n].copy()
 
 
 def with_defaults(jf: JointFriction, inv_inertia: np.ndarray) -> JointFriction:
@@ -220,7 +221,7 @@ def check(jf: JointFriction, inv_inertia: np.ndarray, physics_dt_s: float) -> st
 
 def apply(mj: mujoco.MjModel, jf: JointFriction) -> None:
     """MuJoCo's frictionloss for the law (the plugins' Pinocchio model keeps Coulomb + viscous)."""
-    mj.dof_frictionloss[:] = jf.frictionloss()
+    mj.dof_frictionloss[: len(jf.coulomb_Nm)] = jf.frictionloss()  # the links'; an elastic joint's motor has none
 
 
 @jit

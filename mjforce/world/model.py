@@ -176,6 +176,7 @@ def load_mjcf(
     tip_geom: str = "tip",
     edit: Callable[[mujoco.MjSpec], None] | None = None,
     surface: Surface | None = None,
+    motors: Callable[[mujoco.MjSpec], None] | None = None,
 ) -> Robot:
     """Load an MJCF robot (and surface) into MuJoCo and Pinocchio.
 
@@ -188,6 +189,8 @@ def load_mjcf(
         edit: called on the MjSpec before it is compiled (scenario overrides).
         surface: the surface, if not the model's circle: a freeform one whose geom ``edit``
             made its proxy (``mjforce.world.freeform``).
+        motors: called on the MjSpec after Pinocchio's model was taken from it, before MuJoCo's
+            is compiled again: elastic joints in the truth alone (``mjforce.world.elastic``).
 
     Raises:
         InputError: the file is missing or unreadable, or lacks the tip site or the surface.
@@ -214,14 +217,17 @@ def load_mjcf(
     _check_hinges(mj, path)
     pm = _pinocchio_from_mjcf_text(spec.to_xml(), path.parent)
     pm.gravity.linear = np.array(mj.opt.gravity)  # Pinocchio ignores <option gravity>
+    if motors is not None:
+        motors(spec)
+        mj = spec.compile()
     robot = Robot(
         mj=mj,
         dynamics=Dynamics(pm, tip_site),
         tip_site=mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, tip_site),
         source=path,
     )
-    if pm.nv != mj.nv:
-        raise InputError(f"{path}: Pinocchio sees {pm.nv} joints, MuJoCo {mj.nv}")
+    if pm.nv != mj.nu:
+        raise InputError(f"{path}: Pinocchio sees {pm.nv} joints, MuJoCo {mj.nu} motors")
     robot.tip_geom = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_GEOM, tip_geom)
     if robot.tip_geom >= 0:
         robot.tip_radius = float(mj.geom_size[robot.tip_geom, 0])

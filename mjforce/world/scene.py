@@ -24,7 +24,7 @@ tip Jacobian of the two engines within 1e-9.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,11 +116,13 @@ def compose(
     joint_coulomb: Sequence[float] | None = None,
     friction: float = 0.0,
     wrist: Wrist | None = None,
+    motors: Callable[[mujoco.MjSpec], None] | None = None,
 ) -> Robot:
     """The robot (``robot_path``) with the tool and the surface, in both engines; with a wrist
     sensor, the tool a body of its own on the tool link, carrying the tip, its mass in both
     engines, and MuJoCo's force and torque sensors at the link's origin
-    (``mjforce.instruments.wrist``)."""
+    (``mjforce.instruments.wrist``). ``motors``, if given, edits MuJoCo's spec last (elastic joints
+    in the truth alone: ``mjforce.world.elastic``)."""
     path = robot_path(robot)
     spec, pm = _load(path)
     link = spec.body(tool.link)
@@ -165,13 +167,15 @@ def compose(
         spec.add_actuator(name=f"tau_{j.name}", target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
     spec.worldbody.add_light(pos=[0, 0, 2.5], dir=[0, 0, -1])
     _add_contact_sensor(spec, "surface", "tip")
+    if motors is not None:
+        motors(spec)
     try:
         mj = spec.compile()
     except Exception as e:
         raise InputError(f"{path}: MuJoCo cannot compile the scene: {str(e).splitlines()[0]}") from None
     _check_hinges(mj, path)
-    if pm.nv != mj.nv:
-        raise InputError(f"{path}: Pinocchio sees {pm.nv} joints, MuJoCo {mj.nv}")
+    if pm.nv != n:
+        raise InputError(f"{path}: Pinocchio sees {pm.nv} joints, MuJoCo {n}")
     pm.gravity.linear = np.array(mj.opt.gravity)
     if not pm.existFrame(tool.link):
         raise InputError(f"robot.tool_link: Pinocchio's model of {path} has no frame {tool.link!r}")
