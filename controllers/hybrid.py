@@ -34,6 +34,19 @@ makes contact from free space (``task.approach_m``) holds the arm's weight by a 
 error until contact and hands it to the force loop at the switch, a force error that takes
 that pole's time to go. With the feed-forward no weight is handed over.
 
+Deflection compensation (an option, not the paper's; off by default; it asks for the elastic
+model): with elastic joints read on the motor side (mjforce.world.elastic) the encoders give the
+motor angles theta, and the links sit K^-1 tau_s away from them, tau_s the springs' torque; a law
+that holds theta on the plan leaves the links off it by the springs' static deflection. With
+``deflection_compensation`` the law's position error is the links' estimate's,
+
+    e1 = theta - K^-1 (g^(theta) - J^_phi^T lambda_d) - qd
+
+the springs' static torque under the model's gravity and the desired contact force (eq. 29's own
+-J^_phi^T lambda_d: the usual static compensation of elastic joints, De Luca, Siciliano and
+Zollo 2005, with the contact's part added; g^ at theta for q, a second-order difference), K
+the springs' stiffness: the law's only use of the elastic model.
+
 Damping limit (an option, not the paper's; off by default): ``damping_limit`` = kappa > 0 scales
 down Kp, Kv and Ki together on each joint too light for Kv at the control rate (Kv_j T / I_j >
 kappa; controllers/joint_gains.py).
@@ -80,6 +93,8 @@ class HybridConfig:
         gravity_feedforward: add the model's gravity torque g^(q) (module docstring).
         damping_limit: kappa, the largest Kv_j T / I_j a joint keeps (dimensionless; 0 = the gains
             as given; module docstring).
+        deflection_compensation: elastic joints with motor-side encoders: the position error of
+            the links' estimate theta - K^-1 g^(theta) (module docstring).
     """
 
     Kp: float | tuple[float, ...] = 1000.0
@@ -90,6 +105,7 @@ class HybridConfig:
     friction_speed_m_s: float = 1e-3
     gravity_feedforward: bool = False
     damping_limit: float = 0.0
+    deflection_compensation: bool = False
 
     def __post_init__(self) -> None:
         for name in ("Kp", "Kv", "Ki"):
@@ -98,8 +114,9 @@ class HybridConfig:
         if isinstance(self.mu_hat, bool) or not isinstance(self.mu_hat, int | float) or not 0 <= self.mu_hat < 10:
             raise ValueError(f"mu_hat must be >= 0 and < 10, got {self.mu_hat!r}")
         positive_number("friction_speed_m_s", self.friction_speed_m_s)
-        if not isinstance(self.gravity_feedforward, bool):
-            raise ValueError(f"gravity_feedforward must be true or false, got {self.gravity_feedforward!r}")
+        for name in ("gravity_feedforward", "deflection_compensation"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         check_damping_limit(self.damping_limit)
 
 
@@ -118,6 +135,15 @@ class HybridController(Controller):
         self.Ki = per_joint("Ki", config.Ki, n)
         scale = damping_scale(self.Kv, context, config.damping_limit)  # ones with the limit off: the gains as given
         self.Kp, self.Kv, self.Ki = self.Kp * scale, self.Kv * scale, self.Ki * scale
+        # K^-1 per joint for the deflection compensation (zeros without it)
+        self.compliance = np.zeros(n)
+        if config.deflection_compensation:
+            if len(context.motor_stiffness_Nm_per_rad) != n:
+                raise ValueError(
+                    "deflection_compensation needs elastic joints read on the motor side "
+                    "(actuators.joint_stiffness_Nm_per_rad, actuators.encoder_side = 'motor')"
+                )
+            self.compliance = 1.0 / np.asarray(context.motor_stiffness_Nm_per_rad, dtype=float)
         self._eye = np.eye(n)
         self.reset()
 
@@ -139,10 +165,12 @@ class HybridController(Controller):
         if u.force_N is None or u.normal is None:
             raise ValueError("the hybrid controller needs a contact force and a surface normal")
         dt, ref = self.context.dt, u.ref
+        Jphi, Jphi_pinv = self.constraint_row(u.q, u.normal)
         e1 = u.q - ref.qd
+        if self.config.deflection_compensation:  # the links' estimate's error (module docstring)
+            e1 = u.q - self.compliance * (self.context.dynamics.gravity(u.q) - Jphi * ref.force_N) - ref.qd
         self.int_e1 += e1 * dt
         self.delta_F += (u.force_N - ref.force_N) * dt  # eqs. (33)-(34)
-        Jphi, Jphi_pinv = self.constraint_row(u.q, u.normal)
         integral = self.Ki * self.int_e1
         projected = integral - Jphi_pinv * dot(Jphi, integral)  # Q^ v = v - J^+ (J_phi v), eq. (32)
         tau = (
@@ -164,13 +192,14 @@ class HybridController(Controller):
         return tau
 
     def kernel(self) -> Kernel:
-        """params: [dt, kFi, mu_hat, v_eps, Kp (n), Kv (n), Ki (n), gravity feed-forward]; state:
-        [delta_F, int_e1 (n), scratch for v_d (d)]."""
-        c = self.config
+        """params: [dt, kFi, mu_hat, v_eps, Kp (n), Kv (n), Ki (n), gravity feed-forward, deflection
+        compensation, K^-1 (n)]; state: [delta_F, int_e1 (n), scratch for v_d (d), e1 (n)]."""
+        c, n = self.config, self.context.n
         params = np.concatenate([[self.context.dt, c.kFi, c.mu_hat, c.friction_speed_m_s], self.Kp, self.Kv, self.Ki,
-                                 [float(c.gravity_feedforward)]])  # fmt: skip
-        terms = frozenset({"J", "g"}) if c.gravity_feedforward else frozenset({"J"})
-        return Kernel(_hybrid_step, params, np.zeros(1 + self.context.n + self.context.task_dim), terms)
+                                 [float(c.gravity_feedforward), float(c.deflection_compensation)],
+                                 self.compliance])  # fmt: skip
+        terms = frozenset({"J", "g"}) if c.gravity_feedforward or c.deflection_compensation else frozenset({"J"})
+        return Kernel(_hybrid_step, params, np.zeros(1 + n + self.context.task_dim + n), terms)
 
 
 @jit
@@ -179,7 +208,7 @@ def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
     n, d = L[S.N_JOINTS], L[S.DIM]
     dt, kFi, mu_hat, v_eps = params[0], params[1], params[2], params[3]
     Kp, Kv, Ki = params[4 : 4 + n], params[4 + n : 4 + 2 * n], params[4 + 2 * n : 4 + 3 * n]
-    int_e1 = state[1 : 1 + n]
+    int_e1, e1 = state[1 : 1 + n], state[1 + n + d : 1 + 2 * n + d]
     q, qdot, tau = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n), part(bus, L, S.TAU, n)
     qd, qd_dot = part(bus, L, S.QD, n), part(bus, L, S.QD_DOT, n)
     normal, Jx = part(bus, L, S.NORMAL_USED, d), part(bus, L, S.J, d * n).reshape(d, n)
@@ -193,17 +222,22 @@ def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
             acc += normal[a] * Jx[a, j]
         tau[j] = acc
         norm2 += acc * acc
+    if params[5 + 3 * n] != 0.0:  # the deflection compensation: theta - K^-1 (g^ - J^_phi^T f_d)
+        g, compliance = part(bus, L, S.G, n), params[6 + 3 * n : 6 + 4 * n]
+        for j in range(n):
+            e1[j] = q[j] - compliance[j] * (g[j] - tau[j] * f_d) - qd[j]
+    else:
+        for j in range(n):
+            e1[j] = q[j] - qd[j]
     along = 0.0  # J^_phi (Ki int e1), for Q^ = I - J^_phi^+ J^_phi (eq. 32)
     for j in range(n):
-        int_e1[j] += (q[j] - qd[j]) * dt
+        int_e1[j] += e1[j] * dt
         along += tau[j] * (Ki[j] * int_e1[j])
     for j in range(n):
         Jphi = tau[j]
         pinv = Jphi / norm2
         projected = Ki[j] * int_e1[j] - pinv * along
-        tau[j] = (
-            -Kp[j] * (q[j] - qd[j]) - Kv[j] * (qdot[j] - qd_dot[j]) - projected - Jphi * f_d + pinv * (kFi * state[0])
-        )
+        tau[j] = -Kp[j] * e1[j] - Kv[j] * (qdot[j] - qd_dot[j]) - projected - Jphi * f_d + pinv * (kFi * state[0])
     if mu_hat > 0.0:  # the friction feed-forward: tau += J^T v_d mu_hat f_d / max(|v_d|, v_eps)
         v_d = state[1 + n : 1 + n + d]
         speed2 = 0.0

@@ -228,3 +228,24 @@ def test_the_gpi_observer_s_linear_loop_predicts_the_gpi_scheme_s_failure_on_sof
         result = sim.run()
         assert (r <= 1.0 + elastic_loop.MARGINAL) == stable
         assert (result.status == "ok" and result.metrics["contact_lost_s"] == 0.0) == stable
+
+
+@pytest.mark.slow
+def test_the_deflection_compensation_brings_the_panda_s_links_onto_the_plan() -> None:
+    """Motor encoders at K = 1e4 N m/rad (Levant with an L its motors can follow): holding the
+    motors on the plan leaves the links off it by the springs' deflection; the hybrid law's
+    deflection compensation (the elastic model's only use) meets the targets, on both loop paths."""
+    base = {**PANDA, "estimator.params.lipschitz": 1e10, "simulation.duration_s": 4.0}
+    plain = build(mjforce.load("panda-sphere-levant", set=base)).run()
+    runs = three_paths("panda-sphere-levant", {**base, "controller.params.deflection_compensation": True})
+    assert_three_same(*runs)
+    assert plain.metrics["rms_position_error_m"] > 1e-3  # the deflection: past the target
+    m = runs[0].metrics
+    assert runs[0].status == "ok" and m["contact_lost_s"] == 0.0
+    assert m["rms_position_error_m"] < 0.2e-3 and m["rms_force_error_N"] < 0.5
+
+
+@pytest.mark.parametrize("extra", [{}, {**ELASTIC, "actuators.encoder_side": "link"}])
+def test_the_deflection_compensation_needs_elastic_joints_read_on_the_motor_side(extra: dict) -> None:
+    with pytest.raises(InputError, match="deflection_compensation needs elastic joints"):
+        build(mjforce.load("paper-levant", set={**extra, "controller.params.deflection_compensation": True}))

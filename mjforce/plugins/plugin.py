@@ -25,12 +25,16 @@ class PluginContext:
         position_std_rad: the standard deviation of each joint's measured position, rad, as
             the scenario's sensor models make it (quantisation and noise; 0: exact), or empty
             where not known; what an encoder's data sheet tells a real robot's designer.
+        motor_stiffness_Nm_per_rad: with elastic joints and motor-side encoders
+            (``mjforce.world.elastic``), each joint's spring stiffness K, for a plugin that asks for
+            the elastic model (the dynamics stay the rigid arm's); empty otherwise.
     """
 
     dynamics: Dynamics
     dt: float
     task_dim: int = 2
     position_std_rad: tuple[float, ...] = ()
+    motor_stiffness_Nm_per_rad: tuple[float, ...] = ()
 
     @property
     def n(self) -> int:

@@ -658,7 +658,9 @@ def build(sc: Scenario) -> Simulation:
             "estimator: make it the [observer] and name a velocity estimator here"
         )
     observer = _plugin(sc, "observer", context) if sc["observer.name"] is not None else None
-    controller = _plugin(sc, "controller", ControllerContext(robot.dynamics, dt, surface.dim))
+    ej = elastic_of(sc, robot.n)  # a plugin that asks for it is told the springs the encoders read through
+    stiffness = ej.stiffness_Nm_per_rad if ej is not None and ej.motor_encoders else ()
+    controller = _plugin(sc, "controller", ControllerContext(robot.dynamics, dt, surface.dim, (), stiffness))
     _check_sources(sc, estimator, observer)
     if observer is not None:
         _check_terms(sc, estimator, observer)
