@@ -94,7 +94,7 @@ class HybridConfig:
         damping_limit: kappa, the largest Kv_j T / I_j a joint keeps (dimensionless; 0 = the gains
             as given; module docstring).
         deflection_compensation: elastic joints with motor-side encoders: the position error of
-            the links' estimate theta - K^-1 g^(theta) (module docstring).
+            the links' estimate theta - K^-1 (g^(theta) - J^_phi^T lambda_d) (module docstring).
     """
 
     Kp: float | tuple[float, ...] = 1000.0

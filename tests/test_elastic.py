@@ -249,3 +249,45 @@ def test_the_deflection_compensation_brings_the_panda_s_links_onto_the_plan() ->
 def test_the_deflection_compensation_needs_elastic_joints_read_on_the_motor_side(extra: dict) -> None:
     with pytest.raises(InputError, match="deflection_compensation needs elastic joints"):
         build(mjforce.load("paper-levant", set={**extra, "controller.params.deflection_compensation": True}))
+
+
+def test_mujoco_s_step_leads_the_spring_s_phase_enough_to_stabilise_a_loop_at_a_coarse_step() -> None:
+    """Why springs with omega h > 0.2 are refused (mjforce.world.elastic.STEP_MARGIN): the paper's
+    arm in the air (no gravity, contact or Coulomb friction), K = 3e4 N m/rad, J = 0.005 kg m^2, a
+    motor-side PD with a backward-difference velocity at 2 kHz. The linear model has it unstable;
+    MuJoCo's own step agrees at h = 20 us (omega h = 0.05) and makes it decay at 0.1 ms (0.25)."""
+    from mjforce.world.model import PAPER_MODEL
+
+    stiffness, T = 3e4, 5e-4
+    Kp, Kv = np.full(2, 1850.0), np.full(2, 9.0)
+    q0 = np.array([1.3, -2.2])
+    amplitude = {}
+    for h in (1e-4, 2e-5):
+        spec = mujoco.MjSpec.from_file(str(PAPER_MODEL))
+        for j in spec.joints:
+            j.frictionloss = 0.0
+        spec.option.gravity = [0.0, 0.0, 0.0]
+        elastic.add_motors(spec, elastic.ElasticJoints((stiffness,) * 2, (0.0, 0.0), (J, J)))
+        m = spec.compile()
+        m.opt.timestep = h
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        d = mujoco.MjData(m)
+        d.qpos[:2], d.qpos[2:] = q0, q0 + np.array([1e-4, 0.0])
+        prev = d.qpos[2:].copy()
+        for _ in range(int(0.1 / T)):
+            y = d.qpos[2:].copy()
+            d.ctrl[:] = -Kp * (y - q0) - Kv * (y - prev) / T
+            prev = y
+            for _ in range(round(T / h)):
+                mujoco.mj_step(m, d)
+        amplitude[h] = float(np.max(np.abs(d.qpos[2:] - q0)))
+        H = np.zeros((4, 4))
+        d2 = mujoco.MjData(m)
+        d2.qpos[:2] = q0
+        mujoco.mj_forward(m, d2)
+        mujoco.mj_fullM(m, d2, H)
+    plant = elastic_loop.Plant(H[:2, :2], np.zeros(2), 0.0, 0.0, 1.0, np.full(2, stiffness), np.zeros(2),
+                               np.full(2, J), np.array([0.5, 0.25]))  # fmt: skip
+    assert elastic_loop.radius(plant, Kp, Kv, T, True, "difference") > 1.02
+    assert amplitude[2e-5] > 1e-3  # grown tenfold from the 1e-4 rad start in 0.1 s
+    assert amplitude[1e-4] < 1e-5  # decayed

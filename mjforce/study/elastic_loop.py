@@ -3,8 +3,7 @@
 The truth's flexible joints (``mjforce.world.elastic``: Spong's reduced model) about a
 posture q* of the plan, the tip pressed on the frictionless surface, whose contact is MuJoCo's
 soft one along the normal: a spring k_c and damper b_c on the tip's penetration J_phi q
-(eq. 30's row), in MuJoCo's units of acceleration (its solref and solimp: for (timeconst,
-dampratio), k = 1 / (d^2 timeconst^2 dampratio^2) and b = 2 / (d timeconst), d the impedance),
+(eq. 30's row), in MuJoCo's units of acceleration (its solref and solimp: ``contact_spring``),
 made forces by the tip's effective normal mass 1 / A_nn:
 
     H q''     = K (theta - q) + D (theta' - q') - D_l q' - J_phi^T (k_c J_phi q + b_c J_phi q') / A_nn
@@ -25,7 +24,8 @@ The loop is stable when every eigenvalue of its one-period map lies inside the u
 
 Left out, as slow beside the modes that set the boundary: the position integral (its pole
 Ki / Kp ~ 1 1/s), the force integral (kFi / (J_phi J_phi^T), 2-7 1/s on the paper's path), and
-the constant terms (-J_phi^T lambda_d, gravity, which only set the spring's static deflection);
+gravity (its constant part sets the springs' static deflection; its gradient dg/dq, a stiffness
+of the order of the links' weight times their reach, tens of N m/rad, is small beside Kp and K);
 left out as nonlinear: the joints' Coulomb friction and Levant's sliding modes (the Levant
 scheme has no linear model here: where it fails on the stable side of the backward difference's
 line, its L is below what the motor's motion asks of it).
@@ -166,12 +166,17 @@ def plants(sim: Simulation, stiffness: float | None = None, step_s: float = 1.0)
 
 
 def contact_spring(mj: mujoco.MjModel, pair: int) -> tuple[float, float]:
-    """The tip-surface pair's reference spring k (1/s^2) and damper b (1/s), from its solref and
-    solimp (MuJoCo's soft constraints: (timeconst, dampratio) > 0, or (-stiffness, -damping))."""
-    ref, d = mj.pair_solref[pair], float(mj.pair_solimp[pair, 1])  # the impedance at full depth
+    """The tip-surface pair's effective spring d k (1/s^2) and damper d b (1/s) at full depth,
+    from its solref and solimp: MuJoCo's soft constraint follows a + d (b v + k r) = (1 - d) a_0,
+    b = 2 / (d_max timeconst), k = d / (d_max^2 timeconst^2 dampratio^2) for (timeconst,
+    dampratio) > 0, b = -solref[1] / d_max, k = -solref[0] d / d_max^2 for (-stiffness, -damping).
+    The (1 - d) a_0 part (1 % of the unconstrained acceleration at the built-ins' d = 0.99) is left out."""
+    ref, d = mj.pair_solref[pair], float(mj.pair_solimp[pair, 1])  # d_max: the impedance at full depth
     if ref[0] > 0:
-        return 1.0 / (d * d * ref[0] ** 2 * ref[1] ** 2), 2.0 / (d * ref[0])
-    return -float(ref[0]) / (d * d), -float(ref[1]) / d
+        k, b = d / (d * d * ref[0] ** 2 * ref[1] ** 2), 2.0 / (d * ref[0])
+    else:
+        k, b = -float(ref[0]) * d / (d * d), -float(ref[1]) / d
+    return d * k, d * b
 
 
 def gains(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:

@@ -39,11 +39,14 @@ ENCODER_SIDES = ("link", "motor")
 #: the weightless body's mass and moments (MuJoCo wants a moving body to have some)
 _TINY_MASS_KG, _TINY_INERTIA = 1e-9, 1e-12
 #: omega h at most for a spring's mode at MuJoCo's step h. Its semi-implicit Euler step keeps
-#: an undamped spring stable to omega h = 2 and its frequency within (omega h)^2 / 24, but
-#: samples its position about h / 2 ahead of the true motion: a phase lead of omega h / 2 that
-#: a sampled control loop sees as less delay than it has (measured: a motor-side loop that the
-#: linear model and MuJoCo at h = 20 us both find unstable is stable at h = 0.1 ms, omega h =
-#: 0.25). At 0.2 the lead is at most 0.1 rad.
+#: an undamped spring stable to omega h = 2 and its frequency within (omega h)^2 / 24, but from a
+#: torque to the position it leads the exact hold's response by a phase of omega h / 2, which a
+#: sampled control loop takes for less delay than it has (tests/test_elastic.py: a motor-side
+#: loop that the linear model finds unstable decays at h = 0.1 ms, omega h = 0.25, and grows at
+#: 20 us). At 0.2 the lead is at most 0.1 rad; that bounds the phase, not how far a loop's margin
+#: moves with h (an independent linearisation of MuJoCo's step put that loop's largest |z| at
+#: 0.97, 1.05 and 1.02-1.03 for h = 100, 50 and 10-20 us, the model's 1.02). The bound is checked
+#: at the start posture with (H^-1)_jj; the contact's own mode is the contact model's matter.
 STEP_MARGIN = 0.2
 
 
