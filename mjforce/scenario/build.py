@@ -658,8 +658,9 @@ def build(sc: Scenario) -> Simulation:
             "estimator: make it the [observer] and name a velocity estimator here"
         )
     observer = _plugin(sc, "observer", context) if sc["observer.name"] is not None else None
-    ej = elastic_of(sc, robot.n)  # a plugin that asks for it is told the springs the encoders read through
-    stiffness = ej.stiffness_Nm_per_rad if ej is not None and ej.motor_encoders else ()
+    # the truth's springs, checked; a plugin that asks for the elastic model is told them
+    elastic = _elastic_checked(sc, robot, task.reference(0.0).qd if q0 is None else q0)
+    stiffness = elastic.stiffness_Nm_per_rad if elastic is not None and elastic.motor_encoders else ()
     controller = _plugin(sc, "controller", ControllerContext(robot.dynamics, dt, surface.dim, (), stiffness))
     _check_sources(sc, estimator, observer)
     if observer is not None:
@@ -680,7 +681,6 @@ def build(sc: Scenario) -> Simulation:
     freeform_truth = isinstance(surface, freeform.HeightSurface)
     friction = joint_friction_of(sc, robot, task.reference(0.0).qd if q0 is None else q0)
     joint_friction.apply(robot.mj, friction)
-    elastic = _elastic_checked(sc, robot, task.reference(0.0).qd if q0 is None else q0)
     phase_params: tuple[float, ...] = ()
     if whole:  # the plan's joints and tip where the slide begins, held from contact until then
         at_slide = task.reference(task.t_slide)
