@@ -31,7 +31,7 @@ from mjforce.scenario.scenario import FREEFORM_KEYS, Scenario, plugin_config, pl
 from mjforce.scenario.schema import SCHEMA
 from mjforce.world import contact, freeform, joint_friction, model_error, surface_error
 from mjforce.world.contact import ContactModel
-from mjforce.world.elastic import ElasticJoints, add_motors
+from mjforce.world.elastic import ElasticJoints, add_motors, check_layout
 from mjforce.world.ik import PathIK
 from mjforce.world.model import MODELS_DIR, Robot, load_mjcf, set_joint
 from mjforce.world.surface import Arc, Circle, Curve, Cylinder, Plane, Sphere, Surface, Surface3
@@ -379,6 +379,9 @@ def _elastic_checked(sc: Scenario, robot: Robot, q0: np.ndarray) -> ElasticJoint
     ej = elastic_of(sc, robot.n)
     if ej is None:
         return None
+    wrong = check_layout(robot.mj, robot.n)  # the loop reads the links at 0..n-1, the motors after
+    if wrong:
+        raise InputError(f"{sc.where('robot.name')}: {wrong}")
     h = sc["simulation.physics_dt_s"]
     limit = ej.stiffness_limit_Nm_per_rad(joint_friction.effective_inv_inertia(robot.mj, q0), h)
     over = [j for j in range(robot.n) if ej.stiffness_Nm_per_rad[j] > limit[j]]

@@ -27,7 +27,6 @@ q(0) + K^-1 g(q(0)).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import mujoco
@@ -93,22 +92,11 @@ class ElasticJoints:
             return f"encoder_side: {self.encoder_side!r} is not one of {', '.join(ENCODER_SIDES)}"
         return ""
 
-    def spring_frequency_rad_s(self, inv_link_inertia: np.ndarray) -> np.ndarray:
-        """Each joint's spring mode with its motor and link alone, rad/s:
-        omega^2 = K (1/J + (H^-1)_jj)."""
-        K, J = np.asarray(self.stiffness_Nm_per_rad), np.asarray(self.rotor_inertia_kg_m2)
-        return np.sqrt(K * (1.0 / J + np.asarray(inv_link_inertia)))
-
     def stiffness_limit_Nm_per_rad(self, inv_link_inertia: np.ndarray, physics_dt_s: float) -> np.ndarray:
-        """The stiffest springs MuJoCo's step integrates faithfully (omega h <= STEP_MARGIN), N m/rad."""
+        """The stiffest springs MuJoCo's step integrates faithfully, N m/rad: omega h <= STEP_MARGIN
+        for each spring's mode with its motor and link alone, omega^2 = K (1/J + (H^-1)_jj)."""
         J = np.asarray(self.rotor_inertia_kg_m2)
         return (STEP_MARGIN / physics_dt_s) ** 2 / (1.0 / J + np.asarray(inv_link_inertia))
-
-
-def per_joint(values: Sequence[float] | float, n: int) -> tuple[float, ...]:
-    """One number for every joint, or one per joint."""
-    v = np.broadcast_to(np.asarray(values, dtype=float), (n,))
-    return tuple(float(x) for x in v)
 
 
 def add_motors(spec: mujoco.MjSpec, elastic: ElasticJoints) -> None:
