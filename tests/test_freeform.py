@@ -203,6 +203,20 @@ def test_a_normal_estimate_lags_a_turning_normal_as_its_filter_predicts() -> Non
     assert lag == pytest.approx(w / (2 * math.pi * b), rel=0.02)
 
 
+def test_a_slip_at_several_times_the_plan_s_speed_is_not_trusted() -> None:
+    """In a stick-slip the slips run at several times the plan's slow speed, their velocity tilted
+    by the contact's pressing in and lifting out: outside half the plan's speed the estimate holds."""
+    n0 = np.array([0.0, 1.0])
+    tilted = np.array([math.sin(0.2), math.cos(0.2)])
+    for ratio, moved in ((2.5, False), (1.2, True)):
+        bus, L = _estimator_bus(n0, 0.004 * np.array([tilted[1], -tilted[0]]), 20.0 * n0)  # v tilted 11 degrees
+        bus[L[S.QD_DOT] : L[S.QD_DOT] + 2] = np.array([0.004 / ratio, 0.0])  # the plan's speed
+        state, out = np.array([0.0, 1.0, 1.0]), np.zeros(2)  # the tip has slid before
+        for _ in range(500):
+            normals.estimate(bus, L, normals.params(normals.FORCE, 10.0, 2e-3, 1e-3), state, True, out)
+        assert (np.degrees(np.arccos(out @ n0)) > 10.0) == moved
+
+
 # -- whole tasks: the loop ------------------------------------------------------------------------------
 
 
@@ -251,6 +265,27 @@ def test_an_impact_on_a_compliant_tool_peaks_as_the_spring_predicts() -> None:
     assert r.metrics["impact_peak_force_N"] == pytest.approx(predicted, rel=0.15)
 
 
+def test_the_ur5_s_spare_joints_keep_the_approach_s_reference_at_first_touch() -> None:
+    """The held reference's joints the tip leaves to spare take the approach's (mjforce.engine.phases):
+    the reference's step at the detection moves the tip (J's row space), not the tool's
+    orientation; J^+ n_p delta alone stepped a wrist joint by 4 mrad, and with the true velocity the
+    impact peaked at 37 N against 21 N."""
+    sim = build(load("ur5-freeform-levant", ['estimator.name="truth"', "simulation.duration_s=0.8"]))
+    r = sim.run()
+    s = r.series
+    k = int(np.argmax(s["task_phase"] == 1.0))
+    J = sim.robot.dynamics.tip_jacobian(s["q_meas_rad"][k])[:3]
+
+    def spare(dq: np.ndarray) -> float:
+        return float(np.abs(dq - np.linalg.pinv(J) @ (J @ dq)).max())
+
+    approach = sim.task.reference(float(s["t_s"][k])).qd  # the plan's at the detection
+    held = sim.task.reference(sim.task.t_slide).qd  # the slide's start, 1.3 mm below the surface here
+    assert spare(held - approach) > 2e-3
+    assert spare(s["qd_rad"][k] - approach) < 1e-9
+    assert r.metrics["impact_peak_force_N"] < 1.15 * 20.0
+
+
 def test_on_the_rigid_contact_the_impact_is_the_contact_s_own(tmp_path: Path) -> None:
     """The rigid contact (time constant 0.2 ms, damping ratio 1) stops the tip within a few physics
     steps: 2 v m / tau, whatever the controller does in the next control period."""
@@ -285,16 +320,9 @@ OTHER_FIELD = ['surface.file="bumps-b.npy"']
 #: failures, so that a fix shows (strict False would be for a figure at its bound by a control
 #: step, which may land on either side on another CPU)
 GAPS = {
-    ("wave-gpi-friction", "its own"): (
-        True,
-        "GPI's friction option holds eq. 20 while the tip sticks: 0.28 s to settle",
-    ),
-    ("wave-gpi-friction", "other wave"): (True, "GPI's friction option holds eq. 20 while the tip sticks"),
-    ("ur5-freeform-gpi", "other field"): (True, "GPI on the UR5's other field: its impact (39 N) and a bounce"),
-    ("ur5-freeform-levant", "its own"): (True, "the UR5's impact (4.3 kg at the tip) and its ringing"),
-    ("ur5-freeform-levant", "other field"): (True, "the UR5's impact and its ringing"),
-    ("ur5-freeform-gpi-friction", "its own"): (True, "GPI on the UR5 with friction: the normal while the tip sticks"),
-    ("ur5-freeform-levant-friction", "its own"): (True, "the UR5's impact; the normal while the tip sticks"),
+    ("wave-gpi-friction", "its own"): (True, "GPI's friction option at first touch: 0.28 s to settle"),
+    ("wave-gpi-friction", "other wave"): (True, "GPI's friction option at first touch: 0.46 s to settle"),
+    ("ur5-freeform-gpi-friction", "its own"): (True, "GPI on the UR5 with friction: 0.52 s to settle, 6.5 degrees"),
 }
 CASES = [("wave-gpi", "its own", [], 2.0), ("wave-gpi", "other wave", WAVE2, 2.0),
          ("wave-levant", "its own", [], 2.0), ("wave-levant", "other wave", WAVE2, 2.0),

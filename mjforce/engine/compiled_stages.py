@@ -549,7 +549,7 @@ def run_arena(
             cfg.joint_friction.state(),
             np.asarray(cfg.proxy, dtype=float) if cfg.proxy else np.zeros(3),  # [0] = 0: no proxy
             np.asarray(cfg.phases, dtype=float),
-            phases.state(cfg.phases),
+            phases.state(cfg.phases, n),
             normals.params(
                 float(NORMAL_SOURCES.index(cfg.normal_source)),
                 cfg.normal_bandwidth_hz,

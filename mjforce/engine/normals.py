@@ -5,9 +5,13 @@ Each keeps an estimate n^ (a unit task-space vector), starting at the plan's nor
 task's start (not the truth), and updates it only in contact (the whole task's phase 1, or
 always for a task that starts in contact). With v^ = J(q) qdot^ the tip's velocity as the
 scheme's own estimator gives it, and its direction trusted where the tip moves faster than
-``speed_m_s`` and at about the plan's speed (within half of it, and ``speed_m_s``: not in an
-impact's transient, nor while the plan stands still) and within 30 degrees of the estimate's
-tangent plane (``ALONG``):
+``speed_m_s`` and at about the plan's speed (within half of it: not in an impact's transient,
+nor while the plan stands still, nor in the slips of a stick-slip, at several times the plan's
+speed where it starts slowly) and within 30 degrees of the estimate's tangent plane
+(``ALONG``). (The speed's band was half the plan's plus ``speed_m_s``; at the UR5's slow start on
+a hollow, where the joints' Coulomb friction makes the tip stick and slip at 3-8 mm/s against
+the plan's 1-5, the slips passed, their velocity tilted 10-20 degrees by the compliant
+contact's pressing in and lifting out, and the normal turned by 14 degrees.)
 
 - force: the measured force vector f with its part along the motion removed,
   m = f - (f . v^/|v^|) v^/|v^|: on an isotropic Coulomb surface the friction lies along
@@ -102,7 +106,7 @@ def estimate(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarr
         # the motion's direction is trusted where the tip moves as the plan says, not in an
         # impact's transient or where the plan stands still
         speed, plan = math.sqrt(speed2), math.sqrt(plan2)
-        moving = math.isfinite(speed2) and speed > v_min and abs(speed - plan) < 0.5 * plan + v_min
+        moving = math.isfinite(speed2) and speed > v_min and abs(speed - plan) < 0.5 * plan
         if moving:  # along the surface, as far as the estimate can tell (not pressing in or bouncing off)
             _unit(v)
             across = 0.0

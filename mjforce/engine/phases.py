@@ -14,7 +14,18 @@ scheme's, and every step the joint reference is moved along the plan's normal n_
 tip's depth, qd <- qd + J^+ n_p delta with delta = n_p . (x(q) - x_d) and J^+ = J^T (J J^T)^-1
 of the tip's Jacobian at the measured q (to first order the joint motion that moves the tip
 along n_p alone), so that across the surface only the force is controlled (the plan does not
-know where the surface is; its depth error would otherwise be a force error through Kp). At
+know where the surface is; its depth error would otherwise be a force error through Kp). A
+robot with joints to spare (n > d: the UR5, the Panda) keeps, through the contact, the spare
+joints' part of the reference where the approach had it at the detection: with c the approach's
+reference minus the held one at that step, the move is qd <- qd + J^+ (n_p delta - J c) + c,
+whose tip motion is J^+ n_p delta's and whose null-space part is (I - J^+ J) c. Without c the
+held reference's spare joints jump to the slide's at the detection (the approach holds the
+tool's orientation, J^+ n_p delta moves by least norm): on the UR5 4 mrad at a wrist joint, a
+12 N m step through Kp at first touch on top of the impact (37 N against 21 N, with the true
+velocity). Moving by the plan's own inverse kinematics along n_p instead, at every depth
+(M delta, M = u + J^+ (n_p - J u), u the orientation-holding direction), makes the loop's
+stiffness Kp (I - M n_p^T J) an oblique projection, not a symmetric one: a circulatory force,
+measured as a 0.3-0.7 N error through the UR5's slide against 0.03. At
 the plan's retract time, phase 2: the desired force 0, the plan's normal, the last move delta
 kept, so the tool leaves from where it is.
 
@@ -28,7 +39,7 @@ the true one over the slide.
 params: [on, threshold N, ramp s, t_slide s, t_retract s, first phase, the plan's joints (n) and
 tip (d) where the slide begins]; state: [phase, t_detect, f_detect, delta m, t_touch, peak N,
 t_last_out, losses, was in contact, sum of squared normal errors deg^2, their count, the peak
-force over every physics step N].
+force over every physics step N, then c (n, rad)].
 
 An impact on a stiff contact is over within a few physics steps (the rigid contact's time
 constant is 0.2 ms), so the peak is taken at every physics step too (``impact``, called
@@ -48,7 +59,7 @@ from mjforce.world.surface import distance_normal, unit_normal
 
 (PHASE, T_DETECT, F_DETECT, DELTA, T_TOUCH, PEAK, T_LAST_OUT, LOSSES, WAS_IN, NERR2, NCOUNT,
  PEAK_PHYSICS) = range(12)  # fmt: skip
-N_STATE = 12
+N_STATE = 12  #: then c, the spare joints' offset (n)
 #: the settling band, a share of the plan's force
 SETTLE_BAND = 0.1
 #: Newton steps carrying the planned point onto the true surface along the plan's normal
@@ -63,9 +74,9 @@ def params(threshold_N: float, ramp_s: float, t_slide: float, t_retract: float, 
     return np.concatenate([head, qd_slide, xd_slide])
 
 
-def state(p: np.ndarray | tuple[float, ...]) -> np.ndarray:
+def state(p: np.ndarray | tuple[float, ...], n: int) -> np.ndarray:
     p = np.asarray(p, dtype=float)
-    st = np.zeros(N_STATE)
+    st = np.zeros(N_STATE + n)
     st[PHASE] = p[5] if p.size else 0.0
     st[T_DETECT], st[T_TOUCH], st[T_LAST_OUT] = (-math.inf if p.size and p[5] == 1.0 else math.nan), math.nan, math.nan
     return st
@@ -101,32 +112,49 @@ def step(bus: np.ndarray, L: np.ndarray, p: np.ndarray, st: np.ndarray, plan: np
     t = bus[L[S.T]]
     threshold, ramp, t_slide, t_retract = p[1], p[2], p[3], p[4]
     f_used = bus[L[S.F_USED]]
-    if st[PHASE] == 0.0 and f_used > threshold:
+    detected = st[PHASE] == 0.0 and f_used > threshold
+    if detected:
         st[PHASE], st[T_DETECT], st[F_DETECT] = 1.0, t, f_used
     if st[PHASE] == 1.0 and t >= t_retract:
         st[PHASE] = 2.0
     phase = st[PHASE]
     bus[L[S.PHASE]] = phase
     xd = part(bus, L, S.XD, d)
+    offset = st[N_STATE : N_STATE + n]  # c
+    spare = n > d
+    a = L[S.QD]
+    if detected and spare:
+        for j in range(n):
+            offset[j] = bus[a + j]
     if phase == 1.0 and t < t_slide:  # in contact before the slide: held where it begins
-        a = L[S.QD]
         for j in range(n):
             bus[a + j] = p[6 + j]
             bus[L[S.QD_DOT] + j] = 0.0
             bus[L[S.QD_DDOT] + j] = 0.0
-        for c in range(d):
-            xd[c] = p[6 + n + c]
+        for k in range(d):
+            xd[k] = p[6 + n + k]
+    if detected and spare:  # the approach's reference minus the one held from now
+        for j in range(n):
+            offset[j] -= bus[a + j]
     n_p = np.zeros(d)
     unit_normal(plan, xd, n_p)
     if phase == 1.0:  # the tip's depth along the plan's normal
         tip = part(bus, L, S.TIP, d)
         delta = 0.0
-        for a in range(d):
-            delta += n_p[a] * (tip[a] - xd[a])
+        for k in range(d):
+            delta += n_p[k] * (tip[k] - xd[k])
         st[DELTA] = delta
-    if phase >= 1.0:  # qd <- qd + J^+ n_p delta (delta kept in the retract)
+    if phase >= 1.0:  # qd <- qd + J^+ (n_p delta - J c) + c (delta kept in the retract)
         J = part(bus, L, S.J, d * n).reshape(d, n)
-        move = pinv_times(J, n_p * st[DELTA], np.empty(n), np.empty(d * d + d + d * (d + 1)))
+        r = n_p * st[DELTA]
+        if spare:
+            for k in range(d):
+                for j in range(n):
+                    r[k] -= J[k, j] * offset[j]
+        move = pinv_times(J, r, np.empty(n), np.empty(d * d + d + d * (d + 1)))
+        if spare:
+            for j in range(n):
+                move[j] += offset[j]
         qd = part(bus, L, S.QD, n)
         for j in range(n):
             if math.isfinite(move[j]):
