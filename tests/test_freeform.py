@@ -323,6 +323,7 @@ GAPS = {
     ("wave-gpi-friction", "its own"): (True, "GPI's friction option at first touch: 0.28 s to settle"),
     ("wave-gpi-friction", "other wave"): (True, "GPI's friction option at first touch: 0.46 s to settle"),
     ("ur5-freeform-gpi-friction", "its own"): (True, "GPI on the UR5 with friction: 0.52 s to settle, 6.5 degrees"),
+    ("ur5-freeform-gpi-friction", "other field"): (True, "GPI on the UR5 with friction: 0.43 s to settle, 6.6 degrees"),
 }
 CASES = [("wave-gpi", "its own", [], 2.0), ("wave-gpi", "other wave", WAVE2, 2.0),
          ("wave-levant", "its own", [], 2.0), ("wave-levant", "other wave", WAVE2, 2.0),
@@ -331,7 +332,9 @@ CASES = [("wave-gpi", "its own", [], 2.0), ("wave-gpi", "other wave", WAVE2, 2.0
          ("ur5-freeform-gpi", "its own", [], 2.0), ("ur5-freeform-gpi", "other field", OTHER_FIELD, 2.0),
          ("ur5-freeform-levant", "its own", [], 2.0), ("ur5-freeform-levant", "other field", OTHER_FIELD, 2.0),
          ("ur5-freeform-gpi-friction", "its own", [], 3.0),
-         ("ur5-freeform-levant-friction", "its own", [], 3.0)]  # fmt: skip
+         ("ur5-freeform-gpi-friction", "other field", OTHER_FIELD, 3.0),
+         ("ur5-freeform-levant-friction", "its own", [], 3.0),
+         ("ur5-freeform-levant-friction", "other field", OTHER_FIELD, 3.0)]  # fmt: skip
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,9 @@ scheme's own estimator gives it, and its direction trusted where the tip moves f
 ``speed_m_s`` and at about the plan's speed (within half of it: not in an impact's transient,
 nor while the plan stands still, nor in the slips of a stick-slip, at several times the plan's
 speed where it starts slowly) and within 30 degrees of the estimate's tangent plane
-(``ALONG``). (The speed's band was half the plan's plus ``speed_m_s``; at the UR5's slow start on
+(``ALONG``). So the motion counts only once the plan moves faster than 2/3 of ``speed_m_s``
+(the tip above ``speed_m_s``, within half the plan's speed). (The speed's band was half the
+plan's plus ``speed_m_s``; at the UR5's slow start on
 a hollow, where the joints' Coulomb friction makes the tip stick and slip at 3-8 mm/s against
 the plan's 1-5, the slips passed, their velocity tilted 10-20 degrees by the compliant
 contact's pressing in and lifting out, and the normal turned by 14 degrees.)

@@ -22,10 +22,15 @@ whose tip motion is J^+ n_p delta's and whose null-space part is (I - J^+ J) c. 
 held reference's spare joints jump to the slide's at the detection (the approach holds the
 tool's orientation, J^+ n_p delta moves by least norm): on the UR5 4 mrad at a wrist joint, a
 12 N m step through Kp at first touch on top of the impact (37 N against 21 N, with the true
-velocity). Moving by the plan's own inverse kinematics along n_p instead, at every depth
-(M delta, M = u + J^+ (n_p - J u), u the orientation-holding direction), makes the loop's
-stiffness Kp (I - M n_p^T J) an oblique projection, not a symmetric one: a circulatory force,
-measured as a 0.3-0.7 N error through the UR5's slide against 0.03. At
+velocity). c stays one joint vector; its null-space part is taken at the current posture, so
+through the slide the tool keeps a fixed small rotation from the plan's orientation (3 mrad on
+the UR5) besides what J^+ n_p delta turns it by as the depth changes. Moving by the plan's own
+inverse kinematics along n_p at every depth instead (u delta, u the orientation-holding joint
+direction, J u = n_p) was tried and dropped: the loop's stiffness is then Kp (I - u n_p^T J);
+with J^+ it is Kp (I - J^+ n_p n_p^T J), both oblique projections unless n_p is an eigenvector of
+J J^T, u's the more (||P - P^T|| / ||P|| 0.94-0.95 along the UR5's slide against 0.25-0.38),
+and the slide's force error grew from 0.03-0.05 N RMS to 0.3-0.7 N between 3 and 8 s
+(measured; whether the asymmetry is the cause was not shown). At
 the plan's retract time, phase 2: the desired force 0, the plan's normal, the last move delta
 kept, so the tool leaves from where it is.
 
@@ -93,12 +98,12 @@ def _target(bus: np.ndarray, L: np.ndarray, truth: np.ndarray, n_p: np.ndarray) 
         for a in range(d):
             out[a] = xd[a] + s * n_p[a]
         dist = distance_normal(truth, out, nt)
-        c = 0.0
+        cosine = 0.0
         for a in range(d):
-            c += nt[a] * n_p[a]
-        if not (math.isfinite(dist) and c > 1e-6):
+            cosine += nt[a] * n_p[a]
+        if not (math.isfinite(dist) and cosine > 1e-6):
             break
-        s -= dist / c
+        s -= dist / cosine
     for a in range(d):
         out[a] = xd[a] + s * n_p[a]
 
@@ -122,20 +127,20 @@ def step(bus: np.ndarray, L: np.ndarray, p: np.ndarray, st: np.ndarray, plan: np
     xd = part(bus, L, S.XD, d)
     offset = st[N_STATE : N_STATE + n]  # c
     spare = n > d
-    a = L[S.QD]
+    at = L[S.QD]
     if detected and spare:
         for j in range(n):
-            offset[j] = bus[a + j]
+            offset[j] = bus[at + j]
     if phase == 1.0 and t < t_slide:  # in contact before the slide: held where it begins
         for j in range(n):
-            bus[a + j] = p[6 + j]
+            bus[at + j] = p[6 + j]
             bus[L[S.QD_DOT] + j] = 0.0
             bus[L[S.QD_DDOT] + j] = 0.0
         for k in range(d):
             xd[k] = p[6 + n + k]
     if detected and spare:  # the approach's reference minus the one held from now
         for j in range(n):
-            offset[j] -= bus[a + j]
+            offset[j] -= bus[at + j]
     n_p = np.zeros(d)
     unit_normal(plan, xd, n_p)
     if phase == 1.0:  # the tip's depth along the plan's normal
@@ -181,11 +186,11 @@ def step(bus: np.ndarray, L: np.ndarray, p: np.ndarray, st: np.ndarray, plan: np
     st[WAS_IN] = 1.0 if inside else 0.0
     if t_slide <= t < t_retract:
         nt, nu = part(bus, L, S.NORMAL, d), part(bus, L, S.NORMAL_USED, d)
-        c = 0.0
-        for a in range(d):
-            c += nt[a] * nu[a]
-        if math.isfinite(c):
-            deg = math.degrees(math.acos(min(1.0, max(-1.0, c))))
+        cosine = 0.0
+        for k in range(d):
+            cosine += nt[k] * nu[k]
+        if math.isfinite(cosine):
+            deg = math.degrees(math.acos(min(1.0, max(-1.0, cosine))))
             st[NERR2] += deg * deg
             st[NCOUNT] += 1.0
 
