@@ -128,19 +128,16 @@ def step(bus: np.ndarray, L: np.ndarray, p: np.ndarray, st: np.ndarray, plan: np
     offset = st[N_STATE : N_STATE + n]  # c
     spare = n > d
     at = L[S.QD]
-    if detected and spare:
-        for j in range(n):
-            offset[j] = bus[at + j]
     if phase == 1.0 and t < t_slide:  # in contact before the slide: held where it begins
+        if detected and spare:  # the approach's reference minus the one held from now (else c = 0)
+            for j in range(n):
+                offset[j] = bus[at + j] - p[6 + j]
         for j in range(n):
             bus[at + j] = p[6 + j]
             bus[L[S.QD_DOT] + j] = 0.0
             bus[L[S.QD_DDOT] + j] = 0.0
         for k in range(d):
             xd[k] = p[6 + n + k]
-    if detected and spare:  # the approach's reference minus the one held from now
-        for j in range(n):
-            offset[j] -= bus[at + j]
     n_p = np.zeros(d)
     unit_normal(plan, xd, n_p)
     if phase == 1.0:  # the tip's depth along the plan's normal
