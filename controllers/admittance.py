@@ -138,10 +138,10 @@ def _admittance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, n
 @jit
 def _admittance_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
     """``Admittance.update`` on the step vector."""
-    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L)
+    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L, params)
     _admittance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau)
 
 
 Admittance.law = _admittance
 Admittance.step = _admittance_step
-Admittance.terms = frozenset({"J", "g"})
+Admittance.terms = frozenset({"kinematics"})

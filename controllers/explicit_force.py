@@ -102,7 +102,7 @@ def _explicit_force(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, 
 @jit
 def _explicit_force_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
     """``ExplicitForce.update`` on the step vector."""
-    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L)
+    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L, params)
     _explicit_force(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau)
 
 

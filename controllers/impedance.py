@@ -101,7 +101,7 @@ def _impedance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, no
 @jit
 def _impedance_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
     """``Impedance.update`` on the step vector."""
-    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L)
+    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L, params)
     _impedance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau)
 
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjforce.compiled.linalg import cholesky_into, cholesky_solve_into
 from mjforce.controllers.joint_gains import check_damping_limit
 from mjforce.controllers.task_space import (
     TaskSpaceController,
@@ -41,7 +42,7 @@ from mjforce.controllers.task_space import (
     posture_torque,
     tangent,
 )
-from mjforce.plugins import dot, jit, non_negative_number, positive_number, solve_into
+from mjforce.plugins import dot, jit, non_negative_number, positive_number
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ class OscHybrid(TaskSpaceController):
     """Khatib's operational-space law with the normal's selection (module docstring)."""
 
     Config = OscHybridConfig
-    terms = frozenset({"H", "J", "tip", "g"})
+    needs_H = True
 
     def params(self) -> np.ndarray:
         c = self.config
@@ -102,8 +103,11 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     a_m, i_t, F = work[3 * d : 4 * d], work[4 * d : 5 * d], work[5 * d : 6 * d]
     X = work[6 * d : 6 * d + n * d].reshape(d, n)  # row k: H^-1 J[k]^T
     Linv = work[6 * d + n * d : 6 * d + n * d + d * d].reshape(d, d)  # Lambda^-1 = J H^-1 J^T
-    col = work[6 * d + n * d + d * d : 6 * d + n * d + d * d + n]
-    rest = work[6 * d + n * d + d * d + n :]
+    at = 6 * d + n * d + d * d
+    CH = work[at : at + n * n].reshape(n, n)  # H's Cholesky factor: one for the d + 1 solves with H
+    CL = work[at + n * n : at + n * n + d * d].reshape(d, d)  # Lambda^-1's: for the two with it
+    col = work[at + n * n + d * d : at + n * n + d * d + n]
+    w = work[at + n * n + d * d + n : at + n * n + d * d + 2 * n]
     f_c = force_pi(f, f_d, state, 0, kP, kI, dt)
     tangent(normal, e, i_t)  # P_t e, then the integral's own tangent part
     for a in range(d):
@@ -118,31 +122,33 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     vn = dot(normal, v)
     for a in range(d):
         a_m[a] -= normal[a] * Dn * vn
+    cholesky_into(H, CH)
     for k in range(d):  # H^-1 J^T, one column of J^T at a time
         for j in range(n):
             col[j] = J[k, j]
-        solve_into(H, col, X[k], rest)
+        cholesky_solve_into(CH, col, X[k])
     for a in range(d):
         for c in range(d):
             acc = 0.0
             for j in range(n):
                 acc += J[a, j] * X[c, j]
             Linv[a, c] = acc
-    solve_into(Linv, a_m, F, rest)  # Lambda a
+    cholesky_into(Linv, CL)
+    cholesky_solve_into(CL, a_m, F)  # Lambda a
     for a in range(d):
         F[a] -= normal[a] * f_c
     joint_torque(J, F, g, tau)
     if n > d:  # the dynamically consistent null space: tau_0 - J^T Lambda J H^-1 tau_0
-        tau0, w = col, rest[:n]
+        tau0 = col
         u, lu = a_m, i_t  # done with them
         posture_torque(q, qdot, qd, qd_dot, K0, D0, scale, tau0)
-        solve_into(H, tau0, w, rest[n:])
+        cholesky_solve_into(CH, tau0, w)
         for a in range(d):
             acc = 0.0
             for j in range(n):
                 acc += J[a, j] * w[j]
             u[a] = acc
-        solve_into(Linv, u, lu, rest[n:])
+        cholesky_solve_into(CL, u, lu)
         for j in range(n):
             acc = 0.0
             for a in range(d):
@@ -153,7 +159,7 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
 @jit
 def _osc_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
     """``OscHybrid.update`` on the step vector."""
-    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L)
+    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L, params)
     _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau)
 
 

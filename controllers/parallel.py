@@ -93,7 +93,7 @@ def _parallel(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, nor
 @jit
 def _parallel_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarray) -> None:
     """``Parallel.update`` on the step vector."""
-    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L)
+    q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau = inputs(bus, L, params)
     _parallel(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, f, f_d, tau)
 
 

@@ -26,7 +26,9 @@ s = 1), which the laws' parameters carry after their own (``null_space_scale``).
 Each law's body is one compiled function over plain arrays. Its plugin's ``update()`` calls it
 with the model's terms (``TaskSpaceController``) and its kernel with the step vector's
 (``inputs``), so that the two paths give the same bits from one text; tests/test_controllers.py
-checks each body against the law written again with numpy.
+checks each body against the law written again with numpy. J, the tip and g^(q) come on both
+paths from one Pinocchio call (``mjforce.world.tip_terms``: its kinematics, assembled by the
+same compiled function), not three; the constants that takes follow the law's parameters.
 """
 
 from __future__ import annotations
@@ -35,10 +37,13 @@ from typing import ClassVar
 
 import numpy as np
 
+from mjforce.compiled.kernel import inlined
 from mjforce.compiled.linalg import pinv_times
 from mjforce.controllers.joint_gains import damping_scale
 from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, dot, jit
 from mjforce.plugins import signals as S
+from mjforce.world import tip_terms
+from mjforce.world.tip_terms import assemble
 
 
 def scratch_size(n: int, d: int) -> int:
@@ -47,14 +52,18 @@ def scratch_size(n: int, d: int) -> int:
     return 8 * d + 4 * n + 2 * n * d + 2 * d * d + 2 * e * (e + 1)
 
 
-@jit
-def inputs(bus: np.ndarray, L: np.ndarray):
-    """The step vector's parts a task-space law reads and the torque it writes, as views."""
+@inlined
+def inputs(bus: np.ndarray, L: np.ndarray, params: np.ndarray):
+    """The step vector's parts a task-space law reads and the torque it writes, as views; J,
+    the tip, g (and H if the law needs it) assembled from the kinematics into TIP_TERMS first
+    (with the constants at the end of the law's parameters: ``tip_terms.assemble``)."""
     n, d = L[S.N_JOINTS], L[S.DIM]
-    a = L[S.J]
-    J = bus[a : a + d * n].reshape(d, n)
-    a = L[S.H]
-    H = bus[a : a + n * n].reshape(n, n)
+    a = L[S.TIP_TERMS]
+    J, tip, g = bus[a : a + d * n].reshape(d, n), bus[a + d * n : a + d * n + d], bus[a + d * n + d : a + d * n + d + n]
+    a += d * n + d + n
+    H, work = bus[a : a + n * n].reshape(n, n), bus[a + n * n : a + n * n + 12 * n]
+    kin = bus[L[S.KIN] : L[S.KIN] + tip_terms.size(n)]
+    assemble(kin, params[params.shape[0] - tip_terms.constants_size(n) :], J, tip, g, H, work)
     return (
         bus[L[S.Q_MEAS] : L[S.Q_MEAS] + n],
         bus[L[S.QDOT_HAT] : L[S.QDOT_HAT] + n],
@@ -62,10 +71,10 @@ def inputs(bus: np.ndarray, L: np.ndarray):
         bus[L[S.QD_DOT] : L[S.QD_DOT] + n],
         bus[L[S.QD_DDOT] : L[S.QD_DDOT] + n],
         bus[L[S.XD] : L[S.XD] + d],
-        bus[L[S.TIP] : L[S.TIP] + d],
+        tip,
         J,
         H,
-        bus[L[S.G] : L[S.G] + n],
+        g,
         bus[L[S.NORMAL_USED] : L[S.NORMAL_USED] + d],
         bus[L[S.F_USED]],
         bus[L[S.F_D]],
@@ -169,8 +178,8 @@ class TaskSpaceController(Controller):
     """A task-space force law: the plugin around one compiled body (module docstring).
 
     A subclass sets ``law`` (its body: ``law(params, state, q, qdot, qd, qd_dot, qd_ddot, xd,
-    tip, J, H, g, normal, f, f_d, tau)``), ``step`` (its kernel: the body on ``inputs(bus, L)``),
-    ``terms`` (the model terms the body reads), and makes ``params()`` and ``state_size()``.
+    tip, J, H, g, normal, f, f_d, tau)``), ``step`` (its kernel: the body on ``inputs(bus, L,
+    params)``), ``needs_H`` if the body reads H, and makes ``params()`` and ``state_size()``.
     """
 
     needs_force = True
@@ -180,11 +189,15 @@ class TaskSpaceController(Controller):
     whole_tasks = False
     law: ClassVar = None
     step: ClassVar = None
-    terms: ClassVar[frozenset[str]] = frozenset({"J", "tip", "g"})
+    #: J, the tip, g and H from the kinematics (mjforce.world.tip_terms): one Pinocchio call
+    terms: ClassVar[frozenset[str]] = frozenset({"kinematics"})
+    needs_H: ClassVar[bool] = False
 
     def __init__(self, config: object, context: ControllerContext) -> None:
         super().__init__(config, context)
-        self._params = self.params()
+        # the body's parameters, then what assembles its model terms (mjforce.world.tip_terms)
+        self._constants = tip_terms.constants(context.dynamics, type(self).needs_H)
+        self._params = np.concatenate([self.params(), self._constants])
         self.reset()
 
     def params(self) -> np.ndarray:
@@ -205,13 +218,12 @@ class TaskSpaceController(Controller):
         if u.force_N is None or u.normal is None:
             raise ValueError(f"the {type(self).__name__} law needs a contact force and a surface normal")
         dyn, d, n = self.context.dynamics, self.context.task_dim, self.context.n
-        J = np.ascontiguousarray(dyn.tip_jacobian(u.q)[:d])
-        H = dyn.mass_matrix(u.q) if "H" in self.terms else np.full((n, n), np.nan)
+        J, tip, g, H = np.empty((d, n)), np.empty(d), np.empty(n), np.full((n, n), np.nan)
+        assemble(tip_terms.kinematics(dyn, u.q), self._constants, J, tip, g, H, np.empty(12 * n))
         tau = np.empty(n)
         r = u.ref
-        type(self).law(self._params, self._state, u.q, u.qdot, r.qd, r.qd_dot, r.qd_ddot, r.xd[:d],
-                       dyn.tip_position(u.q)[:d], J, H, dyn.gravity(u.q), np.ascontiguousarray(u.normal),
-                       float(u.force_N), float(r.force_N), tau)  # fmt: skip
+        type(self).law(self._params, self._state, u.q, u.qdot, r.qd, r.qd_dot, r.qd_ddot, r.xd[:d], tip, J, H, g,
+                       np.ascontiguousarray(u.normal), float(u.force_N), float(r.force_N), tau)  # fmt: skip
         return tau
 
     def kernel(self) -> Kernel:

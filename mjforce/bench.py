@@ -16,6 +16,10 @@ machine's noise falls on every case alike, and the median of each case taken:
     = 0.1 ms, and the GPI one at 1 kHz control), with their ratios to raw
     MuJoCo stepping of the same UR5 scene, (a) for the UR5.
 
+``--estimators`` and ``--controllers`` add (b) and (c) cases of the Levant scheme with each
+estimator or control law in place of its own, and, for a control law, a (d) case on the UR5
+(ur5-sphere-levant with it): each against the hybrid law's case beside it.
+
 Before any timing, one short run of each scheme compiles its kernels (or loads
 them from numba's cache): that time is reported apart, as ``compile_s``. For
 each case: the median wall time, its ratio to (a), the real-time factor, the
@@ -63,6 +67,8 @@ class Case:
     breakdown_us: dict[str, float] = field(default_factory=dict)
     fast_path: bool | None = None
     whole_steps: bool | None = None  #: one compiled call a step, through MuJoCo's C API
+
+    base: str = ""  #: for an estimator's or a law's case, the scheme's own case it is set beside
 
     @property
     def median_s(self) -> float:
@@ -167,7 +173,8 @@ def run_bench(
 ) -> dict[str, Any]:
     """Every case, side by side; returns the figures as a dict (what --json writes). Each name
     in ``estimators`` adds (b) and (c) cases of the Levant scheme with that estimator, each in
-    ``controllers`` the same with that control law (its kernel against the hybrid law's)."""
+    ``controllers`` the same with that control law and a (d) case of it on the UR5 (its kernel
+    against the hybrid law's)."""
     duration = 0.5 if quick else 10.0
     repeats = repeats if repeats is not None else (1 if quick else 3)
     base = [f"simulation.duration_s={duration}"]
@@ -176,8 +183,10 @@ def run_bench(
                 for e in estimators for rate in ("-1khz", "")]  # fmt: skip
     variants += [(f"paper-levant{rate} with {c}", f"paper-levant{rate}", controller_overrides(c))
                  for c in controllers for rate in ("-1khz", "")]  # fmt: skip
+    # each law on the UR5 too (n = 6, d = 3: its null space, H's size), against ur5-sphere-levant
+    on_ur5 = [(f"{UR5[1]} with {c}", UR5[1], controller_overrides(c)) for c in controllers]
     first = [(scheme, scheme, []) for scheme in (*SCHEMES, *UR5)]
-    for key, scheme, extra in (*first, *variants):  # compile (or load from the cache) before anything is timed
+    for key, scheme, extra in (*first, *variants, *on_ur5):  # compile (or load from the cache) before anything is timed
         t0 = time.perf_counter()
         _one_run(load(scheme, ["simulation.duration_s=0.01", *extra]), False)
         compile_s[key] = time.perf_counter() - t0
@@ -211,15 +220,19 @@ def run_bench(
         plan.append((*_closed_loop(name, scheme, base, False), scheme, base, False))
     for key, scheme, extra in variants:
         name = f"({'b' if scheme.endswith('1khz') else 'c'}) {key}"
-        plan.append((*_closed_loop(name, scheme, [*base, *extra], False), scheme, [*base, *extra], False))
+        case, once = _closed_loop(name, scheme, [*base, *extra], False)
+        case.base = f"(b) {scheme}" if scheme.endswith("1khz") else f"(c) {scheme}, control = physics step"
+        plan.append((case, once, scheme, [*base, *extra], False))
     ur5_1khz = [*base, "simulation.control_dt_s=1e-3", "simulation.record_every=1"]
     for scenario, overrides, name in (
         (UR5[0], base, f"(d) {UR5[0]}, control = physics step"),
         (UR5[1], base, f"(d) {UR5[1]}, control = physics step"),
         (UR5[0], ur5_1khz, f"(d) {UR5[0]} at 1 kHz control"),
+        *((UR5[1], [*base, *extra], f"(d) {key}") for key, _, extra in on_ur5),
     ):
         case, once = _closed_loop(name, scenario, overrides, False)
         case.raw = raw_ur5.name
+        case.base = f"(d) {UR5[1]}, control = physics step" if " with " in name else ""
         plan.append((case, once, scenario, overrides, False))
     for _ in range(repeats):  # interleaved: a, b, c, a, b, c, ...
         raw_once()
@@ -232,6 +245,7 @@ def run_bench(
     physics_steps = round(raw_sim / build(load(SCHEMES[0], base)).config.physics_dt_s)
     rows = []
     floor = {raw.name: c_loop, raw_ur5.name: c_loop_ur5, c_loop.name: c_loop, c_loop_ur5.name: c_loop_ur5}
+    by_name = {c.name: c for c in cases}
     for c in [c_loop, c_loop_ur5, raw, raw_ur5, *cases]:
         ref = c if c is raw or c is raw_ur5 else raws[c.raw][0]
         c_ref = floor[c.name] if c.name in floor else floor[c.raw]
@@ -253,6 +267,10 @@ def run_bench(
                 "breakdown_us_per_control_step": c.breakdown_us,
             }
         )
+        if c.base:  # beside its scheme's own case: the medians' ratio, and the fastest repeats'
+            own = by_name[c.base]  # (a shared machine's noise only ever adds time)
+            rows[-1].update(base_case=own.name, ratio_to_base=c.median_s / own.median_s,
+                            fastest_ratio_to_base=min(c.seconds) / min(own.seconds))  # fmt: skip
     ratio = {r["case"]: r["ratio_to_raw"] for r in rows}
     b_plain, b_rrd = ([ratio[f"(b) {s}-1khz{rrd}"] for s in SCHEMES] for rrd in ("", " +rrd"))
     at_physics = [ratio[f"(c) {s}, control = physics step"] for s in SCHEMES]
@@ -299,6 +317,11 @@ def format_table(report: dict[str, Any]) -> str:
             f"{r['realtime_factor']:6.2f} "
             f"{r['us_per_physics_step']:8.2f} {mem:>8} {fast:>5}  {bd}"
         )
+    beside = [r for r in report["cases"] if "base_case" in r]
+    if beside:
+        lines.append("beside the scheme's own case (an estimator's or a law's cost): median / fastest repeat")
+        lines += [f"  {r['case']:<42} x {r['ratio_to_base']:.3f} / {r['fastest_ratio_to_base']:.3f}  "
+                  f"({r['base_case']})" for r in beside]  # fmt: skip
     lines.append("targets: " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in report["targets"].items()))
     return "\n".join(lines)
 

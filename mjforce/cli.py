@@ -640,7 +640,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--estimators", help="comma-separated: also the Levant scheme with each in place of Levant's, "
                    "at 1 kHz (b) and the paper rate (c) (levant-implicit+momentum: the composed scheme)")  # fmt: skip
     b.add_argument("--controllers", help="comma-separated: also the Levant scheme with each control law in place "
-                   "of the hybrid law, at 1 kHz (b) and the paper rate (c)")  # fmt: skip
+                   "of the hybrid law, at 1 kHz (b) and the paper rate (c), and on the UR5 (d)")  # fmt: skip
     b.set_defaults(func=_cmd_bench)
 
     s = sub.add_parser("sweep", help="run a study: scenario keys over grids, samples and seeds, in parallel")

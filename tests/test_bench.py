@@ -26,11 +26,13 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     names = [c["case"] for c in report["cases"]]
     assert names[:4] == ["(a) MuJoCo's C loop", "(a) MuJoCo's C loop, UR5 scene", "(a) raw MuJoCo",
                          "(a) raw MuJoCo, UR5 scene"]  # fmt: skip
-    # the paper's schemes, and the Levant scheme with the composed estimators and a control law at both rates
+    # the paper's schemes, and the Levant scheme with the composed estimators and a control law at both
+    # rates (and the law on the UR5)
     assert sum(n.startswith("(b)") for n in names) == 7 and sum(n.startswith("(c)") for n in names) == 4
     assert "(b) paper-levant-1khz with levant-implicit+momentum" in names
     assert "(b) paper-levant-1khz with explicit-force" in names and "(c) paper-levant with explicit-force" in names
-    assert sum(n.startswith("(d) ur5") for n in names) == 3
+    assert sum(n.startswith("(d) ur5") for n in names) == 4  # the UR5's three, and the law on it
+    assert "(d) ur5-sphere-levant with explicit-force" in names
     for c in report["cases"]:
         assert c["median_s"] > 0 and c["ratio_to_raw"] > 0 and c["realtime_factor"] > 0 and c["ratio_to_c_loop"] > 0
         # each case's ratios are to the raw stepping and to MuJoCo's C loop of its own scene
@@ -38,6 +40,15 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
         assert c["raw_case"] == ("(a) raw MuJoCo, UR5 scene" if ur5 else "(a) raw MuJoCo")
         assert c["c_loop_case"] == ("(a) MuJoCo's C loop, UR5 scene" if ur5 else "(a) MuJoCo's C loop")
     assert report["cases"][0]["ratio_to_c_loop"] == 1.0
+    # a law's and an estimator's cases beside their scheme's own: the medians' and the fastest repeats' ratios
+    beside = {c["case"]: c for c in report["cases"] if "base_case" in c}
+    assert set(beside) == {n for n in names if " with " in n}
+    law = beside["(d) ur5-sphere-levant with explicit-force"]
+    assert law["base_case"] == "(d) ur5-sphere-levant, control = physics step"
+    own = next(c for c in report["cases"] if c["case"] == law["base_case"])
+    assert law["fastest_ratio_to_base"] == min(law["seconds"]) / min(own["seconds"])
+    assert beside["(b) paper-levant-1khz with explicit-force"]["base_case"] == "(b) paper-levant-1khz"
+    assert "beside the scheme's own case" in r.stdout
     for c in report["cases"][4:]:
         b = c["breakdown_us_per_control_step"]
         # built-in plugins on the fast path: whole steps (one compiled call from the estimator to the
@@ -52,7 +63,8 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
                                         "paper-levant-1khz with levant-implicit+momentum",
                                         "paper-levant with levant-implicit+momentum",
                                         "paper-levant-1khz with explicit-force",
-                                        "paper-levant with explicit-force"}  # fmt: skip
+                                        "paper-levant with explicit-force",
+                                        "ur5-sphere-levant with explicit-force"}  # fmt: skip
     assert set(report["targets"]) == {
         "(b) 1 kHz control <= 1.1 x raw",
         "(b) with the recording <= 1.2 x raw",

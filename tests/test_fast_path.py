@@ -25,6 +25,7 @@ from mjforce.plugins.controller import ControlInput, ControllerContext, Referenc
 from mjforce.plugins.estimator import EstimatorContext, GroundTruth, Measurement
 from mjforce.scenario.build import build
 from mjforce.scenario.scenario import built_in_names, load
+from mjforce.world import tip_terms
 
 
 @pytest.mark.parametrize("name", built_in_names())
@@ -161,7 +162,8 @@ ESTIMATORS = {
 
 
 def _bus(lay: Layout, rng: np.random.Generator, t: float, dyn) -> np.ndarray:
-    """A step vector with random truth, measurements, references and the model terms at q_meas."""
+    """A step vector with random truth, measurements, references and the model terms at q_meas
+    (Pinocchio's, and the kinematics a task-space law reads)."""
     d = lay.d
     b = lay.new()
     for sig in (
@@ -191,6 +193,7 @@ def _bus(lay: Layout, rng: np.random.Generator, t: float, dyn) -> np.ndarray:
     lay.view(b, S.J)[:] = dyn.tip_jacobian(q)[:d].ravel()
     lay.view(b, S.G)[:] = dyn.gravity(q)
     lay.view(b, S.TIP)[:] = dyn.tip_position(q)[:d]
+    lay.view(b, S.KIN)[:] = tip_terms.kinematics(dyn, q)  # what a task-space law assembles its own from
     return b
 
 

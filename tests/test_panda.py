@@ -199,6 +199,9 @@ def test_the_null_space_carries_the_damping_limit_s_factors() -> None:
     sim = build(mjforce.load("panda-sphere-gpi", set=XARM7))
     ctx = ControllerContext(sim.robot.dynamics, 1e-4, 3)
     off, on = Impedance(ImpedanceConfig(), ctx), Impedance(ImpedanceConfig(damping_limit=0.05), ctx)
-    assert np.array_equal(off._params[-7:], np.ones(7))  # the laws' default: the gains as given
-    assert np.array_equal(on._params[-7:], damping_scale(np.full(7, 10.0), ctx, 0.05))
-    assert np.all(on._params[-7:][4:] < 1) and np.all(on._params[-7:][:4] == 1)  # the wrist only
+    # the body's parameters end with the factors (the kernel's then carry tip_terms' constants)
+    assert np.array_equal(off.params()[-7:], np.ones(7))  # the laws' default: the gains as given
+    scale = on.params()[-7:]
+    assert np.array_equal(scale, damping_scale(np.full(7, 10.0), ctx, 0.05))
+    assert np.all(scale[4:] < 1) and np.all(scale[:4] == 1)  # the wrist only
+    assert np.array_equal(on.kernel().params[: on.params().size], on.params())

@@ -88,8 +88,9 @@ def mujoco_view(d: mujoco.MjData, arrays: Sequence[np.ndarray]) -> tuple[np.ndar
 #: a table's rows: the arena, the table of parts, the offsets and the observer's offsets, the
 #: view of MuJoCo's data, Pinocchio's tip position (its frame's placement, which Pinocchio
 #: updates in place; empty if not asked for) (1-d: address, length), the references, the noise
-#: and the record (2-d: address, rows, columns)
-T_ARENA, T_WHERE, T_L, T_L_OBS, T_MJ, T_TIP, T_REFS, T_NOISE, T_REC = range(9)
+#: and the record (2-d: address, rows, columns), then the kinematics a task-space law reads,
+#: also where Pinocchio keeps them (``mjforce.world.tip_terms.views``; empty if not asked for)
+T_ARENA, T_WHERE, T_L, T_L_OBS, T_MJ, T_TIP, T_REFS, T_NOISE, T_REC, T_KIN = range(10)
 TABLE_WIDTH = 3
 
 

@@ -68,7 +68,10 @@ jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 #: each part's index, was compiled 18 times in a run: ~1.5 s of a first run's compiling)
 inlined = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
-TERMS = frozenset({"H", "J", "tip", "g", "bias"})
+#: the model terms a kernel may ask the loop for: H, J, the tip, g at the measured q; the bias
+#: C(q, v) v + g(q) at the estimator's (q, v); "kinematics", Pinocchio's joint Jacobians from
+#: which a task-space law assembles J, the tip and g itself (mjforce.world.tip_terms)
+TERMS = frozenset({"H", "J", "tip", "g", "bias", "kinematics"})
 
 
 @dataclass(frozen=True)

@@ -76,3 +76,33 @@ def transpose_solve(J: np.ndarray, b: np.ndarray) -> np.ndarray:
     out = np.empty(d)
     transpose_solve_into(J, np.ascontiguousarray(b, dtype=float), out, np.empty(transpose_solve_work(n, d)))
     return out
+
+
+@jit
+def cholesky_into(A: np.ndarray, C: np.ndarray) -> None:
+    """C (n x n, lower triangle; the upper left alone) with C C^T = A, for a symmetric positive
+    definite A, its diagonal stored as reciprocals (the solves multiply: a division costs several
+    products): one factorisation for several solves (``cholesky_solve_into``)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= C[i, k] * C[j, k]
+            C[i, j] = 1.0 / np.sqrt(s) if i == j else s * C[j, j]
+
+
+@jit
+def cholesky_solve_into(C: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
+    """x = A^-1 b from A's factor C (``cholesky_into``): C y = b, then C^T x = y, in x."""
+    n = b.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= C[i, k] * x[k]
+        x[i] = s * C[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= C[k, i] * x[k]
+        x[i] = s * C[i, i]

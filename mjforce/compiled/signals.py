@@ -30,6 +30,8 @@ serves any number of joints n and task dimension d.
 | Q_MODEL, V_MODEL, BIAS | - | n | (q, v) an estimator asks C(q, v) v + g(q) at; the loop's answer (next step) |
 | QDOT_GIVEN, QDOT_OBS | - | n | the velocity given to the estimator (NaN: none); the observer's own (unused) |
 | F_MEAS_VEC | - | d | N, the measured force on the tip as a vector (NaN: no sensor, or no contact frame) |
+| KIN | - | 12 n | Pinocchio's placements of the joints at Q_MEAS (``mjforce.world.tip_terms``) |
+| TIP_TERMS | - | d n + d + n + n n + 12 n | a task-space law's J, tip, g and H from KIN, and their work |
 
 The observer (an optional second estimator, given the estimator's velocity) runs the same
 kernels with the offsets ``observer_offsets`` makes: what a kernel reads as QDOT_GIVEN is the
@@ -46,8 +48,8 @@ import numpy as np
 (T, Q, QDOT, X, JOINTS, F, PENETRATION, IN_CONTACT, NORMAL, Q_MEAS, F_MEAS, QD, QD_DOT, QD_DDOT, XD, F_D,
  QDOT_HAT, F_HAT, NORMAL_HAT, F_OBS, NORMAL_OBS, F_USED, NORMAL_USED, TAU, TAU_APPLIED,
  TAU_PREV, H, J, TIP, G, Q_MODEL, V_MODEL, BIAS, QDOT_GIVEN, QDOT_OBS, F_HAT_VEC, F_OBS_VEC, X_TARGET, PHASE,
- F_MEAS_VEC) = range(40)  # fmt: skip
-N_SIGNALS = 40
+ F_MEAS_VEC, KIN, TIP_TERMS) = range(42)  # fmt: skip
+N_SIGNALS = 42
 #: Layout.offsets[N_JOINTS] is n, [DIM] is d, [RECORDED] the length of a recorded row
 N_JOINTS, DIM, RECORDED = N_SIGNALS, N_SIGNALS + 1, N_SIGNALS + 2
 
@@ -93,6 +95,8 @@ SIGNALS: tuple[tuple[int, str, object], ...] = (
     (QDOT_GIVEN, "", lambda n, d: n),
     (QDOT_OBS, "", lambda n, d: n),
     (F_MEAS_VEC, "", lambda n, d: d),
+    (KIN, "", lambda n, d: 12 * n),
+    (TIP_TERMS, "", lambda n, d: d * n + d + n + n * n + 12 * n),
 )
 
 #: series whose rows have a shape other than (size,) or ()

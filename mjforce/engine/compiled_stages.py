@@ -219,13 +219,18 @@ def physics_c(step2: int, step: int, m: int, d: int, more: int, lag: bool, arena
 
 @jit
 def terms(
-    bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np.ndarray, g: np.ndarray, bias: np.ndarray
-) -> None:
+    bus: np.ndarray, L: np.ndarray, H: np.ndarray, J: np.ndarray, tip: np.ndarray, g: np.ndarray, bias: np.ndarray,
+    kin: np.ndarray | None,
+) -> None:  # fmt: skip
     """Pinocchio's terms into the step vector (those given: None, or an empty array, is a term
     not asked for or not there yet): H with its lower triangle from the upper (as
-    Dynamics.mass_matrix), the tip Jacobian's d task rows, the tip's d coordinates, g, and
-    C(q, v) v + g(q) at the estimator's (Q_MODEL, V_MODEL). (None is pruned when compiled.)"""
+    Dynamics.mass_matrix), the tip Jacobian's d task rows, the tip's d coordinates, g,
+    C(q, v) v + g(q) at the estimator's (Q_MODEL, V_MODEL), and the kinematics a task-space law
+    reads (KIN: ``mjforce.world.tip_terms``). (None is pruned when compiled.)"""
     n, d = L[S.N_JOINTS], L[S.DIM]
+    if kin is not None:
+        if kin.size:
+            bus[L[S.KIN] : L[S.KIN] + kin.size] = kin
     if H is not None:
         if H.size:
             out = part(bus, L, S.H, n * n).reshape(n, n)
@@ -259,8 +264,9 @@ def terms_in(
     tip: np.ndarray,
     g: np.ndarray,
     bias: np.ndarray,
+    kin: np.ndarray | None,
 ) -> None:
-    terms(piece(arena, A, BUS), L, H, J, tip, g, bias)
+    terms(piece(arena, A, BUS), L, H, J, tip, g, bias, kin)
 
 
 @jit
@@ -405,6 +411,7 @@ def fused(
     tip: np.ndarray,
     g: np.ndarray,
     bias: np.ndarray,
+    kin: np.ndarray,
     i: int,
     mujoco_time: float,
 ) -> int:
@@ -413,7 +420,7 @@ def fused(
     the model terms into the step vector, the estimator, the observer (with its offsets,
     ``signals.observer_offsets``), the sources, the controller, the record; returns post's code."""
     bus = piece(arena, A, BUS)
-    terms(bus, L, H, J, tip, g, bias)
+    terms(bus, L, H, J, tip, g, bias, kin)
     dispatch.run(est_kind, bus, L, piece(arena, A, EST_PARAMS), piece(arena, A, EST_STATE))
     dispatch.run(obs_kind, bus, L_obs, piece(arena, A, OBS_PARAMS), piece(arena, A, OBS_STATE))
     sources(arena, A, L, refs, i, extras)
@@ -447,14 +454,15 @@ def advance(
     PHYSICS, the physics alone (after a step Python looked at); SENSE, the sensors of step k
     (row i) alone. One compiled function for all four, so a run on the C path compiles one.
     The run's long-lived arrays come as one table of addresses (``mjforce.compiled.arena.table``:
-    a call costs 0.06-0.09 us for each array handed over), the tip's position too; Pinocchio's
-    other terms as arrays (None: not asked for). Returns post's code (OK but for the fused step)."""
+    a call costs 0.06-0.09 us for each array handed over), the tip's position and a task-space
+    law's kinematics too; Pinocchio's other terms as arrays (None: not asked for). Returns
+    post's code (OK but for the fused step)."""
     arena, A, L, L_obs = ar.f64(T, ar.T_ARENA), ar.i64(T, ar.T_WHERE), ar.i64(T, ar.T_L), ar.i64(T, ar.T_L_OBS)
     mj, refs, noise, rec = ar.f64(T, ar.T_MJ), ar.f64_2d(T, ar.T_REFS), ar.f64_2d(T, ar.T_NOISE), ar.f64_2d(T, ar.T_REC)
     if mode != SENSE:
         if mode != PHYSICS:
             code = fused(est_kind, ctrl_kind, obs_kind, arena, A, L, L_obs, mj, refs, rec, extras, H, J,
-                         ar.f64(T, ar.T_TIP), g, bias, i, mujoco_time)  # fmt: skip
+                         ar.f64(T, ar.T_TIP), g, bias, ar.f64(T, ar.T_KIN), i, mujoco_time)  # fmt: skip
             if mode == FUSED_ONLY or code != OK:
                 return code
         physics_c(A[C_STEP2], A[C_STEP], A[C_MODEL], A[C_DATA], A[C_MORE], A[C_LAG] != 0, arena, A, L, mj, extras)

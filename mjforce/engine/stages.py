@@ -45,6 +45,7 @@ from mjforce.engine.readout import contact_force, only_pair_collides, sensor_rea
 from mjforce.instruments.actuators import apply
 from mjforce.plugins.controller import Controller
 from mjforce.plugins.estimator import Estimator
+from mjforce.world import tip_terms
 from mjforce.world.model import Robot
 from mjforce.world.surface import Surface
 from mjforce.world.task import Task
@@ -123,6 +124,7 @@ class Stages:
         if cfg.phases or cfg.normal_source in normals.SOURCES:  # the tip's depth, its velocity
             terms |= {"J", "tip"}
         self.bias = "bias" in terms
+        self.kinematics = "kinematics" in terms  # a task-space law's (mjforce.world.tip_terms)
         self.terms = terms
         self.want = tuple(name in terms for name in ("H", "J", "tip", "g"))
         self.none1 = np.zeros(0)  # the bias before the estimator's first step
@@ -130,6 +132,7 @@ class Stages:
         dyn = robot.dynamics
         self.pm, self.pd, self.tip_frame = dyn.model, dyn.data, dyn._tip
         self.tip_placement = dyn.data.oMf[dyn._tip]  # updated in place by Pinocchio
+        self.kin_view = tip_terms.views(dyn) if self.kinematics else None  # so are these
 
     def _memory(
         self,
@@ -273,14 +276,15 @@ class Stages:
         )
         if self.fused:
             tip = self.tip_placement.translation if want[2] else np.zeros(0)  # a view: Pinocchio updates it
+            kin = self.kin_view if self.kinematics else np.zeros(0)
             self.T = arena_table([self.arena, self.A, self.L, self.L_obs, self.mj, tip, self.ref_block,
-                                  self.noise_block, self.rec])  # fmt: skip
+                                  self.noise_block, self.rec, kin])  # fmt: skip
             self._tip_view = tip  # kept alive beside the table that points at it
             self.model_out = (terms[0], terms[1], *terms[3:])  # their types, until the first terms come
             args = (self.T, self.extras, *self.model_out, 0, 0, 0.0, cs.FUSED_ONLY)
             self.fused_call = cs.fused_step(*self.kinds, args)
         else:
-            cs.terms_in.compile(cs.types_of(*self.head, *terms))
+            cs.terms_in.compile(cs.types_of(*self.head, *terms, self.kin_view))
             cs.sources.compile(cs.types_of(*self.head, self.ref_block, 0, self.extras))
             cs.record.compile(cs.types_of(*self.head, self.mj, self.rec, 0.0))
             steps = [(self.est_step, self.est_args), (self.ctrl_step, self.ctrl_args)] if self.fast else []
@@ -344,7 +348,7 @@ class Stages:
                            else self.rng_w.uniform(-1.0, 1.0, (len(ks), 3)))  # fmt: skip
         self.noise_block = np.ascontiguousarray(np.column_stack(columns), dtype=float)
         if self.T is not None:  # the whole step's table of addresses: the new blocks
-            self.T[at.T_REFS :] = arena_table([self.ref_block, self.noise_block, self.rec])
+            self.T[at.T_REFS : at.T_REC + 1] = arena_table([self.ref_block, self.noise_block, self.rec])
 
     # -- 2. model terms --------------------------------------------------------------------------
     def model_terms(self, k: int) -> None:
@@ -354,9 +358,9 @@ class Stages:
         if not self.terms:
             return
         if self.fused:
-            self.model_out = self._terms_at(k)  # the tip: read by the fused step in place
+            self.model_out = self._terms_at(k)  # the tip and the kinematics: read by the fused step in place
         else:
-            cs.terms_in(*self.head, *self._terms(k))
+            cs.terms_in(*self.head, *self._terms(k), self.kin_view)
 
     def _terms(self, k: int) -> tuple[np.ndarray | None, ...]:
         """(H, J, tip, g, bias) at step k, each None if not asked for (the fused step reads the
@@ -370,9 +374,10 @@ class Stages:
         pm, pd, frame, q, qm, vm, empty = self.pm, self.pd, self.tip_frame, self.v_qmeas, self.v_qmodel, \
             self.v_vmodel, self.none1  # fmt: skip
         want_H, want_J, want_tip, want_g = self.want
-        want_bias = self.bias
+        want_bias, want_kin = self.bias, self.kinematics
         crba, jacobian, place, gravity, bias = (pin.crba, pin.computeFrameJacobian, pin.framesForwardKinematics,
                                                 pin.computeGeneralizedGravity, pin.nonLinearEffects)  # fmt: skip
+        kinematics = pin.forwardKinematics
 
         def terms_at(k: int) -> tuple[np.ndarray | None, ...]:
             H = crba(pm, pd, q) if want_H else None
@@ -382,10 +387,11 @@ class Stages:
             elif want_tip:
                 place(pm, pd, q)
             g = gravity(pm, pd, q) if want_g else None
-            if not want_bias:
-                return H, J, g, None
             # C(q, v) v + g(q) at the (q, v) the estimator wrote in its last step (empty before the first)
-            return H, J, g, bias(pm, pd, qm, vm) if k > 0 else empty
+            b = (bias(pm, pd, qm, vm) if k > 0 else empty) if want_bias else None
+            if want_kin:  # last: the bias moves Pinocchio's placements to the estimator's q (tip_terms.compute)
+                kinematics(pm, pd, q)
+            return H, J, g, b
 
         return terms_at
 
