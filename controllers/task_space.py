@@ -26,9 +26,10 @@ s = 1), which the laws' parameters carry after their own (``null_space_scale``).
 Each law's body is one compiled function over plain arrays. Its plugin's ``update()`` calls it
 with the model's terms (``TaskSpaceController``) and its kernel with the step vector's
 (``inputs``), so that the two paths give the same bits from one text; tests/test_controllers.py
-checks each body against the law written again with numpy. J, the tip and g^(q) come on both
-paths from one Pinocchio call (``mjforce.world.tip_terms``: its kinematics, assembled by the
-same compiled function), not three; the constants that takes follow the law's parameters.
+checks each body against the law written again with numpy. J, the tip, g^(q) and (for the
+operational-space law) H come on both paths from one Pinocchio call, the joints' placements,
+assembled by the same compiled function (``mjforce.world.tip_terms``), not from two to four
+calls; the constants that takes follow the law's parameters.
 """
 
 from __future__ import annotations
@@ -43,7 +44,6 @@ from mjforce.controllers.joint_gains import damping_scale
 from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, dot, jit
 from mjforce.plugins import signals as S
 from mjforce.world import tip_terms
-from mjforce.world.tip_terms import assemble
 
 
 def scratch_size(n: int, d: int) -> int:
@@ -63,7 +63,7 @@ def inputs(bus: np.ndarray, L: np.ndarray, params: np.ndarray):
     a += d * n + d + n
     H, work = bus[a : a + n * n].reshape(n, n), bus[a + n * n : a + n * n + 12 * n]
     kin = bus[L[S.KIN] : L[S.KIN] + tip_terms.size(n)]
-    assemble(kin, params[params.shape[0] - tip_terms.constants_size(n) :], J, tip, g, H, work)
+    tip_terms.assemble(kin, params[params.shape[0] - tip_terms.constants_size(n) :], J, tip, g, H, work)
     return (
         bus[L[S.Q_MEAS] : L[S.Q_MEAS] + n],
         bus[L[S.QDOT_HAT] : L[S.QDOT_HAT] + n],
@@ -219,7 +219,7 @@ class TaskSpaceController(Controller):
             raise ValueError(f"the {type(self).__name__} law needs a contact force and a surface normal")
         dyn, d, n = self.context.dynamics, self.context.task_dim, self.context.n
         J, tip, g, H = np.empty((d, n)), np.empty(d), np.empty(n), np.full((n, n), np.nan)
-        assemble(tip_terms.kinematics(dyn, u.q), self._constants, J, tip, g, H, np.empty(12 * n))
+        tip_terms.assemble(tip_terms.kinematics(dyn, u.q), self._constants, J, tip, g, H, np.empty(12 * n))
         tau = np.empty(n)
         r = u.ref
         type(self).law(self._params, self._state, u.q, u.qdot, r.qd, r.qd_dot, r.qd_ddot, r.xd[:d], tip, J, H, g,
