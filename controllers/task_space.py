@@ -197,6 +197,7 @@ class TaskSpaceController(Controller):
         super().__init__(config, context)
         # the body's parameters, then what assembles its model terms (mjforce.world.tip_terms)
         self._constants = tip_terms.constants(context.dynamics, type(self).needs_H)
+        self._kinematics = tip_terms.views(context.dynamics)  # once: Pinocchio updates it in place
         self._params = np.concatenate([self.params(), self._constants])
         self.reset()
 
@@ -219,7 +220,8 @@ class TaskSpaceController(Controller):
             raise ValueError(f"the {type(self).__name__} law needs a contact force and a surface normal")
         dyn, d, n = self.context.dynamics, self.context.task_dim, self.context.n
         J, tip, g, H = np.empty((d, n)), np.empty(d), np.empty(n), np.full((n, n), np.nan)
-        tip_terms.assemble(tip_terms.kinematics(dyn, u.q), self._constants, J, tip, g, H, np.empty(12 * n))
+        tip_terms.compute(dyn, u.q)
+        tip_terms.assemble(self._kinematics, self._constants, J, tip, g, H, np.empty(12 * n))
         tau = np.empty(n)
         r = u.ref
         type(self).law(self._params, self._state, u.q, u.qdot, r.qd, r.qd_dot, r.qd_ddot, r.xd[:d], tip, J, H, g,

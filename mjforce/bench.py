@@ -224,15 +224,15 @@ def run_bench(
         case.base = f"(b) {scheme}" if scheme.endswith("1khz") else f"(c) {scheme}, control = physics step"
         plan.append((case, once, scheme, [*base, *extra], False))
     ur5_1khz = [*base, "simulation.control_dt_s=1e-3", "simulation.record_every=1"]
-    for scenario, overrides, name in (
-        (UR5[0], base, f"(d) {UR5[0]}, control = physics step"),
-        (UR5[1], base, f"(d) {UR5[1]}, control = physics step"),
-        (UR5[0], ur5_1khz, f"(d) {UR5[0]} at 1 kHz control"),
-        *((UR5[1], [*base, *extra], f"(d) {key}") for key, _, extra in on_ur5),
+    ur5_own = f"(d) {UR5[1]}, control = physics step"
+    for scenario, overrides, name, beside in (
+        (UR5[0], base, f"(d) {UR5[0]}, control = physics step", ""),
+        (UR5[1], base, ur5_own, ""),
+        (UR5[0], ur5_1khz, f"(d) {UR5[0]} at 1 kHz control", ""),
+        *((UR5[1], [*base, *extra], f"(d) {key}", ur5_own) for key, _, extra in on_ur5),
     ):
         case, once = _closed_loop(name, scenario, overrides, False)
-        case.raw = raw_ur5.name
-        case.base = f"(d) {UR5[1]}, control = physics step" if " with " in name else ""
+        case.raw, case.base = raw_ur5.name, beside
         plan.append((case, once, scenario, overrides, False))
     for _ in range(repeats):  # interleaved: a, b, c, a, b, c, ...
         raw_once()
