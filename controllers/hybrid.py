@@ -67,6 +67,7 @@ from mjforce.plugins import (
     Kernel,
     dot,
     jit,
+    matrix,
     matvec,
     part,
     per_joint,
@@ -211,7 +212,7 @@ def _hybrid_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
     int_e1, e1 = state[1 : 1 + n], state[1 + n + d : 1 + 2 * n + d]
     q, qdot, tau = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n), part(bus, L, S.TAU, n)
     qd, qd_dot = part(bus, L, S.QD, n), part(bus, L, S.QD_DOT, n)
-    normal, Jx = part(bus, L, S.NORMAL_USED, d), part(bus, L, S.J, d * n).reshape(d, n)
+    normal, Jx = part(bus, L, S.NORMAL_USED, d), matrix(part(bus, L, S.J, d * n), d, n)
     f_d = bus[L[S.F_D]]
     state[0] += (bus[L[S.F_USED]] - f_d) * dt  # eqs. (33)-(34)
     # J^_phi = J^_phix J (eq. 30), into tau for now; |J^_phi|^2 for J^_phi^+ (eq. 31)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.compiled.linalg import cholesky_into, cholesky_solve_into
+from mjforce.compiled.linalg import cholesky_forward_into, cholesky_into, cholesky_solve_into
 from mjforce.controllers.joint_gains import check_damping_limit
 from mjforce.controllers.task_space import (
     TaskSpaceController,
@@ -42,7 +42,7 @@ from mjforce.controllers.task_space import (
     posture_torque,
     tangent,
 )
-from mjforce.plugins import dot, jit, non_negative_number, positive_number
+from mjforce.plugins import dot, jit, matrix, non_negative_number, positive_number
 
 
 @dataclass(frozen=True)
@@ -101,13 +101,12 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     integral, work = state[1 : 1 + d], state[1 + d :]
     e, v, edot = errors(tip, xd, J, qdot, qd_dot, work)
     a_m, i_t, F = work[3 * d : 4 * d], work[4 * d : 5 * d], work[5 * d : 6 * d]
-    X = work[6 * d : 6 * d + n * d].reshape(d, n)  # row k: H^-1 J[k]^T
-    Linv = work[6 * d + n * d : 6 * d + n * d + d * d].reshape(d, d)  # Lambda^-1 = J H^-1 J^T
+    Y = matrix(work[6 * d : 6 * d + n * d], d, n)  # row k: C^-1 J[k]^T, C C^T = H
+    Linv = matrix(work[6 * d + n * d : 6 * d + n * d + d * d], d, d)  # Lambda^-1 = J H^-1 J^T = Y Y^T
     at = 6 * d + n * d + d * d
-    CH = work[at : at + n * n].reshape(n, n)  # H's Cholesky factor: one for the d + 1 solves with H
-    CL = work[at + n * n : at + n * n + d * d].reshape(d, d)  # Lambda^-1's: for the two with it
-    col = work[at + n * n + d * d : at + n * n + d * d + n]
-    w = work[at + n * n + d * d + n : at + n * n + d * d + 2 * n]
+    CH = matrix(work[at : at + n * n], n, n)  # H's Cholesky factor C
+    CL = matrix(work[at + n * n : at + n * n + d * d], d, d)  # Lambda^-1's: for the two solves with it
+    z = work[at + n * n + d * d : at + n * n + d * d + n]
     f_c = force_pi(f, f_d, state, 0, kP, kI, dt)
     tangent(normal, e, i_t)  # P_t e, then the integral's own tangent part
     for a in range(d):
@@ -123,15 +122,13 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     for a in range(d):
         a_m[a] -= normal[a] * Dn * vn
     cholesky_into(H, CH)
-    for k in range(d):  # H^-1 J^T, one column of J^T at a time
-        for j in range(n):
-            col[j] = J[k, j]
-        cholesky_solve_into(CH, col, X[k])
+    for k in range(d):  # half a solve for each row of J: J H^-1 J^T = (C^-1 J^T)^T (C^-1 J^T)
+        cholesky_forward_into(CH, J[k], Y[k])
     for a in range(d):
         for c in range(d):
             acc = 0.0
             for j in range(n):
-                acc += J[a, j] * X[c, j]
+                acc += Y[a, j] * Y[c, j]
             Linv[a, c] = acc
     cholesky_into(Linv, CL)
     cholesky_solve_into(CL, a_m, F)  # Lambda a
@@ -139,14 +136,13 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
         F[a] -= normal[a] * f_c
     joint_torque(J, F, g, tau)
     if n > d:  # the dynamically consistent null space: tau_0 - J^T Lambda J H^-1 tau_0
-        tau0 = col
-        u, lu = a_m, i_t  # done with them
+        tau0, u, lu = work[at + n * n + d * d + n : at + n * n + d * d + 2 * n], a_m, i_t  # (a_m, i_t: done with)
         posture_torque(q, qdot, qd, qd_dot, K0, D0, scale, tau0)
-        cholesky_solve_into(CH, tau0, w)
-        for a in range(d):
+        cholesky_forward_into(CH, tau0, z)
+        for a in range(d):  # J H^-1 tau_0 = (C^-1 J^T)^T (C^-1 tau_0)
             acc = 0.0
             for j in range(n):
-                acc += J[a, j] * w[j]
+                acc += Y[a, j] * z[j]
             u[a] = acc
         cholesky_solve_into(CL, u, lu)
         for j in range(n):

@@ -41,7 +41,7 @@ import numpy as np
 from mjforce.compiled.kernel import inlined
 from mjforce.compiled.linalg import pinv_times
 from mjforce.controllers.joint_gains import damping_scale
-from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, dot, jit
+from mjforce.plugins import ControlInput, Controller, ControllerContext, Kernel, dot, jit, matrix
 from mjforce.plugins import signals as S
 from mjforce.world import tip_terms
 
@@ -59,9 +59,9 @@ def inputs(bus: np.ndarray, L: np.ndarray, params: np.ndarray):
     (with the constants at the end of the law's parameters: ``tip_terms.assemble``)."""
     n, d = L[S.N_JOINTS], L[S.DIM]
     a = L[S.TIP_TERMS]
-    J, tip, g = bus[a : a + d * n].reshape(d, n), bus[a + d * n : a + d * n + d], bus[a + d * n + d : a + d * n + d + n]
+    J, tip, g = matrix(bus[a : a + d * n], d, n), bus[a + d * n : a + d * n + d], bus[a + d * n + d : a + d * n + d + n]
     a += d * n + d + n
-    H, work = bus[a : a + n * n].reshape(n, n), bus[a + n * n : a + n * n + 12 * n]
+    H, work = matrix(bus[a : a + n * n], n, n), bus[a + n * n : a + n * n + 12 * n]
     kin = bus[L[S.KIN] : L[S.KIN] + tip_terms.size(n)]
     tip_terms.assemble(kin, params[params.shape[0] - tip_terms.constants_size(n) :], J, tip, g, H, work)
     return (

@@ -75,6 +75,7 @@ from mjforce.plugins import (
     flag,
     floats,
     jit,
+    matrix,
     matvec,
     part,
     per_joint,
@@ -333,13 +334,13 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     m = int(params[0]) + 2
     dt, gamma, eps, estimate_normal, t_c = params[1], params[2], params[3], params[4], params[5]
     friction_aware, decay, reach2 = params[6], params[7], params[8]
-    D = params[9 : 9 + n * n].reshape(n, n)
+    D = matrix(params[9 : 9 + n * n], n, n)
     blocks = params[9 + n * n :]
-    x = state[1 : 1 + n * m].reshape(n, m)
+    x = matrix(state[1 : 1 + n * m], n, m)
     q_prev = state[1 + n * m : 1 + n * m + n]
     normal = state[1 + n * m + n : 1 + n * m + n + d]
     at = 1 + n * m + n + d
-    H_prev = state[at : at + n * n].reshape(n, n)
+    H_prev = matrix(state[at : at + n * n], n, n)
     x_slow = state[at + n * n : at + n * n + d]
     w = state[at + n * n + d :]
     e = max(n, d)
@@ -369,7 +370,7 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
         for j in range(n):
             b = blocks[j * size : (j + 1) * size]
             Phi, gu, gp, gq = (
-                b[: m * m].reshape(m, m),
+                matrix(b[: m * m], m, m),
                 b[m * m : m * m + m],
                 b[m * m + m : m * m + 2 * m],
                 b[m * m + 2 * m :],
@@ -385,7 +386,7 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     q_model, v_model = part(bus, L, S.Q_MODEL, n), part(bus, L, S.V_MODEL, n)
     for j in range(n):
         q_model[j], v_model[j] = q[j], x[j, 1]
-    H = part(bus, L, S.H, n * n).reshape(n, n)
+    H = matrix(part(bus, L, S.H, n * n), n, n)
     H_prev[:, :] = H
     s = _clutch(bus[L[S.T]], t_c)
     qdot_hat = part(bus, L, S.QDOT_HAT, n)
@@ -397,7 +398,7 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
         for j in range(n):
             acc += H[i, j] * (s * x[j, 2])
         Hz[i] = acc
-    transpose_solve_into(part(bus, L, S.J, d * n).reshape(d, n), Hz, wx[:d], sq_work)
+    transpose_solve_into(matrix(part(bus, L, S.J, d * n), d, n), Hz, wx[:d], sq_work)
     adapt = estimate_normal != 0.0 and not first
     if friction_aware != 0.0:  # the friction-aware force (module docstring): the chord x - x_f into rhs
         tip = part(bus, L, S.TIP, d)

@@ -46,6 +46,7 @@ from mjforce.plugins import (
     Measurement,
     flag,
     jit,
+    matrix,
     part,
     per_joint,
     positive,
@@ -228,7 +229,7 @@ def _kalman_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
     for j in range(n):
         at = j * (m + m * m)
         x = state[at : at + m]
-        P = state[at + m : at + m + m * m].reshape(m, m)
+        P = matrix(state[at + m : at + m + m * m], m, m)
         _kalman_joint(x, P, params, j, q[j], started)
         v[j] = x[1]
     state[n * (m + m * m)] = 1.0

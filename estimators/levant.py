@@ -38,7 +38,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjforce.plugins import Estimate, Estimator, EstimatorContext, Kernel, Measurement, jit, part, per_joint, positive
+from mjforce.plugins import (
+    Estimate,
+    Estimator,
+    EstimatorContext,
+    Kernel,
+    Measurement,
+    jit,
+    matrix,
+    part,
+    per_joint,
+    positive,
+)
 from mjforce.plugins import signals as S
 
 #: which sample the estimate at t_j is made with (the module's docstring)
@@ -199,12 +210,12 @@ def _levant_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.n
     predict it and correct with the current one), output z_1."""
     n, k = L[S.N_JOINTS], int(params[0])
     tau, m = params[1], k + 1
-    c = params[2 : 2 + n * m].reshape(n, m)
+    c = matrix(params[2 : 2 + n * m], n, m)
     a = params[2 + n * m : 2 + n * m + m]
-    taylor = params[2 + n * m + m : 2 + n * m + m + m * m].reshape(m, m)
+    taylor = matrix(params[2 + n * m + m : 2 + n * m + m + m * m], m, m)
     current = params[2 + n * m + m + m * m] != 0.0
     q, out = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_HAT, n)
-    f_prev, z = state[1 : 1 + n], state[1 + n : 1 + n + n * m].reshape(n, m)
+    f_prev, z = state[1 : 1 + n], matrix(state[1 + n : 1 + n + n * m], n, m)
     zdot, znew = state[1 + n + n * m : 1 + n + (n + 1) * m], state[1 + n + (n + 1) * m : 1 + n + (n + 2) * m]
     for j in range(n):
         if state[0] and current:  # the prediction into znew, the corrections into zdot

@@ -53,6 +53,7 @@ from mjforce.plugins import (
     flag,
     floats,
     jit,
+    matrix,
     part,
     per_joint,
     positive,
@@ -144,9 +145,9 @@ def _momentum_core_py(st: np.ndarray, p: np.ndarray, n: int, d: int, H: np.ndarr
     force_N and the normal estimate (a view of the state)."""
     dt = p[0]
     K, Fc = p[1 : 1 + n], p[1 + n : 1 + 2 * n]
-    D = p[1 + 2 * n : 1 + 2 * n + n * n].reshape(n, n)
+    D = matrix(p[1 + 2 * n : 1 + 2 * n + n * n], n, n)
     r = st[1 : 1 + n]
-    H_prev = st[1 + n : 1 + n + n * n].reshape(n, n)
+    H_prev = matrix(st[1 + n : 1 + n + n * n], n, n)
     v_prev = st[1 + n + n * n : 1 + 2 * n + n * n]
     q_prev = st[1 + 2 * n + n * n : 1 + 3 * n + n * n]
     at = 1 + 3 * n + n * n
@@ -189,8 +190,8 @@ def _momentum_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np
     """``MomentumObserver.update``: the given velocity (QDOT_GIVEN) through, force and normal out."""
     n, d = L[S.N_JOINTS], L[S.DIM]
     q, v = part(bus, L, S.Q_MEAS, n), part(bus, L, S.QDOT_GIVEN, n)
-    H = part(bus, L, S.H, n * n).reshape(n, n)
-    Jt = part(bus, L, S.J, d * n).reshape(d, n)
+    H = matrix(part(bus, L, S.H, n * n), n, n)
+    Jt = matrix(part(bus, L, S.J, d * n), d, n)
     force, normal = _momentum_core(state, params, n, d, H, v, q, part(bus, L, S.TAU_PREV, n),
                                    part(bus, L, S.BIAS, n), Jt)  # fmt: skip
     # the next step's bias term at this step's (q, v)

@@ -18,7 +18,9 @@ machine's noise falls on every case alike, and the median of each case taken:
 
 ``--estimators`` and ``--controllers`` add (b) and (c) cases of the Levant scheme with each
 estimator or control law in place of its own, and, for a control law, a (d) case on the UR5
-(ur5-sphere-levant with it): each against the hybrid law's case beside it.
+(ur5-sphere-levant with it): each against the hybrid law's case beside it, by three ratios: of
+the medians, of the fastest repeats, and the median of each round's ratio (the steadiest where
+the machine's speed drifts between rounds).
 
 Before any timing, one short run of each scheme compiles its kernels (or loads
 them from numba's cache): that time is reported apart, as ``compile_s``. For
@@ -267,10 +269,14 @@ def run_bench(
                 "breakdown_us_per_control_step": c.breakdown_us,
             }
         )
-        if c.base:  # beside its scheme's own case: the medians' ratio, and the fastest repeats'
-            own = by_name[c.base]  # (a shared machine's noise only ever adds time)
+        if c.base:  # beside its scheme's own case: the medians' ratio, the fastest repeats' (a shared
+            # machine's noise only ever adds time) and the median of each round's ratio (a round runs
+            # both, seconds apart: slow spells of the machine hit both)
+            own = by_name[c.base]
+            paired = statistics.median(a / b for a, b in zip(c.seconds, own.seconds, strict=True))
             rows[-1].update(base_case=own.name, ratio_to_base=c.median_s / own.median_s,
-                            fastest_ratio_to_base=min(c.seconds) / min(own.seconds))  # fmt: skip
+                            fastest_ratio_to_base=min(c.seconds) / min(own.seconds),
+                            paired_ratio_to_base=paired)  # fmt: skip
     ratio = {r["case"]: r["ratio_to_raw"] for r in rows}
     b_plain, b_rrd = ([ratio[f"(b) {s}-1khz{rrd}"] for s in SCHEMES] for rrd in ("", " +rrd"))
     at_physics = [ratio[f"(c) {s}, control = physics step"] for s in SCHEMES]
@@ -319,9 +325,12 @@ def format_table(report: dict[str, Any]) -> str:
         )
     beside = [r for r in report["cases"] if "base_case" in r]
     if beside:
-        lines.append("beside the scheme's own case (an estimator's or a law's cost): median / fastest repeat")
-        lines += [f"  {r['case']:<42} x {r['ratio_to_base']:.3f} / {r['fastest_ratio_to_base']:.3f}  "
-                  f"({r['base_case']})" for r in beside]  # fmt: skip
+        lines.append(
+            "beside the scheme's own case (an estimator's or a law's cost): median / fastest repeat / "
+            "median of the rounds' ratios"
+        )
+        lines += [f"  {r['case']:<42} x {r['ratio_to_base']:.3f} / {r['fastest_ratio_to_base']:.3f} / "
+                  f"{r['paired_ratio_to_base']:.3f}  ({r['base_case']})" for r in beside]  # fmt: skip
     lines.append("targets: " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in report["targets"].items()))
     return "\n".join(lines)
 

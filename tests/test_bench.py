@@ -4,6 +4,7 @@ the benchmark's own report, measured side by side)."""
 from __future__ import annotations
 
 import json
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -47,6 +48,8 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     assert law["base_case"] == "(d) ur5-sphere-levant, control = physics step"
     own = next(c for c in report["cases"] if c["case"] == law["base_case"])
     assert law["fastest_ratio_to_base"] == min(law["seconds"]) / min(own["seconds"])
+    rounds = [a / b for a, b in zip(law["seconds"], own["seconds"], strict=True)]  # each round's two runs
+    assert law["paired_ratio_to_base"] == pytest.approx(statistics.median(rounds))
     assert beside["(b) paper-levant-1khz with explicit-force"]["base_case"] == "(b) paper-levant-1khz"
     assert "beside the scheme's own case" in r.stdout
     for c in report["cases"][4:]:

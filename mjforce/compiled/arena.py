@@ -25,10 +25,8 @@ from dataclasses import dataclass
 import mujoco
 import numba
 import numpy as np
-from numba import types
-from numba.extending import intrinsic
 
-from mjforce.compiled.kernel import inlined
+from mjforce.compiled.kernel import inlined, pointer
 
 
 @dataclass(frozen=True)
@@ -106,30 +104,19 @@ def table(arrays: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
-@intrinsic
-def _pointer(typingctx, address, like):
-    """The address (an int64) as a pointer to values of ``like``'s type."""
-    sig = types.CPointer(like)(types.int64, like)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return sig, codegen
-
-
 @inlined
 def f64(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 1-d float64 array it describes."""
-    return numba.carray(_pointer(t[r, 0], 0.0), t[r, 1])
+    return numba.carray(pointer(t[r, 0], 0.0), t[r, 1])
 
 
 @inlined
 def i64(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 1-d int64 array it describes."""
-    return numba.carray(_pointer(t[r, 0], t[r, 0]), t[r, 1])
+    return numba.carray(pointer(t[r, 0], t[r, 0]), t[r, 1])
 
 
 @inlined
 def f64_2d(t: np.ndarray, r: int) -> np.ndarray:
     """Row r of a table as the 2-d float64 array it describes."""
-    return numba.carray(_pointer(t[r, 0], 0.0), (t[r, 1], t[r, 2]))
+    return numba.carray(pointer(t[r, 0], 0.0), (t[r, 1], t[r, 2]))

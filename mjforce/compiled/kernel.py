@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 
 def cache_dir() -> Path:
@@ -69,9 +71,31 @@ jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 inlined = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
 #: the model terms a kernel may ask the loop for: H, J, the tip, g at the measured q; the bias
-#: C(q, v) v + g(q) at the estimator's (q, v); "kinematics", Pinocchio's joint Jacobians from
-#: which a task-space law assembles J, the tip and g itself (mjforce.world.tip_terms)
+#: C(q, v) v + g(q) at the estimator's (q, v); "kinematics", Pinocchio's joint placements from
+#: which a task-space law assembles J, the tip, g and H itself (mjforce.world.tip_terms)
 TERMS = frozenset({"H", "J", "tip", "g", "bias", "kinematics"})
+
+
+@intrinsic
+def pointer(typingctx, address, like):
+    """The address (an int64) as a pointer to values of ``like``'s type."""
+    sig = types.CPointer(like)(types.int64, like)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
+
+
+@inlined
+def matrix(v: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """A contiguous float64 vector (a plain slice of one) as a rows x cols matrix, row by row: a
+    view, as ``v.reshape(rows, cols)`` gives, without numba's reshape, which is a call (20-25 ns,
+    a tenth of a 6 x 6 Cholesky factorisation and solve; measured on this machine). Its size is
+    checked as reshape's is (a slice past a vector's end is cut short, not refused)."""
+    if v.shape[0] != rows * cols:
+        raise ValueError("matrix: the vector does not hold rows x cols floats")
+    return numba.carray(pointer(v.ctypes.data, 0.0), (rows, cols))
 
 
 @dataclass(frozen=True)
@@ -96,7 +120,7 @@ def solve_into(A: np.ndarray, b: np.ndarray, x: np.ndarray, work: np.ndarray) ->
     ``work`` holds at least n (n + 1) floats; A and b are not changed.
     """
     n = b.shape[0]
-    M = work[: n * (n + 1)].reshape(n, n + 1)
+    M = matrix(work[: n * (n + 1)], n, n + 1)
     for i in range(n):
         for j in range(n):
             M[i, j] = A[i, j]
@@ -129,7 +153,7 @@ def transpose_solve_into(Jt: np.ndarray, b: np.ndarray, out: np.ndarray, work: n
     """
     d, n = Jt.shape
     e = max(n, d)
-    sq = work[: e * e].reshape(e, e)
+    sq = matrix(work[: e * e], e, e)
     rhs = work[e * e : e * e + e]
     rest = work[e * e + e :]
     if d == n:

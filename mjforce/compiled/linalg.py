@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjforce.compiled.kernel import jit, solve_into, transpose_solve_into, transpose_solve_work
+from mjforce.compiled.kernel import jit, matrix, solve_into, transpose_solve_into, transpose_solve_work
 
 
 @jit
@@ -41,7 +41,7 @@ def pinv_times(J: np.ndarray, x: np.ndarray, out: np.ndarray, work: np.ndarray) 
     """J^+ x = J^T (J J^T)^-1 x into out (n), for the d x n task rows J of full row rank: the
     joint motion of least norm that moves the tip by x. ``work`` holds d d + d + d (d + 1) floats."""
     d, n = J.shape
-    JJt = work[: d * d].reshape(d, d)
+    JJt = matrix(work[: d * d], d, d)
     y = work[d * d : d * d + d]
     for a in range(d):
         for c in range(d):
@@ -93,14 +93,21 @@ def cholesky_into(A: np.ndarray, C: np.ndarray) -> None:
 
 
 @jit
+def cholesky_forward_into(C: np.ndarray, b: np.ndarray, y: np.ndarray) -> None:
+    """y = C^-1 b, C A's factor (``cholesky_into``): half a solve, for the products b^T A^-1 c
+    = (C^-1 b) . (C^-1 c)."""
+    for i in range(b.shape[0]):
+        s = b[i]
+        for k in range(i):
+            s -= C[i, k] * y[k]
+        y[i] = s * C[i, i]
+
+
+@jit
 def cholesky_solve_into(C: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
     """x = A^-1 b from A's factor C (``cholesky_into``): C y = b, then C^T x = y, in x."""
     n = b.shape[0]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= C[i, k] * x[k]
-        x[i] = s * C[i, i]
+    cholesky_forward_into(C, b, x)
     for i in range(n - 1, -1, -1):
         s = x[i]
         for k in range(i + 1, n):

@@ -23,7 +23,7 @@ import numpy as np
 from mjforce.compiled import arena as ar
 from mjforce.compiled import signals as S
 from mjforce.compiled.arena import Arena, pack, piece
-from mjforce.compiled.kernel import Kernel, inlined, jit, part
+from mjforce.compiled.kernel import Kernel, inlined, jit, matrix, part
 from mjforce.compiled.mujoco_c import call2
 from mjforce.engine import dispatch, normals, phases
 from mjforce.engine.config import FORCE_SOURCES, NORMAL_SOURCES, SimConfig
@@ -233,13 +233,13 @@ def terms(
             bus[L[S.KIN] : L[S.KIN] + kin.size] = kin
     if H is not None:
         if H.size:
-            out = part(bus, L, S.H, n * n).reshape(n, n)
+            out = matrix(part(bus, L, S.H, n * n), n, n)
             for i in range(n):
                 for j in range(n):
                     out[i, j] = H[i, j] if j >= i else H[j, i]
     if J is not None:
         if J.size:
-            out = part(bus, L, S.J, d * n).reshape(d, n)
+            out = matrix(part(bus, L, S.J, d * n), d, n)
             for a in range(d):
                 for j in range(n):
                     out[a, j] = J[a, j]

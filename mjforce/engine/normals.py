@@ -45,7 +45,7 @@ import math
 import numpy as np
 
 from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import jit, part
+from mjforce.compiled.kernel import jit, matrix, part
 
 #: the estimators' names (``normal_source``; their modes are their places in NORMAL_SOURCES)
 SOURCES = ("force", "motion", "fused")
@@ -94,7 +94,7 @@ def estimate(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarr
     mode, alpha, v_min, f_min = params[0], params[1], params[2], params[3]
     est = state[:d]
     if update:
-        J, qhat, qd_dot = part(bus, L, S.J, d * n).reshape(d, n), part(bus, L, S.QDOT_HAT, n), part(bus, L, S.QD_DOT, n)
+        J, qhat, qd_dot = matrix(part(bus, L, S.J, d * n), d, n), part(bus, L, S.QDOT_HAT, n), part(bus, L, S.QD_DOT, n)
         v = np.zeros(d)
         speed2, plan2 = 0.0, 0.0
         for a in range(d):

@@ -58,7 +58,7 @@ import math
 import numpy as np
 
 from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import jit, part
+from mjforce.compiled.kernel import jit, matrix, part
 from mjforce.compiled.linalg import pinv_times
 from mjforce.world.surface import distance_normal, unit_normal
 
@@ -147,7 +147,7 @@ def step(bus: np.ndarray, L: np.ndarray, p: np.ndarray, st: np.ndarray, plan: np
             delta += n_p[k] * (tip[k] - xd[k])
         st[DELTA] = delta
     if phase >= 1.0:  # qd <- qd + J^+ (n_p delta - J c) + c (delta kept in the retract)
-        J = part(bus, L, S.J, d * n).reshape(d, n)
+        J = matrix(part(bus, L, S.J, d * n), d, n)
         r = n_p * st[DELTA]
         if spare:
             for k in range(d):

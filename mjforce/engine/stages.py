@@ -378,6 +378,9 @@ class Stages:
         crba, jacobian, place, gravity, bias = (pin.crba, pin.computeFrameJacobian, pin.framesForwardKinematics,
                                                 pin.computeGeneralizedGravity, pin.nonLinearEffects)  # fmt: skip
         kinematics = pin.forwardKinematics
+        # placing the tip frame places every joint first (framesForwardKinematics), which is the
+        # kinematics a task-space law reads: one call instead of two, unless the bias then moves them
+        kin_placed = want_kin and want_tip and not want_J and not want_bias
 
         def terms_at(k: int) -> tuple[np.ndarray | None, ...]:
             H = crba(pm, pd, q) if want_H else None
@@ -389,7 +392,7 @@ class Stages:
             g = gravity(pm, pd, q) if want_g else None
             # C(q, v) v + g(q) at the (q, v) the estimator wrote in its last step (empty before the first)
             b = (bias(pm, pd, qm, vm) if k > 0 else empty) if want_bias else None
-            if want_kin:  # last: the bias moves Pinocchio's placements to the estimator's q (tip_terms.compute)
+            if want_kin and not kin_placed:  # last: the bias moves the placements to the estimator's q
                 kinematics(pm, pd, q)
             return H, J, g, b
 

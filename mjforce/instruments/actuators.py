@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import jit, part
+from mjforce.compiled.kernel import jit, matrix, part
 from mjforce.instruments.sensors import quantize
 
 
@@ -80,7 +80,7 @@ def command(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndarra
     size = max(d, known) + 1
     k = int(state[0])
     target = state[1 + n : 1 + 2 * n]
-    ring = state[1 + 2 * n : 1 + 2 * n + size * n].reshape(size, n)
+    ring = matrix(state[1 + 2 * n : 1 + 2 * n + size * n], size, n)
     tau, prev = part(bus, L, S.TAU, n), part(bus, L, S.TAU_PREV, n)
     ring[k % size, :] = tau
     for j in range(n):

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjforce.compiled import signals as S
-from mjforce.compiled.kernel import jit, part
+from mjforce.compiled.kernel import jit, matrix, part
 
 NOISES = ("uniform", "gaussian")
 
@@ -116,7 +116,7 @@ def measure(
     bias, a, f_range, f_res = params[4], params[5], params[6], params[7]
     dq, df = int(params[8]), int(params[9])
     grid = params[10 : 10 + n]
-    ring_q = state[2 : 2 + (dq + 1) * n].reshape(dq + 1, n)
+    ring_q = matrix(state[2 : 2 + (dq + 1) * n], dq + 1, n)
     ring_f = state[2 + (dq + 1) * n : 3 + (dq + 1) * n + df]
     k = int(state[0])  # steps measured so far
     slot = k % (dq + 1)

@@ -18,7 +18,15 @@ Install a plugin package with entry points in ``mjforce.estimators`` or
 from __future__ import annotations
 
 from mjforce.compiled import signals as signals
-from mjforce.compiled.kernel import Kernel, jit, part, solve_into, transpose_solve_into, transpose_solve_work
+from mjforce.compiled.kernel import (
+    Kernel,
+    jit,
+    matrix,
+    part,
+    solve_into,
+    transpose_solve_into,
+    transpose_solve_work,
+)
 from mjforce.compiled.linalg import dot, matvec, solve, transpose_solve
 from mjforce.plugins import registry
 from mjforce.plugins.controller import ControlInput, Controller, ControllerContext, Reference
@@ -42,6 +50,7 @@ __all__ = [
     "flag",
     "floats",
     "jit",
+    "matrix",
     "matvec",
     "non_negative_number",
     "part",
