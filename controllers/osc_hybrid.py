@@ -17,8 +17,11 @@ tip's normal velocity in the force subspace:
 The force servo f_c is added in newtons, not passed through Lambda as Khatib's active force
 (its gain then does not change with the posture); only the normal damping goes through Lambda.
 Lambda P_t a has a normal part and Lambda n Dn a tangential one: the known inconsistency of
-selection matrices in operational space (Duffy 1990). The null space is Khatib's dynamically
-consistent one for the joints the task leaves free (tau_0 as controllers/task_space.py). H, g
+selection matrices in operational space (Duffy 1990). The null space (the joints the task leaves
+free, tau_0 as controllers/task_space.py) is by default Khatib's dynamically consistent one,
+``null_space = "dynamic"``; ``"static"`` is the other laws' (I - J^T J^+T) tau_0, with the
+kinematic J^+, under which tau_0 makes no static force at the tip (Dietrich, Ott and
+Albu-Schaeffer 2015 compare the two). H, g
 and J are the plugins' model, with its errors. Left out, and why: the tip's Coriolis force mu
 and Jdot qd_dot in the desired acceleration (the paper's planned tip acceleration is of the
 order of 4 mm/s^2, against the motion loop's Kp e of metres per second squared per millimetre).
@@ -34,6 +37,7 @@ from mjforce.compiled.linalg import cholesky_forward_into, cholesky_into, choles
 from mjforce.controllers.joint_gains import check_damping_limit
 from mjforce.controllers.task_space import (
     TaskSpaceController,
+    add_null_space,
     errors,
     force_pi,
     inputs,
@@ -43,6 +47,9 @@ from mjforce.controllers.task_space import (
     tangent,
 )
 from mjforce.plugins import dot, jit, matrix, non_negative_number, positive_number
+
+#: the null space's projections (module docstring)
+NULL_SPACES = ("dynamic", "static")
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,7 @@ class OscHybridConfig:
     kI_f: the force error's integral gain, 1/s.
     K_null, D_null: the null space's joint PD, N m/rad and N m s/rad (joints the task leaves free).
     damping_limit: the largest D_null T / I_j a null-space joint keeps (0 = off; controllers/joint_gains.py).
+    null_space: "dynamic" (Khatib's, through H^-1) or "static" (through J^+; module docstring).
     """
 
     Kp: float = 4000.0
@@ -67,9 +75,12 @@ class OscHybridConfig:
     K_null: float = 100.0
     D_null: float = 10.0
     damping_limit: float = 0.0
+    null_space: str = "dynamic"
 
     def __post_init__(self) -> None:
         check_damping_limit(self.damping_limit)
+        if self.null_space not in NULL_SPACES:
+            raise ValueError(f"null_space must be one of {', '.join(map(repr, NULL_SPACES))}, not {self.null_space!r}")
         positive_number("Kp", self.Kp)
         for name in ("Kd", "Ki", "Dn", "kP_f", "kI_f", "K_null", "D_null"):
             non_negative_number(name, getattr(self, name))
@@ -83,7 +94,8 @@ class OscHybrid(TaskSpaceController):
 
     def params(self) -> np.ndarray:
         c = self.config
-        own = [self.context.dt, c.Kp, c.Kd, c.Ki, c.Dn, c.kP_f, c.kI_f, c.K_null, c.D_null]
+        own = [self.context.dt, c.Kp, c.Kd, c.Ki, c.Dn, c.kP_f, c.kI_f, c.K_null, c.D_null,
+               float(c.null_space == "static")]  # fmt: skip
         return np.concatenate([own, null_space_scale(c, self.context)])
 
     def state_size(self) -> int:
@@ -96,7 +108,8 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     """``OscHybrid``'s law (module docstring)."""
     dt, Kp, Kd, Ki, Dn, kP, kI, K0, D0 = params[0], params[1], params[2], params[3], params[4], params[5], \
         params[6], params[7], params[8]  # fmt: skip
-    scale = params[9 : 9 + J.shape[1]]  # the null space's damping-limit factors
+    static = params[9] != 0.0
+    scale = params[10 : 10 + J.shape[1]]  # the null space's damping-limit factors
     d, n = J.shape
     integral, work = state[1 : 1 + d], state[1 + d :]
     e, v, edot = errors(tip, xd, J, qdot, qd_dot, work)
@@ -135,7 +148,9 @@ def _osc(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, normal, 
     for a in range(d):
         F[a] -= normal[a] * f_c
     joint_torque(J, F, g, tau)
-    if n > d:  # the dynamically consistent null space: tau_0 - J^T Lambda J H^-1 tau_0
+    if static:  # (I - J^T J^+T) tau_0 (controllers/task_space.py), in the work the law is done with
+        add_null_space(J, q, qdot, qd, qd_dot, K0, D0, scale, tau, work)
+    elif n > d:  # the dynamically consistent null space: tau_0 - J^T Lambda J H^-1 tau_0
         tau0, u, lu = work[at + n * n + d * d + n : at + n * n + d * d + 2 * n], a_m, i_t  # (a_m, i_t: done with)
         posture_torque(q, qdot, qd, qd_dot, K0, D0, scale, tau0)
         cholesky_forward_into(CH, tau0, z)

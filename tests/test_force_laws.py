@@ -77,7 +77,7 @@ def _reference_law(name: str, c: Any, n: int, d: int):
         Lam = np.linalg.inv(J @ np.linalg.solve(H, J.T))  # osc-hybrid
         a = Pt @ (J @ qd_ddot - c.Kp * e - c.Kd * edot - c.Ki * Pt @ s["I_t"]) - nrm * c.Dn * (nrm @ v)
         F = Lam @ a - nrm * f_c
-        return J.T @ F + g + null(J, H, q, qdot, qd, qd_dot, c.K_null, c.D_null, True)
+        return J.T @ F + g + null(J, H, q, qdot, qd, qd_dot, c.K_null, c.D_null, c.null_space == "dynamic")
 
     return law
 
@@ -88,14 +88,17 @@ def _robot(name: str) -> Robot:
 
 
 @pytest.mark.parametrize("robot", ["paper", "ur5"])
-@pytest.mark.parametrize("name", LAWS)
+@pytest.mark.parametrize("name", [*LAWS, "osc-hybrid[static]"])
 def test_each_law_is_its_equations(name: str, robot: str) -> None:
     """update() against the module docstring's equations in numpy, 200 control steps of random
-    inputs, on the planar arm (n = d = 2) and the UR5 (n = 6, d = 3: the null space)."""
+    inputs, on the planar arm (n = d = 2) and the UR5 (n = 6, d = 3: the null space; the
+    operational-space law's with either projection)."""
     dyn = _robot(robot).dynamics
     n, d = dyn.n, 2 if robot == "paper" else 3
+    name, static = name.removesuffix("[static]"), name.endswith("[static]")
     cls = registry.load(registry.CONTROLLERS, name)
-    config = cls.Config(**({"outer_period_s": 3 * DT} if name == "admittance" else {}))
+    config = cls.Config(**({"outer_period_s": 3 * DT} if name == "admittance" else {}),
+                        **({"null_space": "static"} if static else {}))  # fmt: skip
     ctl = cls(config, ControllerContext(dyn, DT, d))
     ref_law = _reference_law(name, config, n, d)
     rng = np.random.default_rng(33)
@@ -169,6 +172,12 @@ def test_a_bad_gain_is_one_line_naming_the_key(override: str, key: str) -> None:
         build(mjforce.load("paper-explicit-force-1khz", [override]))
     msg = str(e.value)
     assert key in msg and "\n" not in msg
+
+
+def test_an_unknown_null_space_is_one_line_naming_the_key() -> None:
+    with pytest.raises(InputError, match=r"controller\.params\.null_space.*'dynamic', 'static'") as e:
+        build(mjforce.load("paper-osc-1khz", ['controller.params.null_space="kinematic"']))
+    assert "\n" not in str(e.value)
 
 
 def test_an_admittance_period_off_the_control_grid_is_refused() -> None:
