@@ -20,7 +20,9 @@ machine's noise falls on every case alike, and the median of each case taken:
 estimator or control law in place of its own, and, for a control law, a (d) case on the UR5
 (ur5-sphere-levant with it): each against the hybrid law's case beside it, by three ratios: of
 the medians, of the fastest repeats, and the median of each round's ratio (the steadiest where
-the machine's speed drifts between rounds).
+the machine's speed drifts between rounds). With ``--controllers`` each law's compiled step and
+the hybrid law's are also timed alone (``kernel_ns``), on the planar arm and on the UR5: what the
+law's own arithmetic costs a control step, beside the Pinocchio terms each case's breakdown shows.
 
 Before any timing, one short run of each scheme compiles its kernels (or loads
 them from numba's cache): that time is reported apart, as ``compile_s``. For
@@ -34,6 +36,7 @@ and the recording).
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import statistics
@@ -46,11 +49,16 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+import numba
+import numpy as np
 
+from mjforce.compiled import arena
+from mjforce.compiled import signals as S
 from mjforce.engine.simulation import STAGES, Result, Simulation
 from mjforce.outputs.recording import Recorder, RecordingOptions
 from mjforce.scenario.build import build
 from mjforce.scenario.scenario import Scenario, load
+from mjforce.world import tip_terms
 
 SCHEMES = ("paper-gpi", "paper-levant")
 #: the floor: MuJoCo's own C loop (scripts look for "C loop")
@@ -165,6 +173,41 @@ def estimator_overrides(name: str) -> list[str]:
     return COMPOSED.get(name, [f'estimator.name="{name}"', "estimator.params={}"])
 
 
+@numba.njit(nogil=True)  # not cached: compiled for each kernel it is handed
+def _kernel_loop(step: Callable[..., None], table: np.ndarray, count: int) -> None:
+    bus, L, params, state = arena.f64(table, 0), arena.i64(table, 1), arena.f64(table, 2), arena.f64(table, 3)
+    for _ in range(count):
+        step(bus, L, params, state)
+
+
+def kernel_ns(scenario: str, overrides: list[str], count: int, repeats: int) -> float:
+    """The scenario's control law's compiled step alone, ns a call (the fastest of the repeats): a
+    compiled loop of ``count`` calls on its step vector at the plan's start, with the model terms
+    there (as the loop computes them before the law: Pinocchio's H, J, g and tip, the joints'
+    placements), the plan's reference, the desired force and a unit normal. What the law's own
+    arithmetic costs, without the machine's noise in the whole loop's."""
+    sim = build(load(scenario, overrides))
+    kern, lay, dyn, d = sim.controller.kernel(), sim.layout, sim.robot.dynamics, sim.dim
+    q = sim.q0
+    bus = lay.new()
+    for sig, value in ((S.Q_MEAS, q), (S.QD, q), (S.XD, dyn.tip_position(q)[:d]), (S.H, dyn.mass_matrix(q).ravel()),
+                       (S.J, dyn.tip_jacobian(q)[:d].ravel()), (S.G, dyn.gravity(q)),
+                       (S.TIP, dyn.tip_position(q)[:d]), (S.KIN, tip_terms.kinematics(dyn, q)),
+                       (S.NORMAL_USED, np.eye(d)[-1])):  # fmt: skip
+        lay.view(bus, sig)[:] = value
+    bus[lay.offsets[S.F_USED]] = bus[lay.offsets[S.F_D]] = bus[lay.offsets[S.F]] = 20.0
+    L = np.ascontiguousarray(lay.offsets, dtype=np.int64)
+    params, state = np.ascontiguousarray(kern.params), np.ascontiguousarray(kern.state)
+    table = arena.table([bus, L, params, state])
+    _kernel_loop(kern.step, table, 10)  # compiles the loop for this kernel
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        _kernel_loop(kern.step, table, count)
+        best = min(best, time.perf_counter() - t0)
+    return 1e9 * best / count
+
+
 def controller_overrides(name: str) -> list[str]:
     """The Levant scheme with this control law in place of the hybrid law (its default gains)."""
     return [f'controller.name="{name}"', "controller.params={}"]
@@ -244,6 +287,13 @@ def run_bench(
     for case, _, scenario, overrides, record in plan:
         _details(case, scenario, overrides, record)
     cases = [c for c, *_ in plan]
+    kernels = []  # each law's step alone beside the hybrid law's, on the planar arm and the UR5
+    for scenario in ("paper-levant", UR5[1]) if controllers else ():
+        for c in ("hybrid", *controllers):
+            extra = controller_overrides(c) if c != "hybrid" else []
+            ns = kernel_ns(scenario, [*base, *extra], 2000 if quick else 20_000, max(7, repeats))
+            kernels.append({"scenario": scenario, "controller": c, "ns_per_step": ns})
+            kernels[-1]["ratio_to_hybrid"] = ns / next(k["ns_per_step"] for k in kernels if k["scenario"] == scenario)
     physics_steps = round(raw_sim / build(load(SCHEMES[0], base)).config.physics_dt_s)
     rows = []
     floor = {raw.name: c_loop, raw_ur5.name: c_loop_ur5, c_loop.name: c_loop, c_loop_ur5.name: c_loop_ur5}
@@ -297,6 +347,7 @@ def run_bench(
         ),
         "compile_s": compile_s,
         "cases": rows,
+        "kernels": kernels,
         "targets": targets,
     }
 
@@ -331,6 +382,18 @@ def format_table(report: dict[str, Any]) -> str:
         )
         lines += [f"  {r['case']:<42} x {r['ratio_to_base']:.3f} / {r['fastest_ratio_to_base']:.3f} / "
                   f"{r['paired_ratio_to_base']:.3f}  ({r['base_case']})" for r in beside]  # fmt: skip
+    if report.get("kernels"):
+        lines.append(
+            "each control law's compiled step alone, ns a call (fastest repeat; its Pinocchio terms are the "
+            "cases' 'model terms'):"
+        )
+        for scenario in dict.fromkeys(k["scenario"] for k in report["kernels"]):
+            lines.append(
+                f"  {scenario}: "
+                + ", ".join(
+                    f"{k['controller']} {k['ns_per_step']:.0f}" for k in report["kernels"] if k["scenario"] == scenario
+                )
+            )
     lines.append("targets: " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in report["targets"].items()))
     return "\n".join(lines)
 

@@ -52,6 +52,14 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
     assert law["paired_ratio_to_base"] == pytest.approx(statistics.median(rounds))
     assert beside["(b) paper-levant-1khz with explicit-force"]["base_case"] == "(b) paper-levant-1khz"
     assert "beside the scheme's own case" in r.stdout
+    # each law's compiled step alone beside the hybrid law's, on both robots
+    kernels = {(k["scenario"], k["controller"]): k for k in report["kernels"]}
+    assert set(kernels) == {(s, c) for s in ("paper-levant", "ur5-sphere-levant") for c in ("hybrid", "explicit-force")}
+    for s in ("paper-levant", "ur5-sphere-levant"):
+        law, own = kernels[s, "explicit-force"], kernels[s, "hybrid"]
+        assert law["ns_per_step"] > 0 and own["ratio_to_hybrid"] == 1.0
+        assert law["ratio_to_hybrid"] == pytest.approx(law["ns_per_step"] / own["ns_per_step"])
+    assert "compiled step alone" in r.stdout
     for c in report["cases"][4:]:
         b = c["breakdown_us_per_control_step"]
         # built-in plugins on the fast path: whole steps (one compiled call from the estimator to the
