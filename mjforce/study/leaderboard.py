@@ -172,7 +172,7 @@ def law_gains(law: str, robot: str | None) -> dict[str, Any]:
     base = {f.name: f.default for f in dataclasses.fields(cls.Config)} | gains.defaults(robot, law)
     out: dict[str, Any] = {}
     for key, v in base.items():
-        if key in _NOT_TUNED or isinstance(v, bool):
+        if key in _NOT_TUNED or isinstance(v, (bool, str)):  # switches and choices (null_space) are not gains
             continue
         v = float(v[0] if isinstance(v, tuple) else v)
         if key == "kP_f":
