@@ -33,6 +33,16 @@ the measured q and x_f its first-order low-pass with time constant
 When |x - x_f| / T_w exceeds ``sliding_speed_m_s``, the force's part along t^
 is removed before eqs. (19)-(20); below it (the tip sticks) the force is its
 part along the current gradient estimate and eq. (20) holds still.
+Contact transitions (``transition_aware``, with ``friction_aware``; for tasks that
+approach a surface and press into it): two motions are not slides. Before contact
+the chord is the approach's, and the low-pass remembers it for ~3 T_w after the
+tip has stopped on the surface, so the first force would lose its part along the
+approach and eq. (20) swing across (63 degrees on the wave built-in): while the
+estimated force |J^-T H z^_1| is below epsilon_N the tip is taken as free and x_f
+restarts at x. And while the force builds up the tip sinks into the contact along
+the force: a chord more along the estimated force than across it (|c . w| > |c x
+w|, an angle under 45 degrees, the line halfway between pressing and sliding) is
+the contact's compression or release, and the tip counts as sticking.
 Joints' Coulomb friction (an option, not the paper's): N^ holds the model's viscous D q^_2;
 with ``model_coulomb`` it also holds the model's Coulomb term Fc tanh(q^_2 / v_c) (v_c =
 ``coulomb_velocity_rad_s``, a smooth sign, for the velocity estimate crosses zero with noise),
@@ -153,6 +163,8 @@ class GPIConfig:
             friction) before eqs. (19)-(20), and hold eq. (20) while the tip sticks (module docstring).
         sliding_speed_m_s: the tip speed, m/s, from which the tip counts as sliding.
         sliding_window_s: time constant, s, of the low-pass whose lag gives the sliding direction.
+        transition_aware: with friction_aware, the approach's chord is forgotten below epsilon_N
+            and a chord within 45 degrees of the force is pressing, not sliding (module docstring).
         model_coulomb: eq. (13)'s model term with the model's Coulomb friction (module docstring).
         coulomb_velocity_rad_s: v_c of its smooth sign tanh(q^_2 / v_c), rad/s.
     """
@@ -168,6 +180,7 @@ class GPIConfig:
     friction_aware: bool = False
     sliding_speed_m_s: float = 1e-3
     sliding_window_s: float = 0.02
+    transition_aware: bool = False
     model_coulomb: bool = False
     coulomb_velocity_rad_s: float = 0.01
 
@@ -192,6 +205,9 @@ class GPIConfig:
         flag("friction_aware", self.friction_aware)
         positive_number("sliding_speed_m_s", self.sliding_speed_m_s)
         positive_number("sliding_window_s", self.sliding_window_s)
+        flag("transition_aware", self.transition_aware)
+        if self.transition_aware and not self.friction_aware:
+            raise ValueError("transition_aware needs friction_aware = true (it changes how the sliding chord is read)")
         flag("model_coulomb", self.model_coulomb)
         positive_number("coulomb_velocity_rad_s", self.coulomb_velocity_rad_s)
         v = floats("initial_normal", self.initial_normal)
@@ -275,12 +291,15 @@ class GPIObserver(Estimator):
         adapt = self.config.estimate_normal and not first
         if self.config.friction_aware:
             x = dyn.tip_position(q)[:dim]
-            if first:
-                self._x_slow = x.copy()
+            raw2 = dot(w_x, w_x)
+            if first or (self.config.transition_aware and raw2 < self.config.epsilon_N**2):
+                self._x_slow = x.copy()  # the start, or free of the surface: the chord restarts
             else:  # exact first-order low-pass of the tip position, x held over the period
                 self._x_slow = x + (self._x_slow - x) * self._decay
             chord = x - self._x_slow
-            if dot(chord, chord) > self._reach2:  # sliding: friction lies along the chord
+            c2, cw = dot(chord, chord), dot(chord, w_x)
+            pressing = self.config.transition_aware and 2.0 * cw * cw > c2 * raw2  # within 45 degrees of w
+            if c2 > self._reach2 and not pressing:  # sliding: friction lies along the chord
                 t_hat = chord / np.sqrt(dot(chord, chord))
                 w_x = w_x - t_hat * dot(t_hat, w_x)
             else:  # sticking: the normal force is the part along the gradient estimate
@@ -297,7 +316,7 @@ class GPIObserver(Estimator):
 
     def kernel(self) -> Kernel:
         """The same update, compiled. params: [p, dt, gamma, epsilon, estimate_normal, clutch time,
-        friction_aware, the low-pass factor, its reach^2, D (n x n), then per joint its block of Phi
+        friction_aware, the low-pass factor, its reach^2, transition_aware, D (n x n), then per joint its block of Phi
         (m x m) and the input columns of u, q_prev and q (m each), then model_coulomb, v_c and Fc
         (n)]; state: [started, x (n m),
         q_prev (n), normal (d), H at q_prev (n n), the tip's low-pass (d), scratch]."""
@@ -308,7 +327,7 @@ class GPIObserver(Estimator):
             rows = slice(j * m, (j + 1) * m)
             blocks += [self._Phi[rows, rows].ravel(), self._G[rows, j], self._G[rows, n + j], self._G[rows, 2 * n + j]]
         head = [c.p, self.context.dt, c.gamma, c.epsilon_N, float(c.estimate_normal), c.clutch_time_s,
-                float(c.friction_aware), self._decay, self._reach2]  # fmt: skip
+                float(c.friction_aware), self._decay, self._reach2, float(c.transition_aware)]  # fmt: skip
         coulomb = [float(c.model_coulomb), c.coulomb_velocity_rad_s, *self.context.dynamics.coulomb]
         params = np.concatenate([head, self.context.dynamics.D.ravel(), *blocks, coulomb])
         state = np.zeros(1 + n * m + n + d + n * n + d + _scratch(n, d))
@@ -333,9 +352,9 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     n, d = L[S.N_JOINTS], L[S.DIM]
     m = int(params[0]) + 2
     dt, gamma, eps, estimate_normal, t_c = params[1], params[2], params[3], params[4], params[5]
-    friction_aware, decay, reach2 = params[6], params[7], params[8]
-    D = matrix(params[9 : 9 + n * n], n, n)
-    blocks = params[9 + n * n :]
+    friction_aware, decay, reach2, transitions = params[6], params[7], params[8], params[9] != 0.0
+    D = matrix(params[10 : 10 + n * n], n, n)
+    blocks = params[10 + n * n :]
     x = matrix(state[1 : 1 + n * m], n, m)
     q_prev = state[1 + n * m : 1 + n * m + n]
     normal = state[1 + n * m + n : 1 + n * m + n + d]
@@ -402,15 +421,21 @@ def _gpi_step(bus: np.ndarray, L: np.ndarray, params: np.ndarray, state: np.ndar
     adapt = estimate_normal != 0.0 and not first
     if friction_aware != 0.0:  # the friction-aware force (module docstring): the chord x - x_f into rhs
         tip = part(bus, L, S.TIP, d)
-        chord2 = 0.0
+        raw2 = 0.0
         for a in range(d):
-            if first:
+            raw2 += wx[a] * wx[a]
+        restart = first or (transitions and raw2 < eps * eps)  # free of the surface: the chord restarts
+        chord2, cw = 0.0, 0.0
+        for a in range(d):
+            if restart:
                 x_slow[a] = tip[a]
             else:
                 x_slow[a] = tip[a] + (x_slow[a] - tip[a]) * decay
             rhs[a] = tip[a] - x_slow[a]
             chord2 += rhs[a] * rhs[a]
-        if chord2 > reach2:  # sliding
+            cw += rhs[a] * wx[a]
+        pressing = transitions and 2.0 * cw * cw > chord2 * raw2  # within 45 degrees of the force
+        if chord2 > reach2 and not pressing:  # sliding
             length = math.sqrt(chord2)
             along = 0.0
             for a in range(d):

@@ -84,6 +84,7 @@ def test_truth_passes_force_and_normal_and_needs_truth(paper: Robot) -> None:
         (GPIConfig, dict(epsilon_N=-1.0), "epsilon_N"),
         (GPIConfig, dict(clutch_time_s=-0.1), "clutch_time_s"),
         (GPIConfig, dict(initial_normal=(0.0, 0.0)), "initial_normal"),
+        (GPIConfig, dict(transition_aware=True), "transition_aware needs friction_aware"),
         (DirtyDerivativeConfig, dict(cutoff_hz=0.0), "cutoff_hz"),
     ],
 )

@@ -316,15 +316,6 @@ def _meets(m: dict, normal_deg: float) -> list[str]:
 
 
 OTHER_FIELD = ['surface.file="bumps-b.npy"']
-#: what the built-ins miss (docs/surfaces.md, "Where the targets are missed"): strict expected
-#: failures, so that a fix shows (strict False would be for a figure at its bound by a control
-#: step, which may land on either side on another CPU)
-GAPS = {
-    ("wave-gpi-friction", "its own"): (True, "GPI's friction option at first touch: 0.28 s to settle"),
-    ("wave-gpi-friction", "other wave"): (True, "GPI's friction option at first touch: 0.46 s to settle"),
-    ("ur5-freeform-gpi-friction", "its own"): (True, "GPI on the UR5 with friction: 0.52 s to settle, 6.5 degrees"),
-    ("ur5-freeform-gpi-friction", "other field"): (True, "GPI on the UR5 with friction: 0.43 s to settle, 6.6 degrees"),
-}
 CASES = [("wave-gpi", "its own", [], 2.0), ("wave-gpi", "other wave", WAVE2, 2.0),
          ("wave-levant", "its own", [], 2.0), ("wave-levant", "other wave", WAVE2, 2.0),
          ("wave-gpi-friction", "its own", [], 3.0), ("wave-gpi-friction", "other wave", WAVE2, 3.0),
@@ -337,15 +328,50 @@ CASES = [("wave-gpi", "its own", [], 2.0), ("wave-gpi", "other wave", WAVE2, 2.0
          ("ur5-freeform-levant-friction", "other field", OTHER_FIELD, 3.0)]  # fmt: skip
 
 
-@pytest.mark.parametrize(
-    ("name", "case", "sets", "normal_deg"),
-    [pytest.param(*c, marks=pytest.mark.xfail(strict=GAPS[c[:2]][0], reason=GAPS[c[:2]][1]))
-     if c[:2] in GAPS else c for c in CASES],
-)  # fmt: skip
+@pytest.mark.parametrize(("name", "case", "sets", "normal_deg"), CASES)
 def test_a_built_in_whole_task_meets_the_issue_s_targets(name: str, case: str, sets: list[str], normal_deg: float):
     r = build(load(name, sets)).run()
     assert r.status == "ok"
     assert _meets(r.metrics, normal_deg) == []
+
+
+def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    cos = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def test_gpi_s_friction_option_keeps_its_gradient_through_the_first_touch() -> None:
+    """estimators/gpi.py, transition_aware: without it the approach's chord, remembered by the
+    low-pass after the tip has stopped on the wave, counts as a slide, the first force loses its
+    part along the approach and eq. (20) swings across (63 degrees); with it the gradient never
+    turns further from the truth than the plan's normal it started from (21.4 degrees), and the
+    force settles within the issue's 0.2 s."""
+    worst = {}
+    for aware in (True, False):
+        r = build(load("wave-gpi-friction", [f"estimator.params.transition_aware={str(aware).lower()}"])).run()
+        s, m = r.series, r.metrics
+        press = (s["task_phase"] == 1) & (s["t_s"] < m["contact_made_s"] + 0.3)
+        start = _angles_deg(s["normal_used"], s["normal"])[np.argmax(s["in_contact"] > 0)]
+        turned = float(_angles_deg(s["normal_used"][press], s["normal"][press]).max())
+        worst[aware] = (turned, m["settle_time_s"], start)
+    (with_it, settle, start), (without, settle_without, _) = worst[True], worst[False]
+    assert 21.0 < start < 22.0  # the plan's normal against the wave's at the first touch
+    assert with_it <= start + 0.1 and settle < 0.2
+    assert without > 45.0 and settle_without > 0.2
+
+
+#: cases no built-in was tuned on: other friction, other approach speeds, a quantising encoder
+UNTUNED = [["surface.friction=0.3"], ["surface.friction=0.1"], ["task.approach_speed_m_s=0.01"],
+           ["sensors.encoder_counts_per_rev=262144"], ["sensors.position_noise_rad=2e-6"]]  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["wave-gpi-friction", "ur5-freeform-gpi-friction"])
+@pytest.mark.parametrize("sets", UNTUNED, ids=lambda sets: sets[0])
+def test_gpi_with_friction_meets_the_targets_where_it_was_not_tuned(name: str, sets: list[str]) -> None:
+    r = build(load(name, sets)).run()
+    assert r.status == "ok"
+    assert _meets(r.metrics, 3.0) == []
 
 
 def test_the_levant_scheme_s_normal_error_is_its_filter_s_lag() -> None:
