@@ -40,9 +40,12 @@ tip has stopped on the surface, so the first force would lose its part along the
 approach and eq. (20) swing across (63 degrees on the wave built-in): while the
 estimated force |J^-T H z^_1| is below epsilon_N the tip is taken as free and x_f
 restarts at x. And while the force builds up the tip sinks into the contact along
-the force: a chord more along the estimated force than across it (|c . w| > |c x
-w|, an angle under 45 degrees, the line halfway between pressing and sliding) is
-the contact's compression or release, and the tip counts as sticking.
+its normal, within atan(mu) of the force, where a slide's chord lies 90 degrees -
+atan(mu) from it: a chord more along the estimated force than across it (|c . w| >
+|c x w|, an angle under 45 degrees, the most margin for any mu < 1) is the
+contact's compression or release, and the tip counts as sticking. epsilon_N thus
+also marks free space: a free-space force estimate above it (a payload error)
+keeps the chord from restarting.
 Joints' Coulomb friction (an option, not the paper's): N^ holds the model's viscous D q^_2;
 with ``model_coulomb`` it also holds the model's Coulomb term Fc tanh(q^_2 / v_c) (v_c =
 ``coulomb_velocity_rad_s``, a smooth sign, for the velocity estimate crosses zero with noise),
@@ -292,7 +295,8 @@ class GPIObserver(Estimator):
         if self.config.friction_aware:
             x = dyn.tip_position(q)[:dim]
             raw2 = dot(w_x, w_x)
-            if first or (self.config.transition_aware and raw2 < self.config.epsilon_N**2):
+            eps = self.config.epsilon_N
+            if first or (self.config.transition_aware and raw2 < eps * eps):  # eps * eps: the kernel's bits
                 self._x_slow = x.copy()  # the start, or free of the surface: the chord restarts
             else:  # exact first-order low-pass of the tip position, x held over the period
                 self._x_slow = x + (self._x_slow - x) * self._decay

@@ -148,6 +148,13 @@ def test_a_replaced_update_takes_the_python_path() -> None:
 # -- per kernel, on random inputs ----------------------------------------------------------------
 ESTIMATORS = {
     "gpi": {"initial_normal": (-0.8, 0.6)},
+    # epsilon_N at the random forces' scale: the restart, the slide and the stick each a third of the steps
+    "gpi[transitions]": {
+        "initial_normal": (-0.8, 0.6),
+        "friction_aware": True,
+        "transition_aware": True,
+        "epsilon_N": 20.0,
+    },
     "levant": {"lipschitz": 5.0},
     "finite-difference": {},
     "dirty-derivative": {"cutoff_hz": 30.0},
