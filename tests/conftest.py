@@ -79,3 +79,22 @@ def pytest_configure(config: pytest.Config) -> None:
     procs = [subprocess.Popen([sys.executable, "-c", _WARM, *share]) for share in shares if share]
     for p in procs:
         p.wait()
+
+
+# -- the longest tests first -----------------------------------------------------------------
+#: each over 10 s, most of it in one process (a subprocess, Ray's start): run first, so that the
+#: other worker takes the many short tests meanwhile and neither waits on one at the end
+#: (pytest-xdist hands tests out in collection order)
+LONGEST = (
+    "test_no_compiled_stage_reads_or_writes_out_of_bounds",
+    "test_bench_quick_writes_json",
+    "test_ray_runs_the_same_trials",
+    "test_the_ray_engine_gives_the_same_results",
+    "test_every_built_in_study_loads",
+    "test_a_tuning_writes_a_runnable_best_and_repeats_and_resumes",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    # a stable sort: the rest keep their order
+    items.sort(key=lambda item: getattr(item, "originalname", item.name) not in LONGEST)
