@@ -185,6 +185,27 @@ def test_every_task_space_law_on_the_held_out_arm_with_the_damping_limit(law: st
     _meets("panda-sphere-levant", {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
 
 
+#: GPI's start on the xArm (docs/robots.md, "The held-out arm"): its clutch holds the force
+#: estimate near zero for the first tens of ms, the laws' force integrals wind up (78 N on either
+#: arm), and on the light arm parallel's and explicit-force's pull-back leaves the sphere
+START_WINDUP = "GPI's clutch: the force loop winds up to 78 N, then the tip leaves the sphere after 0.1 s"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "law",
+    [
+        "impedance",
+        "admittance",
+        pytest.param("parallel", marks=pytest.mark.xfail(strict=True, reason=START_WINDUP)),
+        pytest.param("osc-hybrid", marks=pytest.mark.xfail(strict=True, reason="2.42 mm RMS position")),
+        pytest.param("explicit-force", marks=pytest.mark.xfail(strict=True, reason=START_WINDUP)),
+    ],
+)
+def test_every_task_space_law_on_the_held_out_arm_with_gpi(law: str) -> None:
+    _meets("panda-sphere-gpi", {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
+
+
 @pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")  # its divergence
 def test_without_the_damping_limit_a_task_space_law_breaks_the_held_out_arm_s_wrist() -> None:
     r = build(mjforce.load("panda-sphere-levant", set={**XARM7, "controller.name": "impedance"})).run()
