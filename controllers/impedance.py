@@ -28,6 +28,7 @@ from mjforce.controllers.task_space import (
     add_null_space,
     errors,
     inputs,
+    integrate_force_error,
     joint_torque,
     null_space_scale,
 )
@@ -86,7 +87,7 @@ def _impedance(params, state, q, qdot, qd, qd_dot, qd_ddot, xd, tip, J, H, g, no
     work = state[1:]
     e, _, edot = errors(tip, xd, J, qdot, qd_dot, work)
     F = work[3 * d : 4 * d]
-    state[0] += (f_d - f) * dt
+    integrate_force_error(f, f_d, state, 0, dt)
     delta = f_d / K_n + k_a * state[0]
     s = dot(normal, e)
     e_n = s + delta  # (x - x_r) . n, with x_r = x_d - n delta

@@ -23,6 +23,14 @@ with the kinematic J^+ = J^T (J J^T)^-1 (statically, tau_0 then makes no force a
 s the joint's damping-limit factor (controllers/joint_gains.py: ``damping_limit``, off by default,
 s = 1), which the laws' parameters carry after their own (``null_space_scale``).
 
+The force integrals (impedance's reference adaptation, the force PI of parallel, osc-hybrid and
+explicit-force) pause while the force seen is under a tenth of the desired one
+(``integrate_force_error``): a loop integrating f_d - f against a force it cannot see (contact
+lost, or an estimate not yet there: GPI's clutch holds its force near zero for the first tens of
+ms) winds up, and the tip meets the surface with what it has stored (78 N at the Panda's and the
+xArm's start against 20 N desired; a 2.7 kN re-impact on the xArm: docs/robots.md). The paper's
+hybrid law keeps its eq. (34) as written.
+
 Each law's body is one compiled function over plain arrays. Its plugin's ``update()`` calls it
 with the model's terms (``TaskSpaceController``) and its kernel with the step vector's
 (``inputs``), so that the two paths give the same bits from one text; tests/test_controllers.py
@@ -111,10 +119,20 @@ def tangent(normal: np.ndarray, x: np.ndarray, out: np.ndarray) -> np.ndarray:
 
 
 @jit
+def integrate_force_error(f: float, f_d: float, state: np.ndarray, i: int, dt: float) -> None:
+    """state[i] += (f_d - f) dt (N s), by the rectangle rule with the current sample (as the
+    paper's eq. 34), but not while the force seen is under a tenth of the desired one: a force
+    loop that sees no contact, lost or not yet estimated (GPI's clutch, eqs. 21-22, holds its
+    estimate near zero for the first tens of ms), must not wind up against it (module docstring)."""
+    if f >= 0.1 * f_d:
+        state[i] += (f_d - f) * dt
+
+
+@jit
 def force_pi(f: float, f_d: float, state: np.ndarray, i: int, kP: float, kI: float, dt: float) -> float:
     """The force loop's command f_d + kP (f_d - f) + kI int (f_d - f) dt, N; the integral (N s) in
-    state[i], by the rectangle rule with the current sample (as the paper's eq. 34)."""
-    state[i] += (f_d - f) * dt
+    state[i] (``integrate_force_error``)."""
+    integrate_force_error(f, f_d, state, i, dt)
     return f_d + kP * (f_d - f) + kI * state[i]
 
 

@@ -61,7 +61,8 @@ def _reference_law(name: str, c: Any, n: int, d: int):
                 s["held"] = (s["s"] - f_d / k_n, s["sdot"])
             s["k"] += 1
             return g - Kp * (q - qd - w * s["held"][0]) - Kv * (qdot - qd_dot - w * s["held"][1])
-        s["I_f"] += (f_d - f) * DT
+        if f >= 0.1 * f_d:  # the force integral pauses while the force seen is under a tenth of f_d
+            s["I_f"] += (f_d - f) * DT
         if name == "impedance":
             delta = f_d / c.K_n + c.k_a * s["I_f"]
             F = -(c.K_t * Pt + c.K_n * Pn) @ (e + nrm * delta) - (c.D_t * Pt + c.D_n * Pn) @ edot
@@ -109,7 +110,7 @@ def test_each_law_is_its_equations(name: str, robot: str) -> None:
         qd = q + rng.uniform(-1e-3, 1e-3, n)
         nrm = rng.normal(size=d)
         nrm /= np.linalg.norm(nrm)
-        f, f_d = rng.uniform(5, 50, 2)
+        f, f_d = rng.uniform(0, 50), rng.uniform(5, 50)  # f under f_d / 10 now and then: the integral's pause
         xd = dyn.tip_position(qd)[:d]
         ref = Reference(qd, qd_dot, qd_ddot, xd, f_d)
         tau = ctl.update(ControlInput(k * DT, q, qdot, f, nrm, ref))
@@ -117,6 +118,27 @@ def test_each_law_is_its_equations(name: str, robot: str) -> None:
         want = ref_law(q, qdot, qd, qd_dot, qd_ddot, xd, dyn.tip_position(q)[:d], J, dyn.mass_matrix(q),
                        dyn.gravity(q), nrm, f, f_d)  # fmt: skip
         np.testing.assert_allclose(tau, want, rtol=1e-8, atol=1e-9 * (1 + np.abs(want).max()))
+
+
+@pytest.mark.parametrize("name", ["explicit-force", "parallel", "osc-hybrid", "impedance"])
+def test_a_force_loop_that_sees_no_contact_does_not_wind_up(name: str, paper: Robot) -> None:
+    """controllers/task_space.py, integrate_force_error: 0.2 s of a force under a tenth of the
+    desired leaves the law as it was; at half the desired its integral grows."""
+    cls = registry.load(registry.CONTROLLERS, name)
+    q, nrm = np.array([0.3, 1.2]), np.array([0.6, 0.8])
+    ref = Reference(q, np.zeros(2), np.zeros(2), paper.dynamics.tip_position(q)[:2], 20.0)
+
+    def after(f: float) -> np.ndarray:
+        ctl = cls(cls.Config(), ControllerContext(paper.dynamics, DT, 2))
+        for k in range(round(0.2 / DT)):
+            ctl.update(ControlInput(k * DT, q, np.zeros(2), f, nrm, ref))
+        return ctl.update(ControlInput(0.2, q, np.zeros(2), 20.0, nrm, ref))
+
+    fresh = cls(cls.Config(), ControllerContext(paper.dynamics, DT, 2)).update(
+        ControlInput(0.0, q, np.zeros(2), 20.0, nrm, ref)
+    )
+    assert np.array_equal(after(0.0), fresh) and np.array_equal(after(1.99), fresh)
+    assert np.abs(after(10.0) - fresh).max() > 1e-3
 
 
 @pytest.mark.parametrize("name", ["explicit-force", "parallel", "osc-hybrid", "impedance"])

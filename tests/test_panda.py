@@ -185,25 +185,32 @@ def test_every_task_space_law_on_the_held_out_arm_with_the_damping_limit(law: st
     _meets("panda-sphere-levant", {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
 
 
-#: GPI's start on the xArm (docs/robots.md, "The held-out arm"): its clutch holds the force
-#: estimate near zero for the first tens of ms, the laws' force integrals wind up (78 N on either
-#: arm), and on the light arm parallel's and explicit-force's pull-back leaves the sphere
-START_WINDUP = "GPI's clutch: the force loop winds up to 78 N, then the tip leaves the sphere after 0.1 s"
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "law",
     [
         "impedance",
         "admittance",
-        pytest.param("parallel", marks=pytest.mark.xfail(strict=True, reason=START_WINDUP)),
+        "parallel",
         pytest.param("osc-hybrid", marks=pytest.mark.xfail(strict=True, reason="2.42 mm RMS position")),
-        pytest.param("explicit-force", marks=pytest.mark.xfail(strict=True, reason=START_WINDUP)),
+        "explicit-force",
     ],
 )
 def test_every_task_space_law_on_the_held_out_arm_with_gpi(law: str) -> None:
+    """GPI's clutch (eqs. 21-22) holds its force estimate near zero for the first tens of ms:
+    before the force integrals paused there (controllers/task_space.py), parallel's and
+    explicit-force's wound up to 78 N and their pull-back lifted the xArm off the sphere."""
     _meets("panda-sphere-gpi", {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["impedance", "parallel", "osc-hybrid", "explicit-force"])
+def test_with_gpi_a_task_space_law_s_start_does_not_wind_up(law: str) -> None:
+    """The Panda's start with GPI's clutch: at most 40 N in the first 0.1 s (the hybrid law's 35 N;
+    78.5 N with the integrals running against the clutched estimate)."""
+    r = build(mjforce.load("panda-sphere-gpi", set={"controller.name": law, "simulation.duration_s": 0.2})).run()
+    s = r.series
+    assert s["force_N"][s["t_s"] < 0.1].max() < 40.0
 
 
 @pytest.mark.filterwarnings("ignore::mjforce.engine.mujoco_warnings.MuJoCoWarning")  # its divergence
