@@ -167,40 +167,29 @@ def test_the_damping_limit_scales_only_the_joints_past_it() -> None:
             HybridConfig(damping_limit=bad)
 
 
+#: osc-hybrid on the held-out arm (docs/robots.md, "The held-out arm"): the wrist's Coulomb
+#: friction against its gains per unit mass, the operational-space inertia 0.13-0.23 kg
+OSC_ON_THE_XARM = {
+    "panda-sphere-levant": "2.24 mm RMS position (force 0.071 N)",
+    "panda-sphere-gpi": "2.42 mm RMS position",
+}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "law",
-    [
-        "impedance",
-        "admittance",
-        "parallel",
-        pytest.param("osc-hybrid", marks=pytest.mark.xfail(strict=True, reason="2.24 mm RMS position (force 0.071 N)")),
-        "explicit-force",
-    ],
-)
-def test_every_task_space_law_on_the_held_out_arm_with_the_damping_limit(law: str) -> None:
+@pytest.mark.parametrize("scheme", ["panda-sphere-levant", "panda-sphere-gpi"])
+@pytest.mark.parametrize("law", ["impedance", "admittance", "parallel", "osc-hybrid", "explicit-force"])
+def test_every_task_space_law_on_the_held_out_arm_with_the_damping_limit(
+    law: str, scheme: str, request: pytest.FixtureRequest
+) -> None:
     """The Panda built-ins' kappa = 0.05 (the laws' own default is off): without it each law's
     joint damping (the null space's D_null = 10, admittance's inner Kv = 5 N m s/rad) breaks the
-    xArm7's wrist (D T / I = 7.1 at joint 7)."""
-    _meets("panda-sphere-levant", {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "law",
-    [
-        "impedance",
-        "admittance",
-        "parallel",
-        pytest.param("osc-hybrid", marks=pytest.mark.xfail(strict=True, reason="2.42 mm RMS position")),
-        "explicit-force",
-    ],
-)
-def test_every_task_space_law_on_the_held_out_arm_with_gpi(law: str) -> None:
-    """GPI's clutch (eqs. 21-22) holds its force estimate near zero for the first tens of ms:
-    before the force integrals paused there (controllers/task_space.py), parallel's and
-    explicit-force's wound up to 78 N and their pull-back lifted the xArm off the sphere."""
-    _meets("panda-sphere-gpi", {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
+    xArm7's wrist (D T / I = 7.1 at joint 7). With GPI: its clutch (eqs. 21-22) holds its force
+    estimate near zero for the first tens of ms; before the force integrals paused there
+    (controllers/task_space.py), parallel's and explicit-force's wound up to 78 N and their
+    pull-back lifted the xArm off the sphere."""
+    if law == "osc-hybrid":
+        request.applymarker(pytest.mark.xfail(strict=True, reason=OSC_ON_THE_XARM[scheme]))
+    _meets(scheme, {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
 
 
 @pytest.mark.slow
