@@ -118,13 +118,17 @@ def tangent(normal: np.ndarray, x: np.ndarray, out: np.ndarray) -> np.ndarray:
     return out
 
 
+#: the fraction of the desired force under which a force integral pauses (no contact seen)
+SEEN = 0.1
+
+
 @jit
 def integrate_force_error(f: float, f_d: float, state: np.ndarray, i: int, dt: float) -> None:
     """state[i] += (f_d - f) dt (N s), by the rectangle rule with the current sample (as the
     paper's eq. 34), but not while the force seen is under a tenth of the desired one: a force
     loop that sees no contact, lost or not yet estimated (GPI's clutch, eqs. 21-22, holds its
     estimate near zero for the first tens of ms), must not wind up against it (module docstring)."""
-    if f >= 0.1 * f_d:
+    if f >= SEEN * f_d:
         state[i] += (f_d - f) * dt
 
 

@@ -304,7 +304,7 @@ class GPIObserver(Estimator):
             c2, cw = dot(chord, chord), dot(chord, w_x)
             pressing = self.config.transition_aware and 2.0 * cw * cw > c2 * raw2  # within 45 degrees of w
             if c2 > self._reach2 and not pressing:  # sliding: friction lies along the chord
-                t_hat = chord / np.sqrt(dot(chord, chord))
+                t_hat = chord / np.sqrt(c2)
                 w_x = w_x - t_hat * dot(t_hat, w_x)
             else:  # sticking: the normal force is the part along the gradient estimate
                 w_x = self._normal * max(dot(self._normal, w_x), 0.0)
