@@ -57,7 +57,8 @@ class OscHybridConfig:
     """Attributes:
     Kp: the motion loop's stiffness per unit mass, 1/s^2.
     Kd: its damping per unit mass, 1/s.
-    Ki: its integral per unit mass, 1/s^3.
+    Ki: its integral per unit mass, 1/s^3; per unit mass the loop is s^3 + Kd s^2 + Kp s + Ki, stable
+        while Ki < Kp Kd (Routh; the Panda's Kp Kd / 3 in gains.toml, docs/robots.md).
     Dn: the active damping of the normal velocity per unit mass, 1/s.
     kP_f: the force error's proportional gain, N/N.
     kI_f: the force error's integral gain, 1/s.

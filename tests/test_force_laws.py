@@ -273,6 +273,39 @@ def test_a_10_newton_step_on_the_paper_circle_at_1_khz() -> None:
     assert good, figures
 
 
+def _oscillation(ki: float) -> tuple[list[float], list[float]]:
+    """paper-osc with the truth estimator and motion integral ki (1/s^3): the tip's RMS position
+    error (m) and its spectrum's peak (Hz) over each second from 1 s to 4 s."""
+    sets = {"controller.params.Ki": ki, "estimator.name": "truth", "simulation.record_every": 1,
+            "simulation.duration_s": 4.0}  # fmt: skip
+    s = build(mjforce.load("paper-osc", set=sets)).run().series
+    t, e = s["t_s"], s["x_m"] - s["xd_m"]
+    rms, peak = [], []
+    for a in (1.0, 2.0, 3.0):
+        x = e[(t >= a) & (t < a + 1.0)]
+        x = x - x.mean(axis=0)
+        spectrum = np.abs(np.fft.rfft(x * np.hanning(len(x))[:, None], axis=0)).sum(axis=1)
+        rms.append(float(np.sqrt((x**2).sum(axis=1).mean())))
+        peak.append(float(np.fft.rfftfreq(len(x), t[1] - t[0])[1 + spectrum[1:].argmax()]))
+    return rms, peak
+
+
+@pytest.mark.slow
+def test_osc_hybrid_s_motion_integral_keeps_the_unit_mass_loop_s_routh_bound() -> None:
+    """Per unit mass the motion loop is s^3 + Kd s^2 + Kp s + Ki (controllers/osc_hybrid.py):
+    stable while Ki < Kp Kd. At 1.5 times the bound its pair's imaginary part is 66.4 rad/s
+    (10.6 Hz), and the tip oscillates there, growing; at 0.8 times it does not."""
+    c = build(mjforce.load("paper-osc")).controller.config
+    bound = c.Kp * c.Kd
+    below, _ = _oscillation(0.8 * bound)
+    above, peak = _oscillation(1.5 * bound)
+    pair = np.roots([1.0, c.Kd, c.Kp, 1.5 * bound])
+    hz = float(np.abs(pair.imag).max()) / (2 * np.pi)
+    assert pair.real.max() > 0 and all(abs(f - hz) <= 1.5 for f in peak), (hz, peak)
+    assert above[0] < above[1] < above[2], above
+    assert min(above) > 10 * max(below), (above, below)
+
+
 @pytest.mark.parametrize("law", LAWS)
 def test_a_whole_tasks_approach_is_refused_in_one_line(law: str) -> None:
     """The task-space laws act on the plan's tip position and have no approach in position

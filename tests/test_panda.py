@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import mjforce
+from mjforce.controllers import gains
 from mjforce.scenario.build import build
 from mjforce.world.ik import PathIK, frame_along, solve_pose
 from mjforce.world.scene import Tool, compose
@@ -167,29 +168,29 @@ def test_the_damping_limit_scales_only_the_joints_past_it() -> None:
             HybridConfig(damping_limit=bad)
 
 
-#: osc-hybrid on the held-out arm (docs/robots.md, "The held-out arm"): the wrist's Coulomb
-#: friction against its gains per unit mass, the operational-space inertia 0.13-0.23 kg
-OSC_ON_THE_XARM = {
-    "panda-sphere-levant": "2.24 mm RMS position (force 0.071 N)",
-    "panda-sphere-gpi": "2.42 mm RMS position",
-}
+#: osc-hybrid on the held-out arm with GPI (docs/robots.md, "The held-out arm"): with the Panda's
+#: Ki its wrist's joint 5 oscillates at GPI's velocity estimate and grows (the truth estimator:
+#: 0.185 mm; no joint friction: still diverges); with the planar arm's Ki = 2000, 2.42 mm
+OSC_WITH_GPI_ON_THE_XARM = "diverges at 2.3 s (joint 5, GPI's velocity estimate)"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["panda-sphere-levant", "panda-sphere-gpi"])
 @pytest.mark.parametrize("law", ["impedance", "admittance", "parallel", "osc-hybrid", "explicit-force"])
-def test_every_task_space_law_on_the_held_out_arm_with_the_damping_limit(
+def test_every_task_space_law_on_the_held_out_arm_with_the_panda_s_gains(
     law: str, scheme: str, request: pytest.FixtureRequest
 ) -> None:
-    """The Panda built-ins' kappa = 0.05 (the laws' own default is off): without it each law's
-    joint damping (the null space's D_null = 10, admittance's inner Kv = 5 N m s/rad) breaks the
-    xArm7's wrist (D T / I = 7.1 at joint 7). With GPI: its clutch (eqs. 21-22) holds its force
-    estimate near zero for the first tens of ms; before the force integrals paused there
+    """Each law with the Panda's gains (controllers/gains.toml; the hybrid law's come with the
+    built-ins), and the Panda built-ins' kappa = 0.05 (the laws' own default is off): without it
+    each law's joint damping (the null space's D_null = 10, admittance's inner Kv = 5 N m s/rad)
+    breaks the xArm7's wrist (D T / I = 7.1 at joint 7). With GPI: its clutch (eqs. 21-22) holds
+    its force estimate near zero for the first tens of ms; before the force integrals paused there
     (controllers/task_space.py), parallel's and explicit-force's wound up to 78 N and their
     pull-back lifted the xArm off the sphere."""
-    if law == "osc-hybrid":
-        request.applymarker(pytest.mark.xfail(strict=True, reason=OSC_ON_THE_XARM[scheme]))
-    _meets(scheme, {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05})
+    if law == "osc-hybrid" and scheme == "panda-sphere-gpi":
+        request.applymarker(pytest.mark.xfail(strict=True, reason=OSC_WITH_GPI_ON_THE_XARM))
+    panda = {f"controller.params.{k}": v for k, v in gains.defaults("panda", law).items()}
+    _meets(scheme, {**XARM7, "controller.name": law, "controller.params.damping_limit": 0.05, **panda})
 
 
 @pytest.mark.slow
