@@ -181,6 +181,16 @@ def test_the_robots_default_gains_are_data_and_the_scenario_wins_key_by_key() ->
     assert (c.K_t, c.D_t, c.k_a) == (10000.0, 7.0, ur5["k_a"])
 
 
+def test_the_panda_s_osc_motion_integral_is_a_third_of_the_routh_bound() -> None:
+    """[panda.osc-hybrid] in controllers/gains.toml: Ki = Kp Kd / 3 with the law's own Kp, Kd."""
+    from mjforce.controllers.osc_hybrid import OscHybridConfig
+
+    c, panda = OscHybridConfig(), gains.defaults("panda", "osc-hybrid")
+    assert set(panda) == {"Ki"} and panda["Ki"] == pytest.approx(c.Kp * c.Kd / 3, rel=1e-12)
+    sim = build(mjforce.load("panda-sphere-levant", ['controller.name="osc-hybrid"']))
+    assert sim.controller.config.Ki == panda["Ki"] and sim.controller.config.Kp == c.Kp
+
+
 @pytest.mark.parametrize(
     ("override", "key"),
     [
@@ -294,14 +304,16 @@ def _oscillation(ki: float) -> tuple[list[float], list[float]]:
 def test_osc_hybrid_s_motion_integral_keeps_the_unit_mass_loop_s_routh_bound() -> None:
     """Per unit mass the motion loop is s^3 + Kd s^2 + Kp s + Ki (controllers/osc_hybrid.py):
     stable while Ki < Kp Kd. At 1.5 times the bound its pair's imaginary part is 66.4 rad/s
-    (10.6 Hz), and the tip oscillates there, growing; at 0.8 times it does not."""
+    (10.6 Hz), and the tip oscillates there, growing; at 0.8 times it does not. The bracket is
+    wide on purpose: the joints' viscous damping, which the law does not cancel, adds to Kd and
+    moves the arm's own bound 10-30 % up (docs/robots.md); the peak is read in 1 Hz bins."""
     c = build(mjforce.load("paper-osc")).controller.config
     bound = c.Kp * c.Kd
     below, _ = _oscillation(0.8 * bound)
     above, peak = _oscillation(1.5 * bound)
     pair = np.roots([1.0, c.Kd, c.Kp, 1.5 * bound])
     hz = float(np.abs(pair.imag).max()) / (2 * np.pi)
-    assert pair.real.max() > 0 and all(abs(f - hz) <= 1.5 for f in peak), (hz, peak)
+    assert pair.real.max() > 0 and all(abs(f - hz) <= 2.0 for f in peak), (hz, peak)
     assert above[0] < above[1] < above[2], above
     assert min(above) > 10 * max(below), (above, below)
 

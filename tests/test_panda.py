@@ -122,7 +122,8 @@ def test_the_panda_meets_the_targets_untuned_on_another_sphere_and_arc(name: str
 @pytest.mark.parametrize("scheme", ["panda-sphere-levant", "panda-sphere-gpi"])
 @pytest.mark.parametrize("law", ["impedance", "admittance", "parallel", "osc-hybrid", "explicit-force"])
 def test_every_task_space_law_meets_the_targets_on_the_panda(law: str, scheme: str) -> None:
-    """The laws with their own (the planar arm's) defaults, with the force sensor and with GPI's
+    """The laws with their own (the planar arm's) defaults but osc-hybrid's motion integral (the
+    Panda's, controllers/gains.toml), with the force sensor and with GPI's
     velocity and force (its Lambda = 100: with 50 three of them diverge): the null-space joint PD
     holds the four joints a 3-D task leaves free (controllers/task_space.py)."""
     r, dyn = _meets(scheme, {"controller.name": law})
@@ -170,7 +171,7 @@ def test_the_damping_limit_scales_only_the_joints_past_it() -> None:
 
 #: osc-hybrid on the held-out arm with GPI (docs/robots.md, "The held-out arm"): with the Panda's
 #: Ki its wrist's joint 5 oscillates at GPI's velocity estimate and grows (the truth estimator:
-#: 0.185 mm; no joint friction: still diverges); with the planar arm's Ki = 2000, 2.42 mm
+#: 0.185 mm; no joint friction: still diverges); with the planar arm's Ki = 2000, 2.13 mm
 OSC_WITH_GPI_ON_THE_XARM = "diverges at 2.3 s (joint 5, GPI's velocity estimate)"
 
 
