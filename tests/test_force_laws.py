@@ -285,7 +285,7 @@ def test_a_10_newton_step_on_the_paper_circle_at_1_khz() -> None:
 
 def _oscillation(ki: float) -> tuple[list[float], list[float]]:
     """paper-osc with the truth estimator and motion integral ki (1/s^3): the tip's RMS position
-    error (m) and its spectrum's peak (Hz) over each second from 1 s to 4 s."""
+    error (m) and its spectrum's peak (Hz, above 1 Hz) over each second from 1 s to 4 s."""
     sets = {"controller.params.Ki": ki, "estimator.name": "truth", "simulation.record_every": 1,
             "simulation.duration_s": 4.0}  # fmt: skip
     s = build(mjforce.load("paper-osc", set=sets)).run().series
@@ -294,9 +294,10 @@ def _oscillation(ki: float) -> tuple[list[float], list[float]]:
     for a in (1.0, 2.0, 3.0):
         x = e[(t >= a) & (t < a + 1.0)]
         x = x - x.mean(axis=0)
-        spectrum = np.abs(np.fft.rfft(x * np.hanning(len(x))[:, None], axis=0)).sum(axis=1)
+        pad = 10 * len(x)  # zero-padded to a 0.1 Hz grid: the peak's place, not the window's bins
+        spectrum = np.abs(np.fft.rfft(x * np.hanning(len(x))[:, None], n=pad, axis=0)).sum(axis=1)
         rms.append(float(np.sqrt((x**2).sum(axis=1).mean())))
-        peak.append(float(np.fft.rfftfreq(len(x), t[1] - t[0])[1 + spectrum[1:].argmax()]))
+        peak.append(float(np.fft.rfftfreq(pad, t[1] - t[0])[10 + spectrum[10:].argmax()]))
     return rms, peak
 
 
@@ -306,14 +307,14 @@ def test_osc_hybrid_s_motion_integral_keeps_the_unit_mass_loop_s_routh_bound() -
     stable while Ki < Kp Kd. At 1.5 times the bound its pair's imaginary part is 66.4 rad/s
     (10.6 Hz), and the tip oscillates there, growing; at 0.8 times it does not. The bracket is
     wide on purpose: the joints' viscous damping, which the law does not cancel, adds to Kd and
-    moves the arm's own bound 10-30 % up (docs/robots.md); the peak is read in 1 Hz bins."""
+    moves the arm's own bound 10-30 % up (docs/robots.md)."""
     c = build(mjforce.load("paper-osc")).controller.config
     bound = c.Kp * c.Kd
     below, _ = _oscillation(0.8 * bound)
     above, peak = _oscillation(1.5 * bound)
     pair = np.roots([1.0, c.Kd, c.Kp, 1.5 * bound])
     hz = float(np.abs(pair.imag).max()) / (2 * np.pi)
-    assert pair.real.max() > 0 and all(abs(f - hz) <= 2.0 for f in peak), (hz, peak)
+    assert pair.real.max() > 0 and all(abs(f - hz) <= 1.0 for f in peak), (hz, peak)
     assert above[0] < above[1] < above[2], above
     assert min(above) > 10 * max(below), (above, below)
 
