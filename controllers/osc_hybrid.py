@@ -46,7 +46,7 @@ from mjforce.controllers.task_space import (
     posture_torque,
     tangent,
 )
-from mjforce.plugins import dot, jit, matrix, non_negative_number, positive_number
+from mjforce.plugins import dot, jit, matrix, non_negative_number, one_of, positive_number
 
 #: the null space's projections (module docstring)
 NULL_SPACES = ("dynamic", "static")
@@ -80,8 +80,7 @@ class OscHybridConfig:
 
     def __post_init__(self) -> None:
         check_damping_limit(self.damping_limit)
-        if self.null_space not in NULL_SPACES:
-            raise ValueError(f"null_space must be one of {', '.join(map(repr, NULL_SPACES))}, not {self.null_space!r}")
+        one_of("null_space", self.null_space, NULL_SPACES)
         positive_number("Kp", self.Kp)
         for name in ("Kd", "Ki", "Dn", "kP_f", "kI_f", "K_null", "D_null"):
             non_negative_number(name, getattr(self, name))

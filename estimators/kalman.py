@@ -47,6 +47,7 @@ from mjforce.plugins import (
     flag,
     jit,
     matrix,
+    one_of,
     part,
     per_joint,
     positive,
@@ -79,8 +80,7 @@ class KalmanConfig:
     steady_state: bool = False
 
     def __post_init__(self) -> None:
-        if self.model not in MODELS:
-            raise ValueError(f"model must be one of {sorted(MODELS)}, got {self.model!r}")
+        one_of("model", self.model, sorted(MODELS))
         positive("spectral_density", self.spectral_density)
         if self.position_std_rad is not None:
             std = np.atleast_1d(np.asarray(self.position_std_rad, dtype=float))

@@ -46,6 +46,7 @@ from mjforce.plugins import (
     Measurement,
     jit,
     matrix,
+    one_of,
     part,
     per_joint,
     positive,
@@ -107,8 +108,7 @@ class LevantConfig:
 
 def check_sample(sample: object) -> None:
     """Raise ValueError naming the parameter unless it is "previous" or "current"."""
-    if sample not in SAMPLES:
-        raise ValueError(f"sample must be one of {', '.join(map(repr, SAMPLES))}, got {sample!r}")
+    one_of("sample", sample, SAMPLES)
 
 
 class LevantDifferentiator(Estimator):

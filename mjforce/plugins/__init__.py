@@ -31,7 +31,7 @@ from mjforce.compiled.linalg import dot, matvec, solve, transpose_solve
 from mjforce.plugins import registry
 from mjforce.plugins.controller import ControlInput, Controller, ControllerContext, Reference
 from mjforce.plugins.estimator import Estimate, Estimator, EstimatorContext, GroundTruth, Measurement
-from mjforce.plugins.params import flag, floats, non_negative_number, per_joint, positive, positive_number
+from mjforce.plugins.params import flag, floats, non_negative_number, one_of, per_joint, positive, positive_number
 from mjforce.world.dynamics import Dynamics
 
 __all__ = [
@@ -53,6 +53,7 @@ __all__ = [
     "matrix",
     "matvec",
     "non_negative_number",
+    "one_of",
     "part",
     "per_joint",
     "positive",

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -48,6 +49,12 @@ def floats(name: str, value: Any) -> np.ndarray:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number or a list of numbers, got {value!r}") from None
+
+
+def one_of(name: str, value: Any, options: Sequence[str]) -> None:
+    """Raise ValueError naming the parameter unless it is one of ``options``."""
+    if value not in options:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, options))}, got {value!r}")
 
 
 def flag(name: str, value: Any) -> None:
